@@ -1,0 +1,9 @@
+"""The atom engine: pure numpy + numba, no ROS. See README for the model."""
+from .model import BOND_LAWS, INTEGRATORS, Actuator, Component, Model
+from .scene import SceneError, build_model, load_scene, load_scene_text, packaged_scenes, resolve_scene
+from .state import Control, State
+from .world import SimulationError, World
+
+__all__ = ["BOND_LAWS", "INTEGRATORS", "Actuator", "Component", "Model", "SceneError", "build_model",
+           "load_scene", "load_scene_text", "packaged_scenes", "resolve_scene", "Control", "State",
+           "SimulationError", "World"]

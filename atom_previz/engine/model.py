@@ -1,0 +1,116 @@
+"""Model: what never changes during a run (warp.sim style), built by scene.py.
+
+All arrays are read-only numpy arrays. Indices are 0-based atom indices in
+scene order.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+INTEGRATORS = ("euler", "symplectic_euler", "velocity_verlet", "rk4")
+BOND_LAWS = ("nonlinear", "linear")
+
+# Collision rule codes between two components (Model.rule[g, h]).
+RULE_NONE = 0  # never collide (unless listed in explicit pairs)
+RULE_ALL = 1  # every pair collides
+RULE_EXCEPT_BONDED = 2  # every pair that is not joined by a bond collides
+
+
+@dataclass(frozen=True)
+class Component:
+    """A named group of consecutive atoms: atoms [start, stop) in scene order."""
+
+    name: str
+    start: int
+    stop: int
+
+    @property
+    def count(self) -> int:
+        return self.stop - self.start
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """A named atom set that controllers push on (a force 3-vector per actuator)."""
+
+    name: str
+    atoms: np.ndarray  # int64 global atom indices
+
+
+@dataclass(frozen=True)
+class Model:
+    """The immutable part of a scene: atoms' initial state, bonds, collision rules."""
+
+    tau: float
+    dt: float
+    integrator: str
+    steps: int
+    x0: np.ndarray  # (N, 3) float64 initial positions
+    v0: np.ndarray  # (N, 3) float64 initial velocities
+    bonds: np.ndarray  # (B, 2) int64, i < k not required
+    bond_rest: np.ndarray  # (B,) float64 rest length r of Eq. 3
+    bond_law: np.ndarray  # (B,) int8: 0 nonlinear (Eq. 3), 1 linear
+    damping: np.ndarray  # (N,) float64, m of Eq. 2 per atom
+    gravity: np.ndarray  # (3,) float64 acceleration
+    group: np.ndarray  # (N,) int32 component index of each atom
+    group_index: np.ndarray  # (N,) int64 atom index within its component
+    rule: np.ndarray  # (G, G) int8 collision rule between components
+    self_gap: np.ndarray  # (G,) int64: within a component, pairs collide only if index gap >= self_gap
+    pairs: np.ndarray  # (P, 2) int64 explicitly declared collision pairs
+    components: tuple = ()
+    actuators: tuple = ()
+    max_speed: float = 1.0e3
+    skin: float = 0.4
+    name: str = ""
+    source: str = ""
+    description: str = ""
+    _cache: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def n_atoms(self) -> int:
+        return int(self.x0.shape[0])
+
+    @property
+    def n_bonds(self) -> int:
+        return int(self.bonds.shape[0])
+
+    def replace(self, **changes) -> "Model":
+        """A copy with some fields changed (e.g. dt, integrator for a sweep)."""
+        if "integrator" in changes and changes["integrator"] not in INTEGRATORS:
+            raise ValueError(f"unknown integrator {changes['integrator']!r}; choose one of {', '.join(INTEGRATORS)}")
+        if "dt" in changes and not (np.isfinite(changes["dt"]) and changes["dt"] > 0):
+            raise ValueError(f"dt must be a positive finite number, got {changes['dt']!r}")
+        return dataclasses.replace(self, _cache={}, **changes)
+
+    def component(self, name: str) -> Component:
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def actuator(self, name: str) -> Actuator:
+        for a in self.actuators:
+            if a.name == name:
+                return a
+        raise KeyError(name)
+
+    @property
+    def collidable(self) -> np.ndarray:
+        """Atoms that take part in at least one collision rule or declared pair."""
+        if "collidable" not in self._cache:
+            g = self.rule.shape[0]
+            active = np.zeros(g, dtype=bool)
+            for a in range(g):
+                for b in range(g):
+                    if self.rule[a, b] != RULE_NONE:
+                        active[a] = active[b] = True
+            mask = active[self.group]
+            if self.pairs.size:
+                mask = mask.copy()
+                mask[self.pairs.ravel()] = True
+            mask.setflags(write=False)
+            self._cache["collidable"] = mask
+        return self._cache["collidable"]

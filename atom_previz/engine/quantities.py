@@ -1,0 +1,49 @@
+"""Conserved and monitored quantities: energies and momentum (unit-mass atoms).
+
+Potentials are those whose gradients give the accelerations J / tau:
+  nonlinear bond  U(s) = ((s^2 - r^2)/2 - r^2 ln(s/r)) / tau   (Eq. 3)
+  linear bond     U(s) = (s - r)^2 / (2 tau)
+  collision       U(s) = ((s^2 - 4)/2 - 4 ln(s/2)) / tau for s < 2, else 0   (Eq. 4)
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .forces import COLLISION_DISTANCE, LAW_LINEAR
+
+
+def _nonlinear_potential(s, r):
+    safe_r = np.where(r > 0, r, 1.0)
+    return 0.5 * (s * s - r * r) - np.where(r > 0, r * r * np.log(s / safe_r), 0.0)
+
+
+def bond_energy(model, x: np.ndarray) -> float:
+    if model.n_bonds == 0:
+        return 0.0
+    b = model.bonds
+    s = np.linalg.norm(x[b[:, 1]] - x[b[:, 0]], axis=1)
+    r = model.bond_rest
+    u = np.where(model.bond_law == LAW_LINEAR, 0.5 * (s - r) ** 2, _nonlinear_potential(s, r))
+    return float(u.sum()) / model.tau
+
+
+def collision_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:
+    """Collision potential over candidate pairs (i < k) allowed to collide."""
+    if pairs.size == 0:
+        return 0.0
+    s = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)
+    s = s[s < COLLISION_DISTANCE]
+    r = COLLISION_DISTANCE
+    return float(_nonlinear_potential(s, np.full_like(s, r)).sum()) / model.tau
+
+
+def potential_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:
+    return bond_energy(model, x) + collision_energy(model, x, pairs)
+
+
+def kinetic_energy(v: np.ndarray) -> float:
+    return 0.5 * float(np.einsum("ij,ij->", v, v))
+
+
+def momentum(v: np.ndarray) -> np.ndarray:
+    return v.sum(axis=0)

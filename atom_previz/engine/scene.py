@@ -1,0 +1,654 @@
+"""Scene files (YAML) -> validated, immutable Model.
+
+Two layers (see README "Scenes"):
+  * the explicit form writes one of the paper's formal models one to one
+    (atoms, bonds, collisions, damping, gravity);
+  * the components form builds named strings and blocks with bond and
+    collision rules, so a scene models no more than it needs.
+
+Every user mistake raises SceneError with one line: "FILE: key.path: what".
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from . import neighbors
+from .model import (BOND_LAWS, INTEGRATORS, RULE_ALL, RULE_EXCEPT_BONDED, RULE_NONE, Actuator,
+                    Component, Model)
+
+MAX_ATOMS = 20_000_000
+MAX_BONDS = 50_000_000
+COINCIDENT = 1e-9  # atoms closer than this that bond or collide are refused (Eq. 3/4 divide by |d|^2)
+
+COMMON_KEYS = {"name", "description", "tau", "dt", "integrator", "steps", "bond_law", "gravity",
+               "max_speed", "skin"}
+EXPLICIT_KEYS = COMMON_KEYS | {"atoms", "bonds", "collisions", "damping", "actuators"}
+COMPONENTS_KEYS = COMMON_KEYS | {"components", "collide", "links"}
+COMPONENT_KEYS = {"name", "string", "block", "positions", "velocity", "atom_velocities", "damping",
+                  "bonds", "self_collision", "actuators"}
+
+
+class SceneError(ValueError):
+    """A user error in a scene: the message is one line naming file and key."""
+
+
+# --------------------------------------------------------------------------- YAML
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader (no object construction from tags) that refuses duplicate keys."""
+
+
+def _construct_mapping(loader, node, deep=False):
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            dup = key in seen
+        except TypeError:
+            raise yaml.constructor.ConstructorError(None, None, f"unhashable key {key!r}", key_node.start_mark)
+        if dup:
+            raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def _yaml_error(source: str, e: Exception) -> SceneError:
+    mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
+    where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+    problem = getattr(e, "problem", None) or str(e)
+    return SceneError(f"{source}: not valid YAML{where}: {' '.join(str(problem).split())}")
+
+
+# --------------------------------------------------------------------------- lookup
+def scene_dirs() -> list[Path]:
+    """Where packaged scenes live: the source tree, then installed share/ dirs."""
+    here = Path(__file__).resolve().parent.parent  # .../atom_previz
+    dirs = [here.parent / "config" / "scenes"]
+    # ament_python install: <prefix>/lib/pythonX.Y/site-packages/atom_previz
+    for parent in here.parents:
+        dirs.append(parent / "share" / "atom_previz" / "config" / "scenes")
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            dirs.append(Path(prefix) / "share" / "atom_previz" / "config" / "scenes")
+    import sys
+
+    dirs.append(Path(sys.prefix) / "share" / "atom_previz" / "config" / "scenes")
+    seen, out = set(), []
+    for d in dirs:
+        if d not in seen and d.is_dir():
+            seen.add(d)
+            out.append(d)
+    return out
+
+
+def packaged_scenes() -> dict[str, Path]:
+    """Packaged scene name -> file, from the first directory that has it."""
+    found: dict[str, Path] = {}
+    for d in scene_dirs():
+        for f in sorted(d.glob("*.yaml")):
+            found.setdefault(f.stem, f)
+    return found
+
+
+def resolve_scene(spec: str) -> Path:
+    """A path to a scene file, or a packaged scene's name."""
+    p = Path(spec)
+    if p.is_file():
+        return p
+    scenes = packaged_scenes()
+    name = p.stem if p.suffix in (".yaml", ".yml") and not p.parent.parts else spec
+    if name in scenes:
+        return scenes[name]
+    known = ", ".join(sorted(scenes)) or "none found"
+    raise SceneError(f"{spec}: no such scene file or packaged scene (packaged: {known})")
+
+
+def load_scene(spec: str | os.PathLike) -> Model:
+    """Load a scene file (path or packaged name) into a validated Model."""
+    path = resolve_scene(str(spec))
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise SceneError(f"{path}: cannot read scene file: {e}")
+    return load_scene_text(text, str(path))
+
+
+def load_scene_text(text: str, source: str = "<scene>") -> Model:
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as e:
+        raise _yaml_error(source, e)
+    except RecursionError:
+        raise SceneError(f"{source}: not valid YAML: nested too deeply")
+    return build_model(data, source)
+
+
+# --------------------------------------------------------------------------- validation
+class _Ctx:
+    """Where in the scene a value comes from, for one-line errors."""
+
+    def __init__(self, source: str, path: str = ""):
+        self.source = source
+        self.path = path
+
+    def at(self, key) -> "_Ctx":
+        if isinstance(key, int):
+            return _Ctx(self.source, f"{self.path}[{key}]")
+        return _Ctx(self.source, f"{self.path}.{key}" if self.path else str(key))
+
+    def error(self, msg: str) -> SceneError:
+        where = self.path or "(top level)"
+        return SceneError(f"{self.source}: {where}: {msg}")
+
+
+def _kind(v) -> str:
+    if v is None:
+        return "nothing"
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, (int, float)):
+        return "a number"
+    if isinstance(v, str):
+        return "a string"
+    if isinstance(v, list):
+        return "a list"
+    if isinstance(v, dict):
+        return "a mapping"
+    return type(v).__name__
+
+
+def _mapping(ctx: _Ctx, v, allowed: set[str]) -> dict:
+    if not isinstance(v, dict):
+        raise ctx.error(f"must be a mapping, got {_kind(v)}")
+    for k in v:
+        if not isinstance(k, str):
+            raise ctx.error(f"keys must be strings, got {k!r}")
+        if k not in allowed:
+            raise ctx.at(k).error(f"unknown key (allowed here: {', '.join(sorted(allowed))})")
+    return v
+
+
+def _number(ctx: _Ctx, v, lo=None, hi=None, lo_open=False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ctx.error(f"must be a number, got {_kind(v)}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise ctx.error(f"must be finite, got {v!r}")
+    if lo is not None and (f < lo or (lo_open and f == lo)):
+        raise ctx.error(f"must be {'>' if lo_open else '>='} {lo:g}, got {v!r}")
+    if hi is not None and f > hi:
+        raise ctx.error(f"must be <= {hi:g}, got {v!r}")
+    return f
+
+
+def _integer(ctx: _Ctx, v, lo=None, hi=None) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        if isinstance(v, float) and v.is_integer() and math.isfinite(v):
+            v = int(v)
+        else:
+            raise ctx.error(f"must be an integer, got {_kind(v) if not isinstance(v, float) else repr(v)}")
+    if lo is not None and v < lo:
+        raise ctx.error(f"must be >= {lo}, got {v}")
+    if hi is not None and v > hi:
+        raise ctx.error(f"must be <= {hi}, got {v}")
+    return int(v)
+
+
+def _choice(ctx: _Ctx, v, choices) -> str:
+    if not isinstance(v, str) or v not in choices:
+        raise ctx.error(f"must be one of {', '.join(choices)}, got {v!r}")
+    return v
+
+
+def _string(ctx: _Ctx, v) -> str:
+    if not isinstance(v, str):
+        raise ctx.error(f"must be a string, got {_kind(v)}")
+    return v
+
+
+def _vec3(ctx: _Ctx, v) -> np.ndarray:
+    if not isinstance(v, list) or len(v) != 3:
+        raise ctx.error(f"must be a list of 3 numbers [x, y, z], got {_kind(v) if not isinstance(v, list) else f'{len(v)} items'}")
+    return np.array([_number(ctx.at(i), c) for i, c in enumerate(v)])
+
+
+def _vec3_list(ctx: _Ctx, v, n=None) -> np.ndarray:
+    if not isinstance(v, list):
+        raise ctx.error(f"must be a list of [x, y, z] triples, got {_kind(v)}")
+    if n is not None and len(v) != n:
+        raise ctx.error(f"must have one entry per atom ({n}), got {len(v)}")
+    if len(v) > MAX_ATOMS:
+        raise ctx.error(f"too many entries ({len(v)}; at most {MAX_ATOMS})")
+    try:
+        arr = np.array(v, dtype=np.float64)
+        if arr.shape == (len(v), 3) and np.isfinite(arr).all() and not any(
+                isinstance(c, bool) for row in v for c in row):
+            return arr.reshape(len(v), 3)
+    except (TypeError, ValueError):
+        pass
+    for i, row in enumerate(v):  # slow path only to name the bad entry
+        _vec3(ctx.at(i), row)
+    return np.array(v, dtype=np.float64).reshape(len(v), 3)
+
+
+def _index(ctx: _Ctx, v, n: int, allow_negative=False) -> int:
+    i = _integer(ctx, v)
+    if allow_negative and -n <= i < 0:
+        return i + n
+    if not 0 <= i < n:
+        raise ctx.error(f"atom index {i} out of range (0..{n - 1})")
+    return i
+
+
+def _index_list(ctx: _Ctx, v, n: int, allow_negative=False) -> np.ndarray:
+    if v == "all":
+        return np.arange(n, dtype=np.int64)
+    if not isinstance(v, list) or not v:
+        raise ctx.error(f"must be a non-empty list of atom indices or 'all', got {_kind(v)}")
+    return np.array([_index(ctx.at(i), a, n, allow_negative) for i, a in enumerate(v)], dtype=np.int64)
+
+
+# --------------------------------------------------------------------------- building
+def build_model(data, source: str = "<scene>") -> Model:
+    """Validate a parsed scene (dict) and build its Model."""
+    top = _Ctx(source)
+    if not isinstance(data, dict):
+        raise top.error(f"a scene must be a mapping of keys, got {_kind(data)}")
+    if "components" in data and "atoms" in data:
+        raise top.error("use either 'atoms' (explicit form) or 'components', not both")
+    if "components" in data:
+        _mapping(top, data, COMPONENTS_KEYS)
+        parts = _components_form(top, data)
+    elif "atoms" in data:
+        _mapping(top, data, EXPLICIT_KEYS)
+        parts = _explicit_form(top, data)
+    else:
+        raise top.error("a scene needs 'atoms' (explicit form) or 'components'")
+
+    tau = _number(top.at("tau"), data.get("tau", 0.01), lo=0.0, lo_open=True)
+    dt = _number(top.at("dt"), data.get("dt", tau), lo=0.0, lo_open=True)
+    integrator = _choice(top.at("integrator"), data.get("integrator", "symplectic_euler"), INTEGRATORS)
+    steps = _integer(top.at("steps"), data.get("steps", 1000), lo=0, hi=10**12)
+    gravity = _vec3(top.at("gravity"), data.get("gravity", [0.0, 0.0, 0.0]))
+    max_speed = _number(top.at("max_speed"), data.get("max_speed", 1.0e3), lo=0.0, lo_open=True)
+    skin = _number(top.at("skin"), data.get("skin", 0.4), lo=0.0, lo_open=True, hi=100.0)
+    name = _string(top.at("name"), data.get("name", Path(source).stem))
+    description = _string(top.at("description"), data.get("description", ""))
+
+    x0 = parts["x0"]
+    for arr in (x0, parts["v0"], parts["bond_rest"], parts["damping"]):
+        arr.setflags(write=False)
+    model = Model(tau=tau, dt=dt, integrator=integrator, steps=steps, x0=x0, v0=parts["v0"],
+                  bonds=parts["bonds"], bond_rest=parts["bond_rest"], bond_law=parts["bond_law"],
+                  damping=parts["damping"], gravity=gravity, group=parts["group"],
+                  group_index=parts["group_index"], rule=parts["rule"], self_gap=parts["self_gap"],
+                  pairs=parts["pairs"], components=tuple(parts["components"]),
+                  actuators=tuple(parts["actuators"]), max_speed=max_speed, skin=skin, name=name,
+                  source=source, description=description)
+    for arr in (model.bonds, model.bond_law, model.group, model.group_index, model.rule, model.self_gap,
+                model.pairs, model.gravity):
+        arr.setflags(write=False)
+    _check_singularities(model, top, parts.get("bond_ctx", top.at("bonds")))
+    return model
+
+
+def _bond_law_code(ctx: _Ctx, v) -> int:
+    return BOND_LAWS.index(_choice(ctx, v, BOND_LAWS))
+
+
+def _explicit_form(top: _Ctx, data: dict) -> dict:
+    actx = top.at("atoms")
+    atoms = _mapping(actx, data["atoms"], {"positions", "velocities"})
+    if "positions" not in atoms:
+        raise actx.at("positions").error("required: a list of [x, y, z]")
+    x0 = _vec3_list(actx.at("positions"), atoms["positions"])
+    n = x0.shape[0]
+    if n == 0:
+        raise actx.at("positions").error("a scene needs at least one atom")
+    v0 = _vec3_list(actx.at("velocities"), atoms["velocities"], n) if "velocities" in atoms else np.zeros((n, 3))
+
+    law = _bond_law_code(top.at("bond_law"), data.get("bond_law", "nonlinear"))
+    bctx = top.at("bonds")
+    raw = data.get("bonds", [])
+    if not isinstance(raw, list):
+        raise bctx.error(f"must be a list of [i, k, r], got {_kind(raw)}")
+    if len(raw) > MAX_BONDS:
+        raise bctx.error(f"too many bonds ({len(raw)}; at most {MAX_BONDS})")
+    bonds = np.zeros((len(raw), 2), dtype=np.int64)
+    rest = np.zeros(len(raw))
+    for b, entry in enumerate(raw):
+        ectx = bctx.at(b)
+        if not isinstance(entry, list) or len(entry) != 3:
+            raise ectx.error("must be [i, k, r]: two atom indices and a rest length")
+        i = _index(ectx.at(0), entry[0], n)
+        k = _index(ectx.at(1), entry[1], n)
+        if i == k:
+            raise ectx.error(f"an atom cannot bond to itself (atom {i})")
+        bonds[b] = i, k
+        rest[b] = _number(ectx.at(2), entry[2], lo=0.0)
+
+    damping = _damping(top.at("damping"), data.get("damping", 0.0), n)
+    cctx = top.at("collisions")
+    coll = data.get("collisions", [])
+    rule = np.zeros((1, 1), dtype=np.int8)
+    pairs = np.zeros((0, 2), dtype=np.int64)
+    if coll == "all":
+        rule[0, 0] = RULE_EXCEPT_BONDED
+    elif isinstance(coll, list):
+        pairs = np.zeros((len(coll), 2), dtype=np.int64)
+        for p, entry in enumerate(coll):
+            ectx = cctx.at(p)
+            if not isinstance(entry, list) or len(entry) != 2:
+                raise ectx.error("must be [i, k]: two atom indices")
+            i = _index(ectx.at(0), entry[0], n)
+            k = _index(ectx.at(1), entry[1], n)
+            if i == k:
+                raise ectx.error(f"an atom cannot collide with itself (atom {i})")
+            pairs[p] = i, k
+    else:
+        raise cctx.error(f"must be 'all' or a list of [i, k] pairs, got {_kind(coll)}")
+
+    actuators = []
+    if "actuators" in data:
+        uctx = top.at("actuators")
+        acts = data["actuators"]
+        if not isinstance(acts, dict):
+            raise uctx.error(f"must be a mapping of name: [atom indices], got {_kind(acts)}")
+        for name, idx in acts.items():
+            if not isinstance(name, str) or not name:
+                raise uctx.error(f"actuator names must be non-empty strings, got {name!r}")
+            actuators.append(Actuator(name, _index_list(uctx.at(name), idx, n)))
+    return dict(x0=x0, v0=v0, bonds=bonds, bond_rest=rest, bond_law=np.full(len(raw), law, dtype=np.int8),
+                damping=damping, group=np.zeros(n, dtype=np.int32), group_index=np.arange(n, dtype=np.int64),
+                rule=rule, self_gap=np.ones(1, dtype=np.int64), pairs=pairs,
+                components=[Component("atoms", 0, n)], actuators=actuators, bond_ctx=bctx)
+
+
+def _damping(ctx: _Ctx, v, n: int) -> np.ndarray:
+    if isinstance(v, list):
+        if len(v) != n:
+            raise ctx.error(f"must be one number or one per atom ({n}), got {len(v)}")
+        return np.array([_number(ctx.at(i), m, lo=0.0, hi=1.0) for i, m in enumerate(v)])
+    return np.full(n, _number(ctx, v, lo=0.0, hi=1.0))
+
+
+# --- components form ---------------------------------------------------------
+def _generate(ctx: _Ctx, comp: dict) -> np.ndarray:
+    kinds = [k for k in ("string", "block", "positions") if k in comp]
+    if len(kinds) != 1:
+        raise ctx.error("needs exactly one of 'string', 'block' or 'positions'"
+                        + (f" (has {', '.join(kinds)})" if kinds else ""))
+    kind = kinds[0]
+    g = ctx.at(kind)
+    if kind == "positions":
+        x = _vec3_list(g, comp[kind])
+        if x.shape[0] == 0:
+            raise g.error("needs at least one atom")
+        return x
+    spec = comp[kind]
+    if kind == "string":
+        _mapping(g, spec, {"count", "start", "step"})
+        for key in ("count", "start", "step"):
+            if key not in spec:
+                raise g.at(key).error("required")
+        count = _integer(g.at("count"), spec["count"], lo=1, hi=MAX_ATOMS)
+        start = _vec3(g.at("start"), spec["start"])
+        step = _vec3(g.at("step"), spec["step"])
+        return start + np.arange(count)[:, None] * step
+    _mapping(g, spec, {"counts", "start", "spacing"})
+    for key in ("counts", "start", "spacing"):
+        if key not in spec:
+            raise g.at(key).error("required")
+    counts = spec["counts"]
+    if not isinstance(counts, list) or len(counts) != 3:
+        raise g.at("counts").error("must be [nx, ny, nz]")
+    nx, ny, nz = (_integer(g.at("counts").at(i), c, lo=1, hi=MAX_ATOMS) for i, c in enumerate(counts))
+    if nx * ny * nz > MAX_ATOMS:
+        raise g.at("counts").error(f"{nx * ny * nz} atoms is too many (at most {MAX_ATOMS})")
+    start = _vec3(g.at("start"), spec["start"])
+    sp = spec["spacing"]
+    spacing = np.full(3, _number(g.at("spacing"), sp, lo=0.0, lo_open=True)) if not isinstance(sp, list) \
+        else _vec3(g.at("spacing"), sp)
+    k, j, i = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    idx = np.stack([i.ravel(), j.ravel(), k.ravel()], axis=1)  # x fastest, then y, then z
+    return start + idx * spacing
+
+
+def _pairs_within(x: np.ndarray, cutoff: float) -> np.ndarray:
+    """All pairs (i < k) closer than cutoff, through the cell grid (no N^2 loop)."""
+    n = x.shape[0]
+    members = np.arange(n, dtype=np.int64)
+    group = np.zeros(n, dtype=np.int32)
+    rule = np.full((1, 1), RULE_ALL, dtype=np.int8)
+    empty = np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    cap = max(16, 16 * n)
+    while True:
+        nbr_start = np.zeros(n + 1, dtype=np.int64)
+        nbr_idx = np.zeros(cap, dtype=np.int64)
+        meta = np.zeros(neighbors.META_SIZE, dtype=np.int64)
+        ok = neighbors.build(x, members, float(cutoff), group, members, rule, np.ones(1, dtype=np.int64),
+                             empty[0], empty[1], empty[0], empty[1], np.zeros((n, 3)), nbr_start, nbr_idx,
+                             meta, np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+                             np.zeros((n, 3), dtype=np.int64))
+        if ok:
+            break
+        cap = int(meta[neighbors.META_NEED])
+    rows = np.repeat(np.arange(n), np.diff(nbr_start))
+    cols = nbr_idx[:nbr_start[-1]]
+    keep = rows < cols
+    return np.stack([rows[keep], cols[keep]], axis=1)
+
+
+def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, is_string: bool, default_law: int):
+    """Bond rules of one component -> (pairs (B, 2) local indices, rest (B,), law (B,))."""
+    n = x.shape[0]
+    none = (np.zeros((0, 2), dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int8))
+    if spec is None or spec == "none":
+        return none
+    if spec == "rigid":
+        spec = {"rigid": True}
+    if not isinstance(spec, dict):
+        raise ctx.error(f"must be 'none', 'rigid' or a mapping with one of nearest, rigid, within; got {_kind(spec)}")
+    _mapping(ctx, spec, {"nearest", "rigid", "within", "rest", "law"})
+    rules = [k for k in ("nearest", "rigid", "within") if k in spec]
+    if len(rules) != 1:
+        raise ctx.error("needs exactly one of nearest (k neighbours along the string), rigid (all pairs) "
+                        "or within (pairs closer than a distance)")
+    rule = rules[0]
+    if rule == "nearest":
+        if not is_string:
+            raise ctx.at("nearest").error("only a 'string' has an order along it; use 'within' for other shapes")
+        k = _integer(ctx.at("nearest"), spec["nearest"], lo=1, hi=max(1, n - 1))
+        pairs = np.concatenate([np.stack([np.arange(n - j), np.arange(j, n)], axis=1) for j in range(1, k + 1)
+                                if j < n] or [none[0]])
+    elif rule == "rigid":
+        if spec["rigid"] is not True:
+            raise ctx.at("rigid").error("must be true")
+        if n * (n - 1) // 2 > MAX_BONDS:
+            raise ctx.at("rigid").error(f"{n} atoms give {n * (n - 1) // 2} bonds; use 'within' for large parts")
+        i, k = np.triu_indices(n, 1)
+        pairs = np.stack([i, k], axis=1).astype(np.int64)
+    else:
+        d = _number(ctx.at("within"), spec["within"], lo=0.0, lo_open=True)
+        pairs = _pairs_within(x, d)
+        if pairs.shape[0] > MAX_BONDS:
+            raise ctx.at("within").error(f"gives {pairs.shape[0]} bonds (at most {MAX_BONDS})")
+    pairs = pairs.astype(np.int64).reshape(-1, 2)
+    if "rest" in spec:
+        rest = np.full(pairs.shape[0], _number(ctx.at("rest"), spec["rest"], lo=0.0))
+    else:
+        rest = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)
+    law = _bond_law_code(ctx.at("law"), spec["law"]) if "law" in spec else default_law
+    return pairs, rest, np.full(pairs.shape[0], law, dtype=np.int8)
+
+
+def _self_collision(ctx: _Ctx, spec) -> tuple[int, int]:
+    """-> (rule code, min index gap) within one component."""
+    if spec is None or spec == "none":
+        return RULE_NONE, 1
+    if spec == "all":
+        return RULE_ALL, 1
+    if spec == "except_bonded":
+        return RULE_EXCEPT_BONDED, 1
+    if isinstance(spec, dict):
+        _mapping(ctx, spec, {"min_gap", "except_bonded"})
+        if "min_gap" not in spec:
+            raise ctx.at("min_gap").error("required: pairs collide only when their index gap is at least this")
+        gap = _integer(ctx.at("min_gap"), spec["min_gap"], lo=1)
+        eb = spec.get("except_bonded", False)
+        if not isinstance(eb, bool):
+            raise ctx.at("except_bonded").error(f"must be true or false, got {_kind(eb)}")
+        return (RULE_EXCEPT_BONDED if eb else RULE_ALL), gap
+    raise ctx.error(f"must be none, all, except_bonded or {{min_gap: g}}, got {spec!r}")
+
+
+def _components_form(top: _Ctx, data: dict) -> dict:
+    cctx = top.at("components")
+    comps = data["components"]
+    if not isinstance(comps, list) or not comps:
+        raise cctx.error(f"must be a non-empty list of components, got {_kind(comps)}")
+    default_law = _bond_law_code(top.at("bond_law"), data.get("bond_law", "nonlinear"))
+    xs, vs, damp, groups, gidx, bonds, rests, laws = [], [], [], [], [], [], [], []
+    components, actuators, names = [], [], {}
+    self_rules = []
+    offset = 0
+    for c, comp in enumerate(comps):
+        ctx = cctx.at(c)
+        _mapping(ctx, comp, COMPONENT_KEYS)
+        if "name" not in comp:
+            raise ctx.at("name").error("required: every component has a name")
+        name = _string(ctx.at("name"), comp["name"])
+        if not name or name in names:
+            raise ctx.at("name").error(f"component names must be non-empty and unique, got {name!r}")
+        names[name] = c
+        ctx = _Ctx(top.source, f"components[{c}]({name})")
+        x = _generate(ctx, comp)
+        n = x.shape[0]
+        if offset + n > MAX_ATOMS:
+            raise ctx.error(f"the scene has more than {MAX_ATOMS} atoms")
+        v = np.tile(_vec3(ctx.at("velocity"), comp.get("velocity", [0.0, 0.0, 0.0])), (n, 1))
+        if "atom_velocities" in comp:
+            avctx = ctx.at("atom_velocities")
+            av = comp["atom_velocities"]
+            if not isinstance(av, dict):
+                raise avctx.error(f"must be a mapping of atom index: [vx, vy, vz], got {_kind(av)}")
+            for a, vel in av.items():
+                v[_index(avctx, a, n, allow_negative=True)] = _vec3(avctx.at(str(a)), vel)
+        damp.append(np.full(n, _number(ctx.at("damping"), comp.get("damping", 0.0), lo=0.0, hi=1.0)))
+        pairs, rest, law = _component_bonds(ctx.at("bonds"), comp.get("bonds"), x, "string" in comp, default_law)
+        bonds.append(pairs + offset)
+        rests.append(rest)
+        laws.append(law)
+        self_rules.append(_self_collision(ctx.at("self_collision"), comp.get("self_collision")))
+        if "actuators" in comp:
+            uctx = ctx.at("actuators")
+            acts = comp["actuators"]
+            if not isinstance(acts, dict):
+                raise uctx.error(f"must be a mapping of name: [atom indices] or 'all', got {_kind(acts)}")
+            for aname, idx in acts.items():
+                if not isinstance(aname, str) or not aname:
+                    raise uctx.error(f"actuator names must be non-empty strings, got {aname!r}")
+                actuators.append(Actuator(f"{name}/{aname}",
+                                          _index_list(uctx.at(aname), idx, n, allow_negative=True) + offset))
+        xs.append(x)
+        vs.append(v)
+        groups.append(np.full(n, c, dtype=np.int32))
+        gidx.append(np.arange(n, dtype=np.int64))
+        components.append(Component(name, offset, offset + n))
+        offset += n
+
+    g = len(comps)
+    rule = np.zeros((g, g), dtype=np.int8)
+    self_gap = np.ones(g, dtype=np.int64)
+    for c, (r, gap) in enumerate(self_rules):
+        rule[c, c] = r
+        self_gap[c] = gap
+    coll = data.get("collide", "all")
+    colctx = top.at("collide")
+    if coll == "all":
+        for a in range(g):
+            for b in range(g):
+                if a != b:
+                    rule[a, b] = RULE_EXCEPT_BONDED
+    elif coll == "none":
+        pass
+    elif isinstance(coll, list):
+        for p, entry in enumerate(coll):
+            ectx = colctx.at(p)
+            if not isinstance(entry, list) or len(entry) != 2:
+                raise ectx.error("must be [componentA, componentB]")
+            a, b = (_component_index(ectx.at(q), e, names) for q, e in enumerate(entry))
+            if a == b:
+                raise ectx.error("use the component's self_collision for collisions within one component")
+            rule[a, b] = rule[b, a] = RULE_EXCEPT_BONDED
+    else:
+        raise colctx.error(f"must be 'all', 'none' or a list of [componentA, componentB], got {_kind(coll)}")
+
+    if "links" in data:
+        lctx = top.at("links")
+        links = data["links"]
+        if not isinstance(links, list):
+            raise lctx.error(f"must be a list of [componentA, i, componentB, k] or [.., rest], got {_kind(links)}")
+        xall = np.concatenate(xs)
+        lb, lr = [], []
+        for p, entry in enumerate(links):
+            ectx = lctx.at(p)
+            if not isinstance(entry, list) or len(entry) not in (4, 5):
+                raise ectx.error("must be [componentA, i, componentB, k] or [componentA, i, componentB, k, rest]")
+            a = _component_index(ectx.at(0), entry[0], names)
+            b = _component_index(ectx.at(2), entry[2], names)
+            ca, cb = components[a], components[b]
+            i = ca.start + _index(ectx.at(1), entry[1], ca.count, allow_negative=True)
+            k = cb.start + _index(ectx.at(3), entry[3], cb.count, allow_negative=True)
+            if i == k:
+                raise ectx.error("an atom cannot bond to itself")
+            lb.append((i, k))
+            lr.append(_number(ectx.at(4), entry[4], lo=0.0) if len(entry) == 5
+                      else float(np.linalg.norm(xall[k] - xall[i])))
+        bonds.append(np.array(lb, dtype=np.int64).reshape(-1, 2))
+        rests.append(np.array(lr, dtype=np.float64))
+        laws.append(np.full(len(lb), default_law, dtype=np.int8))
+
+    return dict(x0=np.concatenate(xs), v0=np.concatenate(vs), bonds=np.concatenate(bonds).astype(np.int64),
+                bond_rest=np.concatenate(rests).astype(np.float64), bond_law=np.concatenate(laws).astype(np.int8),
+                damping=np.concatenate(damp), group=np.concatenate(groups), group_index=np.concatenate(gidx),
+                rule=rule, self_gap=self_gap, pairs=np.zeros((0, 2), dtype=np.int64), components=components,
+                actuators=actuators, bond_ctx=cctx)
+
+
+def _component_index(ctx: _Ctx, v, names: dict) -> int:
+    if not isinstance(v, str) or v not in names:
+        raise ctx.error(f"no component named {v!r} (components: {', '.join(names)})")
+    return names[v]
+
+
+# --------------------------------------------------------------------------- singularities
+def _check_singularities(model: Model, top: _Ctx, bond_ctx: _Ctx) -> None:
+    """Eq. 3 and 4 divide by |d|^2: refuse coincident atoms that bond or may collide."""
+    x = model.x0
+    if model.n_bonds:
+        d2 = ((x[model.bonds[:, 1]] - x[model.bonds[:, 0]]) ** 2).sum(axis=1)
+        bad = np.flatnonzero(d2 < COINCIDENT ** 2)
+        if bad.size:
+            i, k = (int(a) for a in model.bonds[bad[0]])
+            raise bond_ctx.error(f"atoms {i} and {k} are bonded but start at the same position "
+                                 f"{x[i].tolist()} (Eq. 3 divides by their distance squared)")
+    from .world import World
+
+    w = World(model.replace(skin=COINCIDENT))
+    pairs = w.neighbor_pairs()
+    if pairs.size:
+        d2 = ((x[pairs[:, 1]] - x[pairs[:, 0]]) ** 2).sum(axis=1)
+        bad = np.flatnonzero(d2 < COINCIDENT ** 2)
+        if bad.size:
+            i, k = (int(a) for a in pairs[bad[0]])
+            raise top.at("collisions" if "atoms" == model.components[0].name else "components").error(
+                f"atoms {i} and {k} may collide but start at the same position {x[i].tolist()} "
+                "(Eq. 4 divides by their distance squared)")

@@ -1,0 +1,35 @@
+"""State (what changes) and Control (what a controller sets), warp.sim style."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class State:
+    """Positions and velocities, float64 (N, 3), at simulation time `time` after `step` steps."""
+
+    x: np.ndarray
+    v: np.ndarray
+    time: float = 0.0
+    step: int = 0
+
+    def copy(self) -> "State":
+        return State(self.x.copy(), self.v.copy(), self.time, self.step)
+
+
+class Control:
+    """External forces on atoms, in the scene's units: the acceleration of a
+    unit-mass atom (length / time^2). They add to gravity and hold until changed.
+    """
+
+    def __init__(self, n_atoms: int):
+        self.force = np.zeros((n_atoms, 3))
+
+    def clear(self) -> None:
+        self.force[:] = 0.0
+
+    def set_atoms(self, atoms, force) -> None:
+        """Set the same force (3-vector) on each of the given atoms."""
+        self.force[np.asarray(atoms, dtype=np.int64)] = np.asarray(force, dtype=np.float64)

@@ -1,0 +1,255 @@
+"""World: a Model, its State and Control, and the compiled step loop.
+
+    world = World(load_scene("paper_4_6_nonrigid_strings"))
+    world.control.set_atoms(world.model.actuator("tip").atoms, [0, 0, 1])
+    world.step(100)          # raises SimulationError on a blow-up, state kept
+    world.state.x, world.state.v, world.state.time
+
+The whole loop over steps runs in numba: no per-atom or per-step Python code.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from . import integrators, neighbors
+from .forces import count_contacts
+from .model import Model
+from .neighbors import META_BUILDS, META_EVALS, META_FCACHE, META_NEED, META_SIZE, META_VALID
+from .state import Control, State
+
+STATUS_OK = 0
+STATUS_GROW = 1  # neighbour list needs more capacity; the step was not taken
+STATUS_FAULT = 2  # non-finite value or runaway velocity; the step was not taken
+
+
+class SimulationError(RuntimeError):
+    """A run stopped because the state became non-finite or ran away."""
+
+    def __init__(self, message: str, step: int, atoms: list[int]):
+        super().__init__(message)
+        self.step = step
+        self.atoms = atoms
+
+
+@njit(cache=True)
+def _take_step(code, x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
+    if code == integrators.EULER:
+        return integrators.euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt)
+    if code == integrators.SYMPLECTIC_EULER:
+        return integrators.symplectic_euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt)
+    if code == integrators.VELOCITY_VERLET:
+        return integrators.velocity_verlet(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt)
+    return integrators.rk4(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt)
+
+
+@njit(cache=True)
+def _bad_atoms(x1, v1, vmax2, fault):
+    """Record up to three atoms whose new state is non-finite or faster than max_speed."""
+    nbad = 0
+    for i in range(x1.shape[0]):
+        s = v1[i, 0] * v1[i, 0] + v1[i, 1] * v1[i, 1] + v1[i, 2] * v1[i, 2]
+        ok = s <= vmax2  # False for NaN too
+        for d in range(3):
+            if not np.isfinite(x1[i, d]):
+                ok = False
+        if not ok:
+            if nbad < 3:
+                fault[1 + nbad] = i
+            nbad += 1
+    fault[4] = nbad
+    return nbad
+
+
+@njit(cache=True)
+def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, tau, dt, max_speed, fault):
+    """Take up to n_steps steps in place on (x, v), using (xb, vb) as the second buffer.
+
+    Returns (steps_taken, status). On GROW or FAULT the state is the last good one.
+    """
+    vmax2 = max_speed * max_speed
+    xa = x
+    va = v
+    xo = xb
+    vo = vb
+    done = 0
+    status = STATUS_OK
+    while done < n_steps:
+        if not _take_step(code, xa, va, xo, vo, system, ws, damping, gravity, ext, tau, dt):
+            status = STATUS_GROW
+            break
+        if _bad_atoms(xo, vo, vmax2, fault) > 0:
+            fault[0] = done
+            status = STATUS_FAULT
+            break
+        tmpx = xa
+        xa = xo
+        xo = tmpx
+        tmpv = va
+        va = vo
+        vo = tmpv
+        done += 1
+    if done % 2 == 1:
+        x[:, :] = xa
+        v[:, :] = va
+    if status == STATUS_FAULT:
+        system[16][META_FCACHE] = 0
+    return done, status
+
+
+def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
+    """Sort (row, col) entries into CSR rows sorted by col; values follow their entry."""
+    order = np.lexsort((cols, rows))
+    rows = rows[order]
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(start, rows + 1, 1)
+    np.cumsum(start, out=start)
+    return (start, np.ascontiguousarray(cols[order], dtype=np.int64),
+            *(np.ascontiguousarray(val[order]) for val in values))
+
+
+class World:
+    """One running scene: model + state + control + the compiled step."""
+
+    def __init__(self, model: Model, integrator: str | None = None, dt: float | None = None):
+        if integrator is not None or dt is not None:
+            model = model.replace(**{k: val for k, val in (("integrator", integrator), ("dt", dt)) if val is not None})
+        self.model = model
+        n = model.n_atoms
+        b = model.bonds
+        rows = np.concatenate([b[:, 0], b[:, 1]]).astype(np.int64)
+        cols = np.concatenate([b[:, 1], b[:, 0]]).astype(np.int64)
+        rest = np.concatenate([model.bond_rest, model.bond_rest]).astype(np.float64)
+        law = np.concatenate([model.bond_law, model.bond_law]).astype(np.int8)
+        self._bond_start, self._bond_other, self._bond_rest, self._bond_law = _csr(n, rows, cols, rest, law)
+        p = model.pairs
+        self._pair_start, self._pair_other = _csr(
+            n, np.concatenate([p[:, 0], p[:, 1]]).astype(np.int64), np.concatenate([p[:, 1], p[:, 0]]).astype(np.int64))
+        self._members = np.flatnonzero(model.collidable).astype(np.int64)
+        m = self._members.shape[0]
+        self._x_ref = np.zeros((n, 3))
+        self._nbr_start = np.zeros(n + 1, dtype=np.int64)
+        self._nbr_idx = np.zeros(max(16, 8 * m), dtype=np.int64)
+        self._meta = np.zeros(META_SIZE, dtype=np.int64)
+        self._order = np.zeros(m, dtype=np.int64)
+        self._keys = np.zeros(m, dtype=np.int64)
+        self._cell = np.zeros((m, 3), dtype=np.int64)
+        self._ws = tuple(np.zeros((n, 3)) for _ in range(6))
+        self._xb = np.zeros((n, 3))
+        self._vb = np.zeros((n, 3))
+        self._fault = np.zeros(5, dtype=np.int64)
+        self._gravity = np.ascontiguousarray(model.gravity, dtype=np.float64)
+        self._damping = np.ascontiguousarray(model.damping, dtype=np.float64)
+        self.control = Control(n)
+        self.state = State(model.x0.copy(), model.v0.copy())
+        self._system = None
+        self._pack()
+
+    def _pack(self) -> None:
+        m = self.model
+        self._system = (self._bond_start, self._bond_other, self._bond_rest, self._bond_law,
+                        self._members, float(m.skin), 2.0 + float(m.skin), m.group, m.group_index, m.rule,
+                        m.self_gap, self._pair_start, self._pair_other, self._x_ref, self._nbr_start,
+                        self._nbr_idx, self._meta, self._order, self._keys, self._cell)
+
+    # --- state -------------------------------------------------------------
+    @property
+    def integrator(self) -> str:
+        return self.model.integrator
+
+    @property
+    def dt(self) -> float:
+        return self.model.dt
+
+    def reset(self) -> None:
+        """Back to the scene's initial state at time 0 (control forces are kept)."""
+        self.set_state(self.model.x0, self.model.v0, 0.0, 0)
+
+    def set_state(self, x, v, time: float = 0.0, step: int = 0) -> None:
+        self.state.x[:] = x
+        self.state.v[:] = v
+        self.state.time = float(time)
+        self.state.step = int(step)
+        self._meta[META_VALID] = 0
+        self._meta[META_FCACHE] = 0
+
+    # --- stepping ----------------------------------------------------------
+    def step(self, n: int = 1) -> State:
+        """Advance n steps of dt. Raises SimulationError (state = last good) on a blow-up."""
+        code = integrators.CODES[self.model.integrator]
+        st = self.state
+        left = int(n)
+        while left > 0:
+            done, status = run_steps(left, code, st.x, st.v, self._xb, self._vb, self._system, self._ws,
+                                     self._damping, self._gravity, self.control.force, self.model.tau,
+                                     self.model.dt, self.model.max_speed, self._fault)
+            st.step += done
+            st.time = st.step * self.model.dt
+            left -= done
+            if status == STATUS_GROW:
+                need = int(self._meta[META_NEED])
+                self._nbr_idx = np.zeros(max(2 * need, 2 * self._nbr_idx.shape[0]), dtype=np.int64)
+                self._meta[META_VALID] = 0
+                self._meta[META_FCACHE] = 0
+                self._pack()
+            elif status == STATUS_FAULT:
+                nbad = int(self._fault[4])
+                atoms = [int(a) for a in self._fault[1:1 + min(3, nbad)]]
+                raise SimulationError(
+                    f"simulation blew up at step {st.step + 1} (t={(st.step + 1) * self.model.dt:.6g}): "
+                    f"{nbad} atom(s) non-finite or faster than max_speed={self.model.max_speed:g}, "
+                    f"e.g. atom(s) {', '.join(map(str, atoms))}; try a smaller dt or check overlaps",
+                    st.step + 1, atoms)
+        return st
+
+    # --- quantities ----------------------------------------------------------
+    @property
+    def force_evaluations(self) -> int:
+        return int(self._meta[META_EVALS])
+
+    @property
+    def neighbor_builds(self) -> int:
+        return int(self._meta[META_BUILDS])
+
+    def neighbor_pairs(self) -> np.ndarray:
+        """The current Verlet list as (P, 2) pairs i < k (rebuilt if stale)."""
+        self._ensure_neighbors()
+        s, idx = self._nbr_start, self._nbr_idx
+        rows = np.repeat(np.arange(self.model.n_atoms), np.diff(s))
+        cols = idx[:s[-1]]
+        keep = rows < cols
+        return np.stack([rows[keep], cols[keep]], axis=1)
+
+    def _ensure_neighbors(self) -> None:
+        while True:
+            if not neighbors.needs_rebuild(self.state.x, self._x_ref, self._members, self.model.skin, self._meta):
+                return
+            sy = self._system
+            if neighbors.build(self.state.x, sy[4], sy[6], sy[7], sy[8], sy[9], sy[10], sy[0], sy[1], sy[11],
+                               sy[12], sy[13], sy[14], sy[15], self._meta, sy[17], sy[18], sy[19]):
+                return
+            self._nbr_idx = np.zeros(2 * int(self._meta[META_NEED]), dtype=np.int64)
+            self._pack()
+
+    def contacts(self) -> int:
+        """Colliding pairs now (|c_k - c_i| < 2 among allowed pairs)."""
+        self._ensure_neighbors()
+        return int(count_contacts(self.state.x, self._nbr_start, self._nbr_idx))
+
+    def kinetic_energy(self) -> float:
+        v = self.state.v
+        return 0.5 * float(np.einsum("ij,ij->", v, v))
+
+    def momentum(self) -> np.ndarray:
+        return self.state.v.sum(axis=0)
+
+    def potential_energy(self) -> float:
+        """Potential of the bond and collision forces (as accelerations J / tau)."""
+        from .quantities import potential_energy
+
+        self._ensure_neighbors()
+        return potential_energy(self.model, self.state.x, self.neighbor_pairs())
+
+    def energy(self) -> float:
+        """Kinetic plus potential energy (gravity and external forces excluded)."""
+        return self.kinetic_energy() + self.potential_energy()
