@@ -18,7 +18,7 @@ LAW_LINEAR = 1
 COLLISION_DISTANCE = 2.0  # sum of the radii of two unit balls
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, inline="always")
 def bond_coefficient(d2, r, law):
     """Eq. 3 coefficient 1 - r^2/|d|^2 (nonlinear, no square root) or 1 - r/|d| (linear)."""
     if law == LAW_NONLINEAR:

@@ -22,7 +22,7 @@ META_EVALS = 5  # force evaluations done (for cost accounting)
 META_SIZE = 6
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def csr_contains(start, other, i, k):
     """True when k is in the sorted CSR row i."""
     lo = start[i]
@@ -137,18 +137,21 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
     lim = cutoff * cutoff
     cap = nbr_idx.shape[0]
     used = 0
-    # rows are filled in atom order so that nbr_start is a proper CSR over atoms
-    row = np.full(n, -1, dtype=np.int64)
-    for a in range(m):
-        row[members[a]] = a
-    for i in range(n):
-        a = row[i]
-        nbr_start[i] = used
-        if a < 0:
-            continue
+    has_pairs = pair_start[n] > 0
+    nxt = 0  # next atom whose row start is still to be written
+    for a in range(m):  # members are in ascending atom order: rows form a CSR over all atoms
+        i = members[a]
+        while nxt <= i:
+            nbr_start[nxt] = used
+            nxt += 1
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
+        gi = group[i]
+        gxi = group_index[i]
+        gap_i = self_gap[gi]
+        z_lo = max(cell[a, 2] - 1, 0)
+        z_hi = min(cell[a, 2] + 1, dims2 - 1)
         for o0 in range(-1, 2):
             q0 = cell[a, 0] + o0
             if q0 < 0 or q0 >= dims0:
@@ -157,29 +160,64 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
                 q1 = cell[a, 1] + o1
                 if q1 < 0 or q1 >= dims1:
                     continue
-                for o2 in range(-1, 2):
-                    q2 = cell[a, 2] + o2
-                    if q2 < 0 or q2 >= dims2:
+                # the three cells along z of one (q0, q1) column are contiguous in key order
+                base = (q0 * dims1 + q1) * dims2
+                s = np.searchsorted(skeys, base + z_lo)
+                key_hi = base + z_hi
+                while s < m and skeys[s] <= key_hi:
+                    k = members[order[s]]
+                    s += 1
+                    if k == i:
                         continue
-                    key = (q0 * dims1 + q1) * dims2 + q2
-                    s = np.searchsorted(skeys, key)
-                    while s < m and skeys[s] == key:
-                        k = members[order[s]]
-                        s += 1
-                        if k == i:
-                            continue
-                        dx = x[k, 0] - xi0
-                        dy = x[k, 1] - xi1
-                        dz = x[k, 2] - xi2
-                        if dx * dx + dy * dy + dz * dz > lim:
-                            continue
-                        if not pair_allowed(i, k, group, group_index, rule, self_gap,
-                                            bond_start, bond_other, pair_start, pair_other):
-                            continue
-                        if used < cap:
-                            nbr_idx[used] = k
-                        used += 1
-    nbr_start[n] = used
+                    dx = x[k, 0] - xi0
+                    dy = x[k, 1] - xi1
+                    dz = x[k, 2] - xi2
+                    if dx * dx + dy * dy + dz * dz > lim:
+                        continue
+                    # pair_allowed(), written out: a call per candidate costs more than the test
+                    gk = group[k]
+                    r = rule[gi, gk]
+                    ok = False
+                    if r != RULE_NONE:
+                        ok = True
+                        if gi == gk:
+                            gap = group_index[k] - gxi
+                            if gap < 0:
+                                gap = -gap
+                            if gap < gap_i:
+                                ok = False
+                        if ok and r == RULE_EXCEPT_BONDED:
+                            lo_b = bond_start[i]
+                            hi_b = bond_start[i + 1]
+                            while lo_b < hi_b:
+                                mid = (lo_b + hi_b) // 2
+                                if bond_other[mid] < k:
+                                    lo_b = mid + 1
+                                elif bond_other[mid] > k:
+                                    hi_b = mid
+                                else:
+                                    ok = False
+                                    break
+                    if not ok and has_pairs:
+                        lo_b = pair_start[i]
+                        hi_b = pair_start[i + 1]
+                        while lo_b < hi_b:
+                            mid = (lo_b + hi_b) // 2
+                            if pair_other[mid] < k:
+                                lo_b = mid + 1
+                            elif pair_other[mid] > k:
+                                hi_b = mid
+                            else:
+                                ok = True
+                                break
+                    if not ok:
+                        continue
+                    if used < cap:
+                        nbr_idx[used] = k
+                    used += 1
+    while nxt <= n:
+        nbr_start[nxt] = used
+        nxt += 1
     if used > cap:
         meta[META_NEED] = used
         return False

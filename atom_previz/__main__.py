@@ -1,0 +1,5 @@
+import sys
+
+from atom_previz.cli import main
+
+sys.exit(main())

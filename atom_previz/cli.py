@@ -1,0 +1,57 @@
+"""The command line: python -m atom_previz COMMAND ...
+
+Each command is a module with add_arguments(parser) and main(args) -> int,
+imported only when used (so `run` never imports rclpy).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# command -> (module, one-line help)
+COMMANDS = {
+    "run": ("atom_previz.commands.run", "run a scene headless and print a summary or the final state"),
+    "scenes": ("atom_previz.commands.scenes", "list the packaged scenes"),
+}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse that reports a bad flag as one line, never a usage dump."""
+
+    def error(self, message):  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="atom_previz", description="Previsualization in robotics with atoms.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module)
+        importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in COMMANDS and not any(a in ("-h", "--help") for a in argv[1:]):
+        # build only the parser of the command used (other commands may need rclpy)
+        name = argv[0]
+        module = importlib.import_module(COMMANDS[name][0])
+        p = OneLineParser(prog=f"atom_previz {name}", description=COMMANDS[name][1])
+        module.add_arguments(p)
+        args = p.parse_args(argv[1:])
+        return int(module.main(args) or 0)
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    return int(importlib.import_module(args._module).main(args) or 0)
+
+
+def fail(message: str, code: int = 2) -> int:
+    """Print a user error as one line on stderr; return the exit code."""
+    print(f"atom_previz: error: {message}", file=sys.stderr)
+    return code

@@ -1,0 +1,1 @@
+"""One module per CLI command (see atom_previz.cli)."""

@@ -1,0 +1,14 @@
+description: "Section 4.5, Figure 17: a rigid string of 10 hits a rigid string of 5 at rest; textbook: blue -1/3, red -4/3"
+tau: 0.01
+steps: 1500
+components:
+  - name: red
+    string: {count: 5, start: [-2, 0, 0], step: [-2, 0, 0]}
+    bonds: rigid
+    self_collision: none
+  - name: blue
+    string: {count: 10, start: [2, 0, 0], step: [2, 0, 0]}
+    velocity: [-1, 0, 0]
+    bonds: rigid
+    self_collision: none
+collide: all
