@@ -1,0 +1,67 @@
+"""Obvious, slow reference implementations of the paper's laws (for the tests only)."""
+from __future__ import annotations
+
+import numpy as np
+
+from atom_previz.engine.model import RULE_ALL, RULE_EXCEPT_BONDED, RULE_NONE
+
+
+def fb(ci, ck, r, linear=False):
+    """Eq. 3 on atom i: (c_k - c_i)(1 - r^2/|c_k - c_i|^2); linear: (c_k - c_i)(1 - r/|c_k - c_i|)."""
+    d = ck - ci
+    d2 = float(d @ d)
+    return d * (1.0 - r / np.sqrt(d2)) if linear else d * (1.0 - r * r / d2)
+
+
+def fc(ci, ck):
+    """Eq. 4: min{0, fb(i, 2, k)} - only the coefficient's sign decides."""
+    d = ck - ci
+    d2 = float(d @ d)
+    c = 1.0 - 4.0 / d2
+    return d * min(0.0, c)
+
+
+def allowed_pairs(model) -> list[tuple[int, int]]:
+    """Every pair (i < k) the scene lets collide, by brute force over all pairs."""
+    bonded = {(min(int(a), int(b)), max(int(a), int(b))) for a, b in model.bonds}
+    explicit = {(min(int(a), int(b)), max(int(a), int(b))) for a, b in model.pairs}
+    out = []
+    n = model.n_atoms
+    for i in range(n):
+        for k in range(i + 1, n):
+            gi, gk = model.group[i], model.group[k]
+            rule = model.rule[gi, gk]
+            ok = False
+            if rule != RULE_NONE:
+                ok = True
+                if gi == gk and abs(int(model.group_index[i]) - int(model.group_index[k])) < model.self_gap[gi]:
+                    ok = False
+                if rule == RULE_EXCEPT_BONDED and (i, k) in bonded:
+                    ok = False
+                assert rule in (RULE_ALL, RULE_EXCEPT_BONDED)
+            if ok or (i, k) in explicit:
+                out.append((i, k))
+    return out
+
+
+def impulses(model, x, pairs=None) -> np.ndarray:
+    """Sum of bond and collision impulses per tick on every atom, pair by pair."""
+    pairs = allowed_pairs(model) if pairs is None else pairs
+    j = np.zeros_like(x)
+    for (i, k), r, law in zip(model.bonds, model.bond_rest, model.bond_law):
+        f = fb(x[i], x[k], r, linear=bool(law))
+        j[i] += f
+        j[k] -= f  # fb(k, r, i) = -fb(i, r, k)
+    for i, k in pairs:
+        f = fc(x[i], x[k])
+        j[i] += f
+        j[k] -= f
+    return j
+
+
+def paper_step(model, x, v, pairs):
+    """Appendix A's Atom::move() after summing impulses: v += j; c += tick * v."""
+    j = impulses(model, x, pairs) - model.damping[:, None] * v
+    v = v + j + model.tau * model.gravity
+    x = x + model.tau * v
+    return x, v
