@@ -45,17 +45,21 @@ def allowed_pairs(model) -> list[tuple[int, int]]:
 
 
 def impulses(model, x, pairs=None) -> np.ndarray:
-    """Sum of bond and collision impulses per tick on every atom, pair by pair."""
+    """Sum of bond and collision impulses per tick on every atom, pair by pair (numpy over pairs)."""
     pairs = allowed_pairs(model) if pairs is None else pairs
     j = np.zeros_like(x)
-    for (i, k), r, law in zip(model.bonds, model.bond_rest, model.bond_law):
-        f = fb(x[i], x[k], r, linear=bool(law))
-        j[i] += f
-        j[k] -= f  # fb(k, r, i) = -fb(i, r, k)
-    for i, k in pairs:
-        f = fc(x[i], x[k])
-        j[i] += f
-        j[k] -= f
+    b = np.asarray(model.bonds, dtype=np.int64).reshape(-1, 2)
+    d = x[b[:, 1]] - x[b[:, 0]]
+    d2 = (d * d).sum(axis=1)
+    r = model.bond_rest
+    coef = np.where(model.bond_law == 1, 1.0 - r / np.sqrt(d2), 1.0 - r * r / d2)  # Eq. 3 / linear
+    np.add.at(j, b[:, 0], coef[:, None] * d)
+    np.add.at(j, b[:, 1], -coef[:, None] * d)  # fb(k, r, i) = -fb(i, r, k)
+    p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    d = x[p[:, 1]] - x[p[:, 0]]
+    coef = np.minimum(0.0, 1.0 - 4.0 / (d * d).sum(axis=1))  # Eq. 4
+    np.add.at(j, p[:, 0], coef[:, None] * d)
+    np.add.at(j, p[:, 1], -coef[:, None] * d)
     return j
 
 
