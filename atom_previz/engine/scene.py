@@ -446,7 +446,7 @@ def _pairs_within(x: np.ndarray, cutoff: float) -> np.ndarray:
     return np.stack([rows[keep], cols[keep]], axis=1)
 
 
-def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, is_string: bool, default_law: int):
+def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, ordered: bool, default_law: int):
     """Bond rules of one component -> (pairs (B, 2) local indices, rest (B,), law (B,))."""
     n = x.shape[0]
     none = (np.zeros((0, 2), dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int8))
@@ -463,8 +463,9 @@ def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, is_string: bool, default_la
                         "or within (pairs closer than a distance)")
     rule = rules[0]
     if rule == "nearest":
-        if not is_string:
-            raise ctx.at("nearest").error("only a 'string' has an order along it; use 'within' for other shapes")
+        if not ordered:
+            raise ctx.at("nearest").error("only a 'string' or 'positions' has an order along it; "
+                                          "use 'within' for a block")
         k = _integer(ctx.at("nearest"), spec["nearest"], lo=1, hi=max(1, n - 1))
         pairs = np.concatenate([np.stack([np.arange(n - j), np.arange(j, n)], axis=1) for j in range(1, k + 1)
                                 if j < n] or [none[0]])
@@ -542,7 +543,7 @@ def _components_form(top: _Ctx, data: dict) -> dict:
             for a, vel in av.items():
                 v[_index(avctx, a, n, allow_negative=True)] = _vec3(avctx.at(str(a)), vel)
         damp.append(np.full(n, _number(ctx.at("damping"), comp.get("damping", 0.0), lo=0.0, hi=1.0)))
-        pairs, rest, law = _component_bonds(ctx.at("bonds"), comp.get("bonds"), x, "string" in comp, default_law)
+        pairs, rest, law = _component_bonds(ctx.at("bonds"), comp.get("bonds"), x, "block" not in comp, default_law)
         bonds.append(pairs + offset)
         rests.append(rest)
         laws.append(law)
