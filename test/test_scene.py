@@ -105,7 +105,7 @@ BAD = [
      "components[0](a).bonds: needs exactly one of"),
     ("components:\n  - {name: a, string: {count: 3, start: [0,0,0]}}\n", "components[0](a).string.step: required"),
     ("components:\n  - {name: a, block: {counts: [2,2,2], start: [0,0,0], spacing: 1}, bonds: {nearest: 1}}\n",
-     "only a 'string' has an order"),
+     "only a 'string' or 'positions' has an order"),
     ("components:\n  - {name: a, string: {count: 3, start: [0,0,0], step: [1,0,0]}}\ncollide: [[a, b]]\n",
      "collide[0][1]: no component named 'b'"),
     ("components:\n  - {name: a, string: {count: 3, start: [0,0,0], step: [1,0,0]}}\n"
