@@ -13,6 +13,7 @@ import sys
 COMMANDS = {
     "run": ("atom_previz.commands.run", "run a scene headless and print a summary or the final state"),
     "scenes": ("atom_previz.commands.scenes", "list the packaged scenes"),
+    "train": ("atom_previz.commands.train", "train the packaged pusher controller (MLP, CMA-ES), headless"),
 }
 
 

@@ -17,7 +17,8 @@ def test_every_section_4_model_is_packaged():
     counts = {s: sum(1 for n in names if n.startswith(f"paper_4_{s}_")) for s in range(1, 7)}
     assert counts == {1: 2, 2: 3, 3: 2, 4: 3, 5: 4, 6: 1}
     for n in names:
-        assert "Figure" in load_scene(n).description
+        if n.startswith("paper_"):
+            assert "Figure" in load_scene(n).description
 
 
 def test_section_4_6_in_a_few_lines_equals_the_papers_formal_model():

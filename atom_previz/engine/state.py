@@ -30,6 +30,17 @@ class Control:
     def clear(self) -> None:
         self.force[:] = 0.0
 
+    def set_actuators(self, actuators, forces) -> None:
+        """One total force 3-vector per actuator (scene order), spread evenly over its atoms.
+
+        Atoms not in any actuator keep their force; an atom in several actuators gets the sum.
+        """
+        forces = np.asarray(forces, dtype=np.float64).reshape(len(actuators), 3)
+        for a in actuators:
+            self.force[a.atoms] = 0.0
+        for a, f in zip(actuators, forces):
+            np.add.at(self.force, a.atoms, f / len(a.atoms))
+
     def set_atoms(self, atoms, force) -> None:
         """Set the same force (3-vector) on each of the given atoms."""
         self.force[np.asarray(atoms, dtype=np.int64)] = np.asarray(force, dtype=np.float64)
