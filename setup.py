@@ -13,6 +13,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/scenes", glob("config/scenes/*.yaml")),
+        ("share/" + package_name + "/config/controllers", glob("config/controllers/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

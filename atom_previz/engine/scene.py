@@ -67,25 +67,35 @@ def _yaml_error(source: str, e: Exception) -> SceneError:
 
 
 # --------------------------------------------------------------------------- lookup
-def scene_dirs() -> list[Path]:
-    """Where packaged scenes live: the source tree, then installed share/ dirs."""
-    here = Path(__file__).resolve().parent.parent  # .../atom_previz
-    dirs = [here.parent / "config" / "scenes"]
-    # ament_python install: <prefix>/lib/pythonX.Y/site-packages/atom_previz
-    for parent in here.parents:
-        dirs.append(parent / "share" / "atom_previz" / "config" / "scenes")
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if prefix:
-            dirs.append(Path(prefix) / "share" / "atom_previz" / "config" / "scenes")
+def config_dirs() -> list[Path]:
+    """The package's config/ folders: the source tree's, then installed share/ ones."""
     import sys
 
-    dirs.append(Path(sys.prefix) / "share" / "atom_previz" / "config" / "scenes")
-    seen, out = set(), []
+    here = Path(__file__).resolve().parent.parent  # .../atom_previz
+    dirs = [here.parent / "config"]
+    # ament_python install: <prefix>/lib/pythonX.Y/site-packages/atom_previz
+    dirs += [parent / "share" / "atom_previz" / "config" for parent in here.parents]
+    dirs += [Path(prefix) / "share" / "atom_previz" / "config"
+             for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if prefix]
+    dirs.append(Path(sys.prefix) / "share" / "atom_previz" / "config")
+    out = []
     for d in dirs:
-        if d not in seen and d.is_dir():
-            seen.add(d)
+        if d not in out and d.is_dir():
             out.append(d)
     return out
+
+
+def scene_dirs() -> list[Path]:
+    """Where packaged scenes live: config/scenes of config_dirs()."""
+    return [d / "scenes" for d in config_dirs() if (d / "scenes").is_dir()]
+
+
+def packaged_file(relative: str) -> Path | None:
+    """A packaged config file (e.g. 'controllers/pusher_mlp.json'), or None."""
+    for d in config_dirs():
+        if (d / relative).is_file():
+            return d / relative
+    return None
 
 
 def packaged_scenes() -> dict[str, Path]:
