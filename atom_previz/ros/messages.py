@@ -1,0 +1,333 @@
+"""Message builders: Model + State -> ROS 2 messages. Pure functions, no node.
+
+Every builder takes the header stamp (a builtin_interfaces/Time, or a float of
+seconds, e.g. ``state.time``) and a frame id, and never loops over atoms in
+Python. The two big messages come in two flavours:
+
+* ``marker_array_cdr`` / ``point_cloud_cdr`` return the serialized message
+  (CDR bytes, exactly what ``rclpy.serialization.serialize_message`` gives),
+  assembled with numpy from a per-model template. Publish them with
+  ``publisher.publish(data)`` or write them straight into an MCAP/rosbag2 file.
+  This is the fast path: rclpy's own conversion of a 100k-point message takes
+  tens to hundreds of milliseconds.
+* ``marker_array`` / ``point_cloud`` return the message objects (built from the
+  same bytes) for code that wants to inspect or modify them.
+
+``cloud_array(msg_or_bytes)`` decodes a cloud back into a numpy structured
+array (for tests, players and controllers).
+
+Units are the scene's: positions in atom radii, velocities in radii per time
+unit (REP-103 frame ``world``, z up).
+"""
+from __future__ import annotations
+
+import colorsys
+import math
+import struct
+from collections import OrderedDict
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+__all__ = ["CLOUD_DTYPE", "CLOUD_FIELDS", "ATOM_DIAMETER", "BONDS_NS", "time_msg", "to_seconds",
+           "component_colors", "marker_array", "marker_array_cdr", "point_cloud", "point_cloud_cdr",
+           "cloud_array", "clock", "diagnostics"]
+
+ATOM_DIAMETER = 2.0  # atoms have radius 1 (collisions at distance 2, Eq. 4)
+BONDS_NS = "_bonds"  # namespace of the optional LINE_LIST of bonds
+BOND_WIDTH = 0.1
+
+# --- PointCloud2 layout: little-endian, 32 bytes per point ---------------------------------------
+CLOUD_FIELDS = (("x", 0, PointField.FLOAT32), ("y", 4, PointField.FLOAT32), ("z", 8, PointField.FLOAT32),
+                ("vx", 12, PointField.FLOAT32), ("vy", 16, PointField.FLOAT32), ("vz", 20, PointField.FLOAT32),
+                ("atom", 24, PointField.UINT32), ("component", 28, PointField.UINT16))
+CLOUD_DTYPE = np.dtype({"names": ["x", "y", "z", "vx", "vy", "vz", "atom", "component"],
+                        "formats": ["<f4"] * 6 + ["<u4", "<u2"],
+                        "offsets": [0, 4, 8, 12, 16, 20, 24, 28], "itemsize": 32})
+POINT_STEP = 32
+
+_PALETTE = [(0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
+            (0.58, 0.40, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.50, 0.50, 0.50),
+            (0.74, 0.74, 0.13), (0.09, 0.75, 0.81)]
+
+# sentinels used to find where the varying parts lie in a serialized template
+_SEC, _NSEC = 1_234_567_891, 987_654_321
+_STAMP_BYTES = struct.pack("<iI", _SEC, _NSEC)
+
+
+# --- time ------------------------------------------------------------------------------------------
+def time_msg(seconds: float) -> Time:
+    """Seconds (float, >= 0) -> builtin_interfaces/Time, rounded to the nanosecond."""
+    ns = int(round(float(seconds) * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _stamp(stamp) -> Time:
+    return stamp if isinstance(stamp, Time) else time_msg(stamp)
+
+
+def to_seconds(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _stamp_bytes(stamp) -> bytes:
+    t = _stamp(stamp)
+    return struct.pack("<iI", t.sec, t.nanosec)
+
+
+def component_colors(n: int) -> np.ndarray:
+    """(n, 3) RGB in [0, 1]: a distinct colour per component (tab10, then golden-ratio hues)."""
+    out = np.empty((n, 3))
+    for c in range(n):  # per component, not per atom
+        if c < len(_PALETTE):
+            out[c] = _PALETTE[c]
+        else:
+            out[c] = colorsys.hsv_to_rgb((c * 0.618033988749895) % 1.0, 0.65, 0.9)
+    return out
+
+
+# --- templates ---------------------------------------------------------------------------------------
+class _Template:
+    """A serialized message cut into constant pieces around the varying parts."""
+
+    __slots__ = ("pieces", "model")
+
+    def __init__(self, pieces, model):
+        self.pieces = pieces
+        self.model = model  # keeps id(model) from being reused while cached
+
+
+_CACHE: "OrderedDict[tuple, _Template]" = OrderedDict()
+_CACHE_SIZE = 16
+
+
+def _cached(key, model, make):
+    t = _CACHE.get(key)
+    if t is not None and t.model is model:
+        _CACHE.move_to_end(key)
+        return t
+    t = _Template(make(), model)
+    _CACHE[key] = t
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return t
+
+
+def _split(data: bytes, markers: list) -> list:
+    """Cut data at each (bytes, kind) marker, in order; returns [const, kind, const, kind, ..., const]."""
+    pieces, pos = [], 0
+    for pattern, kind in markers:
+        i = data.find(pattern, pos)
+        if i < 0:
+            raise RuntimeError(f"message template: marker for {kind!r} not found")  # a bug, not user input
+        pieces.append(data[pos:i])
+        pieces.append(kind)
+        pos = i + len(pattern)
+    pieces.append(data[pos:])
+    return pieces
+
+
+def _sentinel_point(k: int) -> Point:
+    return Point(x=-1.2345678901234e-301, y=float(k) + 0.5, z=9.87654321e299)
+
+
+def _point_bytes(p: Point) -> bytes:
+    return struct.pack("<Iddd", 1, p.x, p.y, p.z)[4:]
+
+
+def _marker_template(model, frame_id: str, bonds: bool) -> list:
+    colors = component_colors(len(model.components))
+    header = Header(stamp=Time(sec=_SEC, nanosec=_NSEC), frame_id=frame_id)
+    arr = MarkerArray()
+    marks = []
+    lists = [(c.name, i, Marker.SPHERE_LIST, colors[i], ("x", c.start, c.stop))
+             for i, c in enumerate(model.components)]
+    if bonds and model.n_bonds:
+        lists.append((BONDS_NS, 0, Marker.LINE_LIST, (0.6, 0.6, 0.6), ("bonds",)))
+    for k, (ns, mid, mtype, rgb, what) in enumerate(lists):
+        m = Marker(header=header, ns=ns, id=mid, type=mtype, action=Marker.ADD)
+        m.pose.orientation.w = 1.0
+        if mtype == Marker.SPHERE_LIST:
+            m.scale.x = m.scale.y = m.scale.z = ATOM_DIAMETER
+        else:
+            m.scale.x = BOND_WIDTH
+        m.color = ColorRGBA(r=float(rgb[0]), g=float(rgb[1]), b=float(rgb[2]), a=1.0)
+        sp = _sentinel_point(k)
+        m.points = [sp]
+        arr.markers.append(m)
+        # the sequence length (1) sits 4 or 8 bytes before the first double; replace both
+        marks.append((_STAMP_BYTES, "stamp"))
+        marks.append((_point_bytes(sp), what))
+    data = serialize_message(arr)
+    pieces = _split(data, marks)
+    # turn each points piece into ("points", what) and strip the length field (uint32 1) before it
+    out = []
+    for p in pieces:
+        if isinstance(p, tuple):
+            prev = out[-1]
+            # the length is the last 4-aligned uint32 == 1 before the (8-aligned) data: at -4 or -8
+            for back in (4, 8):
+                if prev[-back:len(prev) - back + 4] == b"\x01\x00\x00\x00":
+                    pad = prev[len(prev) - back + 4:]
+                    out[-1] = prev[:-back]
+                    out.append(("points", p, pad))
+                    break
+            else:  # pragma: no cover - CDR layout changed
+                raise RuntimeError("message template: points length not found")
+        else:
+            out.append(p)
+    return out
+
+
+def marker_array_cdr(model, state, stamp, frame_id: str = "world", bonds: bool = False) -> bytes:
+    """Serialized visualization_msgs/MarkerArray: one SPHERE_LIST per component (ns = its name,
+    id = its index, scale 2.0 = atom diameter, a distinct colour each), plus a LINE_LIST of bonds
+    (ns ``_bonds``) when ``bonds`` is true."""
+    tmpl = _cached(("markers", id(model), frame_id, bool(bonds)), model,
+                   lambda: _marker_template(model, frame_id, bool(bonds)))
+    sb = _stamp_bytes(stamp)
+    x = np.ascontiguousarray(state.x, dtype="<f8")
+    parts = []
+    for p in tmpl.pieces:
+        if isinstance(p, bytes):
+            parts.append(p)
+        elif p == "stamp":
+            parts.append(sb)
+        else:
+            _, what, pad = p
+            if what[0] == "x":
+                pts = x[what[1]:what[2]]
+            else:
+                pts = x[model.bonds.reshape(-1)]
+            parts.append(struct.pack("<I", pts.shape[0]))
+            parts.append(pad)
+            parts.append(pts.tobytes())
+    return b"".join(parts)
+
+
+def marker_array(model, state, stamp, frame_id: str = "world", bonds: bool = False) -> MarkerArray:
+    """The MarkerArray of ``marker_array_cdr`` as a message object."""
+    return deserialize_message(marker_array_cdr(model, state, stamp, frame_id, bonds), MarkerArray)
+
+
+# --- PointCloud2 ---------------------------------------------------------------------------------------
+def _cloud_template(model, frame_id: str) -> list:
+    n = model.n_atoms
+    msg = PointCloud2(header=Header(stamp=Time(sec=_SEC, nanosec=_NSEC), frame_id=frame_id),
+                      height=1, width=n, is_bigendian=False, point_step=POINT_STEP,
+                      row_step=POINT_STEP * n, is_dense=True,
+                      fields=[PointField(name=name, offset=off, datatype=dt, count=1)
+                              for name, off, dt in CLOUD_FIELDS])
+    sentinel = b"\xa5\x5a\xc3\x3c\x0f\xf0\x69\x96"
+    msg.data = sentinel
+    data = serialize_message(msg)
+    pieces = _split(data, [(_STAMP_BYTES, "stamp"), (struct.pack("<I", len(sentinel)) + sentinel, "data")])
+    return pieces
+
+
+class _CloudBuffer:
+    """A whole serialized cloud in one bytearray; the constant columns are filled once."""
+
+    __slots__ = ("data", "stamp_at", "points", "model")
+
+    def __init__(self, pieces, model):
+        head, _, mid, _, tail = pieces
+        n = model.n_atoms
+        size = POINT_STEP * n
+        self.data = bytearray(b"".join((head, _STAMP_BYTES, mid, struct.pack("<I", size), bytes(size), tail)))
+        self.stamp_at = len(head)
+        at = len(head) + 8 + len(mid) + 4
+        self.points = np.frombuffer(self.data, dtype="<f4", count=8 * n, offset=at).reshape(n, 8)
+        u = self.points.view("<u4")
+        u[:, 6] = np.arange(n, dtype=np.uint32)
+        u[:, 7] = np.asarray(model.group, dtype=np.uint32)  # component (uint16) in the low half, 0 above
+        self.model = model
+
+
+def point_cloud_cdr(model, state, stamp, frame_id: str = "world") -> bytes:
+    """Serialized sensor_msgs/PointCloud2 (little-endian, height 1, width N, point_step 32):
+    x, y, z, vx, vy, vz float32; atom uint32 (index in scene order); component uint16 (index in
+    scene order)."""
+    key = ("cloud", id(model), frame_id)
+    buf = _CACHE.get(key)
+    if buf is None or buf.model is not model:
+        buf = _CloudBuffer(_cloud_template(model, frame_id), model)
+        _CACHE[key] = buf
+        while len(_CACHE) > _CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    buf.data[buf.stamp_at:buf.stamp_at + 8] = _stamp_bytes(stamp)
+    buf.points[:, 0:3] = state.x
+    buf.points[:, 3:6] = state.v
+    return bytes(buf.data)
+
+
+def point_cloud(model, state, stamp, frame_id: str = "world") -> PointCloud2:
+    """The PointCloud2 of ``point_cloud_cdr`` as a message object."""
+    return deserialize_message(point_cloud_cdr(model, state, stamp, frame_id), PointCloud2)
+
+
+def cloud_array(cloud) -> np.ndarray:
+    """A PointCloud2 (message or CDR bytes) of CLOUD_DTYPE layout -> structured array (N,)."""
+    if isinstance(cloud, (bytes, bytearray, memoryview)):
+        cloud = deserialize_message(bytes(cloud), PointCloud2)
+    names = [f.name for f in cloud.fields]
+    if names != list(CLOUD_DTYPE.names) or cloud.point_step != POINT_STEP or cloud.is_bigendian:
+        raise ValueError(f"not an atom_previz cloud (fields {names}, point_step {cloud.point_step})")
+    return np.frombuffer(cloud.data, dtype=CLOUD_DTYPE, count=cloud.width * cloud.height)
+
+
+# --- clock and diagnostics ---------------------------------------------------------------------------------
+def clock(stamp) -> Clock:
+    """rosgraph_msgs/Clock at the simulation time."""
+    return Clock(clock=_stamp(stamp))
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (float, np.floating)):
+        return "nan" if math.isnan(v) else f"{float(v):.9g}"
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_fmt(float(e)) for e in v) + "]"
+    return str(v)
+
+
+def diagnostics(world, stamp, *, real_time_factor: float = float("nan"), target_real_time_factor: float = 1.0,
+                accepted: int = 0, rejected: int = 0, paused: bool = False, name: str = "atom_previz",
+                scene: str = "", extra: dict | None = None) -> DiagnosticArray:
+    """diagnostic_msgs/DiagnosticArray with one status "<name>: simulation".
+
+    Values: step, sim_time, real_time_factor (achieved), target_real_time_factor, kinetic_energy,
+    momentum ([x, y, z]), contacts, atoms, bonds, integrator, dt, paused, commands_accepted,
+    commands_rejected, plus ``extra``. Level WARN when running slower than 90% of the target, or
+    when commands were rejected; OK otherwise.
+    """
+    st = world.state
+    rtf = float(real_time_factor)
+    slow = (not paused and target_real_time_factor > 0 and math.isfinite(rtf)
+            and rtf < 0.9 * target_real_time_factor)
+    if slow:
+        level, message = DiagnosticStatus.WARN, f"running slower than requested ({rtf:.3g}x of {target_real_time_factor:g}x)"
+    elif rejected:
+        level, message = DiagnosticStatus.WARN, f"{rejected} command(s) rejected"
+    else:
+        level, message = DiagnosticStatus.OK, "paused" if paused else "running"
+    values = {"step": st.step, "sim_time": float(st.time), "real_time_factor": rtf,
+              "target_real_time_factor": float(target_real_time_factor),
+              "kinetic_energy": world.kinetic_energy(), "momentum": world.momentum(),
+              "contacts": world.contacts(), "atoms": world.model.n_atoms, "bonds": world.model.n_bonds,
+              "integrator": world.integrator, "dt": float(world.dt), "paused": bool(paused),
+              "commands_accepted": int(accepted), "commands_rejected": int(rejected)}
+    if extra:
+        values.update(extra)
+    status = DiagnosticStatus(level=level, name=f"{name}: simulation", message=message,
+                              hardware_id=scene or world.model.name,
+                              values=[KeyValue(key=k, value=_fmt(v)) for k, v in values.items()])
+    return DiagnosticArray(header=Header(stamp=_stamp(stamp)), status=[status])

@@ -1,0 +1,101 @@
+"""Message builders (atom_previz.ros.messages): no node, no DDS."""
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+
+from atom_previz.engine import World, build_model, load_scene  # noqa: E402
+from atom_previz.ros import messages as M  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def world():
+    w = World(load_scene("paper_4_6_nonrigid_strings"))
+    w.step(7)
+    return w
+
+
+def test_markers_one_sphere_list_per_component(world):
+    ma = M.marker_array(world.model, world.state, world.state.time, frame_id="map")
+    assert [m.ns for m in ma.markers] == ["left", "right"]
+    colors = set()
+    for i, (m, c) in enumerate(zip(ma.markers, world.model.components)):
+        assert m.type == Marker.SPHERE_LIST and m.action == Marker.ADD and m.id == i
+        assert (m.scale.x, m.scale.y, m.scale.z) == (2.0, 2.0, 2.0)
+        assert m.pose.orientation.w == 1.0 and m.color.a == 1.0
+        assert m.header.frame_id == "map"
+        assert M.to_seconds(m.header.stamp) == pytest.approx(world.state.time)
+        pts = np.array([[p.x, p.y, p.z] for p in m.points])
+        np.testing.assert_array_equal(pts, world.state.x[c.start:c.stop])
+        colors.add((m.color.r, m.color.g, m.color.b))
+    assert len(colors) == 2
+
+
+def test_markers_cdr_round_trips_and_bonds(world):
+    data = M.marker_array_cdr(world.model, world.state, 3.5, bonds=True)
+    ma = deserialize_message(data, MarkerArray)
+    assert deserialize_message(serialize_message(ma), MarkerArray) == ma
+    bonds = ma.markers[-1]
+    assert bonds.ns == M.BONDS_NS and bonds.type == Marker.LINE_LIST
+    pts = np.array([[p.x, p.y, p.z] for p in bonds.points])
+    np.testing.assert_array_equal(pts, world.state.x[world.model.bonds.reshape(-1)])
+    # the template is reused: a later state gives later points
+    w2 = World(world.model)
+    ma0 = M.marker_array(w2.model, w2.state, 0.0)
+    np.testing.assert_array_equal([ma0.markers[0].points[0].x], [w2.model.x0[0, 0]])
+
+
+def test_cloud_fields_and_values(world):
+    pc = M.point_cloud(world.model, world.state, world.state.time)
+    assert isinstance(pc, PointCloud2)
+    assert (pc.height, pc.width, pc.point_step, pc.row_step) == (1, 140, 32, 32 * 140)
+    assert not pc.is_bigendian and pc.is_dense and pc.header.frame_id == "world"
+    got = [(f.name, f.offset, f.datatype, f.count) for f in pc.fields]
+    f32, u32, u16 = PointField.FLOAT32, PointField.UINT32, PointField.UINT16
+    assert got == [("x", 0, f32, 1), ("y", 4, f32, 1), ("z", 8, f32, 1), ("vx", 12, f32, 1),
+                   ("vy", 16, f32, 1), ("vz", 20, f32, 1), ("atom", 24, u32, 1), ("component", 28, u16, 1)]
+    a = M.cloud_array(pc)
+    xyz = np.stack([a["x"], a["y"], a["z"]], axis=1)
+    vel = np.stack([a["vx"], a["vy"], a["vz"]], axis=1)
+    np.testing.assert_allclose(xyz, world.state.x, rtol=1e-6)
+    np.testing.assert_allclose(vel, world.state.v, rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(a["atom"], np.arange(140))
+    np.testing.assert_array_equal(a["component"], [0] * 70 + [1] * 70)
+    # cdr bytes decode to the same
+    np.testing.assert_array_equal(M.cloud_array(M.point_cloud_cdr(world.model, world.state, 0.0)), a)
+
+
+def test_cloud_explicit_form_is_one_component():
+    w = World(load_scene("paper_4_1_bond"))
+    a = M.cloud_array(M.point_cloud(w.model, w.state, 0.0))
+    assert (a["component"] == 0).all() and a.shape[0] == w.model.n_atoms
+    ma = M.marker_array(w.model, w.state, 0.0)
+    assert [m.ns for m in ma.markers] == ["atoms"]
+
+
+def test_block_scene_and_many_components():
+    comps = [{"name": f"c{i}", "block": {"counts": [3, 2, 2], "start": [20.0 * i, 0, 0], "spacing": 2.0}}
+             for i in range(12)]
+    m = build_model({"components": comps, "collide": "none"})
+    w = World(m)
+    ma = M.marker_array(m, w.state, 0.0)
+    assert len(ma.markers) == 12 and all(len(k.points) == 12 for k in ma.markers)
+    assert len({(k.color.r, k.color.g, k.color.b) for k in ma.markers}) == 12
+    a = M.cloud_array(M.point_cloud(m, w.state, 0.0))
+    np.testing.assert_array_equal(a["component"], np.repeat(np.arange(12), 12))
+
+
+def test_clock_time_and_diagnostics(world):
+    assert M.clock(2.25).clock.sec == 2 and M.clock(2.25).clock.nanosec == 250_000_000
+    assert M.time_msg(0.1).nanosec == 100_000_000
+    d = M.diagnostics(world, world.state.time, real_time_factor=0.5, accepted=3, rejected=2)
+    st = d.status[0]
+    values = {kv.key: kv.value for kv in st.values}
+    assert values["step"] == "7" and values["commands_rejected"] == "2" and values["commands_accepted"] == "3"
+    assert float(values["real_time_factor"]) == 0.5 and float(values["kinetic_energy"]) > 0
+    assert values["momentum"].startswith("[") and "contacts" in values
+    assert st.level == st.WARN
