@@ -23,6 +23,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
+            "sim = atom_previz.ros.node:main",
         ],
     },
 )

@@ -1,0 +1,112 @@
+"""Helpers for tests that talk to a `sim` node over real DDS (a separate process)."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def domain_id(offset: int) -> int:
+    """A ROS_DOMAIN_ID for one test session: distinct per test (offset) and per pytest process."""
+    base = int(os.environ.get("ATOM_PREVIZ_TEST_DOMAIN", 0)) or 20 + (os.getpid() % 50) * 4
+    return 20 + (base - 20 + offset) % 200  # 20..219: valid Fast DDS domains, 4 per pytest process
+
+
+def ros_env(domain: int, extra: dict | None = None) -> dict:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+    env["PYTHONUNBUFFERED"] = "1"
+    env["RCUTILS_LOGGING_BUFFERED_STREAM"] = "0"
+    env.update(extra or {})
+    return env
+
+
+def start_sim(args: list[str], domain: int, cmd: list[str] | None = None, env: dict | None = None,
+              cwd=None) -> subprocess.Popen:
+    cmd = cmd or [sys.executable, "-m", "atom_previz", "sim"]
+    return subprocess.Popen(cmd + args, env=env or ros_env(domain, {"PYTHONPATH": str(ROOT)}),
+                            cwd=cwd or ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def stop(proc: subprocess.Popen, timeout: float = 15.0) -> tuple[int, str, str]:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+    return proc.returncode, out, err
+
+
+class Client:
+    """An rclpy node in its own Context on one domain, with a spin-until helper."""
+
+    def __init__(self, domain: int, name: str = "tester"):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.last = {}
+        self.count = {}
+
+    def subscribe(self, msg_type, topic: str, qos=None, raw: bool = False):
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        qos = qos or QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.VOLATILE)
+        self.count[topic] = 0
+
+        def cb(msg, topic=topic):
+            self.last[topic] = msg
+            self.count[topic] += 1
+
+        return self.node.create_subscription(msg_type, topic, cb, qos, raw=raw)
+
+    def spin_until(self, cond, timeout: float = 20.0, what: str = "condition"):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+            value = cond()
+            if value:
+                return value
+        raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+    def spin_for(self, seconds: float):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def fresh(self, topic: str, timeout: float = 20.0):
+        """The next message on topic received after now."""
+        n = self.count.get(topic, 0)
+        self.spin_until(lambda: self.count.get(topic, 0) > n, timeout, f"a message on {topic}")
+        return self.last[topic]
+
+    def call(self, srv_type, name: str, request, timeout: float = 20.0):
+        cli = self.node.create_client(srv_type, name)
+        self.spin_until(lambda: cli.service_is_ready(), timeout, f"service {name}")
+        fut = cli.call_async(request)
+        self.spin_until(lambda: fut.done(), timeout, f"a response from {name}")
+        self.node.destroy_client(cli)
+        return fut.result()
+
+    def close(self):
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

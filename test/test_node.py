@@ -1,0 +1,250 @@
+"""The `sim` node over real DDS: the node is a separate process, the test talks to it."""
+from __future__ import annotations
+
+import math
+import textwrap
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import WrenchStamped  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import PointCloud2  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+
+from atom_previz.engine import load_scene  # noqa: E402
+from atom_previz.ros.messages import cloud_array, to_seconds  # noqa: E402
+
+from ros_helpers import Client, domain_id, start_sim, stop  # noqa: E402
+
+SCENE = textwrap.dedent("""\
+    name: two_strings
+    description: two strings at rest, far apart, no collisions (node tests)
+    tau: 0.01
+    components:
+      - name: a
+        string: {count: 5, start: [-10, 0, 0], step: [1, 0, 0]}
+        bonds: {nearest: 1}
+        actuators: {tip: [4], whole: all}
+      - name: b
+        string: {count: 3, start: [10, 0, 0], step: [0, 1, 0]}
+        bonds: {nearest: 1}
+    collide: none
+    """)
+
+
+def diag_values(msg: DiagnosticArray) -> dict:
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    path = tmp_path_factory.mktemp("scene") / "two_strings.yaml"
+    path.write_text(SCENE)
+    dom = domain_id(0)
+    proc = start_sim([str(path), "--command-timeout", "0.5", "--ros-args", "-p", "publish_rate:=20"], dom)
+    client = Client(dom)
+    for t in ("/atom_previz/markers", "/atom_previz/cloud"):
+        client.subscribe(MarkerArray if t.endswith("markers") else PointCloud2, t)
+    client.subscribe(Clock, "/clock")
+    client.subscribe(DiagnosticArray, "/diagnostics")
+    client.wrench = client.node.create_publisher(WrenchStamped, "/atom_previz/wrench", 10)
+    client.actuators = client.node.create_publisher(Float64MultiArray, "/atom_previz/actuators", 10)
+    client.model = load_scene(str(path))
+    client.proc = proc
+    try:
+        client.spin_until(lambda: proc.poll() is not None or "/atom_previz/cloud" in client.last, 60,
+                          "the node's first cloud")
+        assert proc.poll() is None, stop(proc)
+        yield client
+    finally:
+        client.close()
+        code, out, err = stop(proc)
+        client.exit = (code, out, err)
+
+
+def cloud(client) -> np.ndarray:
+    return cloud_array(client.fresh("/atom_previz/cloud")).copy()
+
+
+def sim_time(client) -> float:
+    return to_seconds(client.fresh("/clock").clock)
+
+
+def wait_sim_time(client, t: float):
+    client.spin_until(lambda: "/clock" in client.last and to_seconds(client.last["/clock"].clock) >= t, 30,
+                      f"simulation time {t}")
+
+
+def centroid(a: np.ndarray, comp: int) -> np.ndarray:
+    sel = a[a["component"] == comp]
+    return np.array([sel["x"].mean(), sel["y"].mean(), sel["z"].mean()], dtype=np.float64)
+
+
+def send_wrench(client, frame_id, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0)):
+    m = WrenchStamped()
+    m.header.frame_id = frame_id
+    m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = force
+    m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = torque
+    client.wrench.publish(m)
+
+
+def reset(client):
+    r = client.call(Trigger, "/atom_previz/reset", Trigger.Request())
+    assert r.success, r.message
+
+
+def test_markers_and_cloud(sim):
+    ma = sim.fresh("/atom_previz/markers")
+    assert [m.ns for m in ma.markers] == ["a", "b"]
+    assert [len(m.points) for m in ma.markers] == [5, 3]
+    for m in ma.markers:
+        assert m.type == Marker.SPHERE_LIST and m.scale.x == 2.0 and m.pose.orientation.w == 1.0
+        assert m.header.frame_id == "world"
+    assert (ma.markers[0].color.r, ma.markers[0].color.g) != (ma.markers[1].color.r, ma.markers[1].color.g)
+    pc = sim.fresh("/atom_previz/cloud")
+    assert pc.width * pc.height == 8 and pc.point_step == 32 and not pc.is_bigendian
+    assert [f.name for f in pc.fields] == ["x", "y", "z", "vx", "vy", "vz", "atom", "component"]
+    a = cloud_array(pc)
+    np.testing.assert_array_equal(a["atom"], np.arange(8))
+    np.testing.assert_array_equal(a["component"], [0] * 5 + [1] * 3)
+
+
+def test_clock_advances_and_stamps_are_sim_time(sim):
+    t0 = sim_time(sim)
+    sim.spin_for(0.3)
+    t1 = sim_time(sim)
+    assert t1 > t0
+    pc = sim.fresh("/atom_previz/cloud")
+    assert abs(to_seconds(pc.header.stamp) - to_seconds(sim.last["/clock"].clock)) < 1.0
+
+
+def test_wrench_moves_one_component_only(sim):
+    reset(sim)
+    before = cloud(sim)
+    t0 = sim_time(sim)
+    send_wrench(sim, "a", force=(50.0, 0.0, 0.0))  # 5 atoms: centroid acceleration 10 along +x
+    wait_sim_time(sim, t0 + 0.3)
+    after = cloud(sim)
+    da, db = centroid(after, 0) - centroid(before, 0), centroid(after, 1) - centroid(before, 1)
+    assert da[0] > 0.1 and abs(da[1]) < 1e-4 and abs(da[2]) < 1e-4, da
+    np.testing.assert_allclose(db, 0.0, atol=1e-6)
+    va = after[after["component"] == 0]["vx"].mean()
+    assert 0.5 < va <= 10.0 * 0.6, va  # accelerated along the force, at most a * (held time)
+    # the command times out after 0.5 s of simulation time: then the velocity holds
+    send_wrench(sim, "a", force=(50.0, 0.0, 0.0))
+    t1 = sim_time(sim)
+    wait_sim_time(sim, t1 + 0.8)
+    v1 = cloud(sim)
+    sim.spin_for(0.2)
+    v2 = cloud(sim)
+    assert to_seconds(sim.last["/atom_previz/cloud"].header.stamp) > 0
+    np.testing.assert_allclose(v1[v1["component"] == 0]["vx"].mean(), v2[v2["component"] == 0]["vx"].mean(),
+                               rtol=1e-5)
+    reset(sim)
+
+
+def test_actuators(sim):
+    reset(sim)
+    sim.actuators.publish(Float64MultiArray(data=[0.0, 0.0, 20.0, 0.0, 0.0, 0.0]))  # a/tip up, a/whole nothing
+    t0 = sim_time(sim)
+    wait_sim_time(sim, t0 + 0.3)
+    a = cloud(sim)
+    assert a["vz"][4] > 0.5 and a["z"][4] > 0.01  # the tip rises
+    np.testing.assert_allclose(a["z"][5:], 0.0, atol=1e-6)  # component b does not move
+    reset(sim)
+
+
+def test_reset_pause_step(sim):
+    send_wrench(sim, "b", force=(0.0, 30.0, 0.0))
+    t0 = sim_time(sim)
+    wait_sim_time(sim, t0 + 0.2)
+    reset(sim)
+    a = cloud(sim)
+    x0 = sim.model.x0
+    np.testing.assert_allclose(np.stack([a["x"], a["y"], a["z"]], 1), x0, atol=1e-5)  # at rest: stays at x0
+    assert sim_time(sim) < t0 + 0.2
+
+    r = sim.call(SetBool, "/atom_previz/pause", SetBool.Request(data=True))
+    assert r.success, r.message
+    sim.spin_for(0.1)
+    tp = sim_time(sim)
+    sim.spin_for(0.5)
+    assert sim_time(sim) == tp  # clock stopped (still published, at the same time)
+    r = sim.call(Trigger, "/atom_previz/step", Trigger.Request())
+    assert r.success, r.message
+    sim.spin_until(lambda: to_seconds(sim.last["/clock"].clock) > tp, 10, "the clock after ~/step")
+    assert math.isclose(to_seconds(sim.last["/clock"].clock) - tp, 0.01, abs_tol=1e-9)
+    r = sim.call(SetBool, "/atom_previz/pause", SetBool.Request(data=False))
+    assert r.success
+    t = sim_time(sim)
+    sim.spin_for(0.3)
+    assert sim_time(sim) > t
+    r = sim.call(Trigger, "/atom_previz/step", Trigger.Request())
+    assert not r.success and "pause" in r.message
+
+
+def test_bad_commands_are_rejected_and_counted(sim):
+    d0 = diag_values(sim.fresh("/diagnostics"))
+    send_wrench(sim, "a", force=(float("nan"), 0.0, 0.0))
+    send_wrench(sim, "no_such_part", force=(1.0, 0.0, 0.0))
+    send_wrench(sim, "", force=(1.0, 0.0, 0.0))
+    send_wrench(sim, "b", torque=(0.0, float("inf"), 0.0))
+    sim.actuators.publish(Float64MultiArray(data=[1.0, 2.0]))
+    sim.actuators.publish(Float64MultiArray(data=[0.0, 0.0, float("nan"), 0.0, 0.0, 0.0]))
+    rejected0 = int(d0["commands_rejected"])
+    sim.spin_until(lambda: int(diag_values(sim.last["/diagnostics"])["commands_rejected"]) >= rejected0 + 6, 20,
+                   "the rejections in /diagnostics")
+    d = diag_values(sim.last["/diagnostics"])
+    assert int(d["commands_rejected"]) == rejected0 + 6
+    assert sim.proc.poll() is None
+    t = sim_time(sim)
+    sim.spin_for(0.3)
+    assert sim_time(sim) > t  # still running
+    for key in ("step", "sim_time", "real_time_factor", "kinetic_energy", "momentum", "contacts",
+                "commands_accepted"):
+        assert key in d
+
+
+def test_parameters_at_run_time(sim):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    def set_param(name, value):
+        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        req = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
+        return sim.call(SetParameters, "/atom_previz/set_parameters", req).results[0]
+
+    bad = set_param("real_time_factor", -2.0)
+    assert not bad.successful and "real_time_factor" in bad.reason
+    ro = set_param("dt", 0.001)
+    assert not ro.successful
+    ok = set_param("real_time_factor", 2.0)
+    assert ok.successful
+    t0, w0 = sim_time(sim), __import__("time").monotonic()
+    sim.spin_for(1.0)
+    t1, w1 = sim_time(sim), __import__("time").monotonic()
+    assert (t1 - t0) / (w1 - w0) > 1.2  # faster than real time (2x requested; the machine may be busy)
+    assert set_param("real_time_factor", 1.0).successful
+
+
+def test_zz_sigterm_stops_cleanly(sim):
+    code, out, err = stop(sim.proc)
+    assert code == 0, err
+    assert "Traceback" not in err and "Traceback" not in out
+
+
+def test_bad_startup_is_one_line():
+    for args in (["no_such_scene"], ["--rtf", "-1"], ["--ros-args", "-p", "publish_rate:=fast"],
+                 ["--integrator", "leapfrog"]):
+        proc = start_sim(args, domain_id(1))
+        out, err = proc.communicate(timeout=60)
+        code = proc.returncode
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert code == 2 and len(lines) == 1 and "error" in lines[0], (args, err)
+        assert "Traceback" not in err
