@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -248,3 +249,70 @@ def test_bad_startup_is_one_line():
         lines = [ln for ln in err.splitlines() if ln.strip()]
         assert code == 2 and len(lines) == 1 and "error" in lines[0], (args, err)
         assert "Traceback" not in err
+
+
+def test_colcon_build_installs_a_working_sim(tmp_path):
+    """colcon build (colcon-core + colcon-ros from PyPI) into a temporary workspace, then run the
+    installed lib/atom_previz/sim (what `ros2 run atom_previz sim` executes) and hear it publish."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    from ros_helpers import ROOT, ros_env
+
+    colcon = Path(sys.executable).parent / "colcon"
+    if not colcon.exists():
+        pytest.skip("colcon is not installed in this environment (requirements.txt pins it)")
+    src = tmp_path / "src" / "atom_previz"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".venv", ".git", "build", "install", "log", "__pycache__", ".pytest_cache", "*.egg-info", "docs"))
+    env = dict(os.environ, PATH=f"{colcon.parent}{os.pathsep}{os.environ.get('PATH', '')}",
+               COLCON_HOME=str(tmp_path / ".colcon"))
+    env.pop("PYTHONPATH", None)
+    r = subprocess.run([str(colcon), "build", "--base-paths", "src"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    prefix = tmp_path / "install" / "atom_previz"
+    exe = prefix / "lib" / "atom_previz" / "sim"
+    assert exe.is_file() and os.access(exe, os.X_OK)
+    share = prefix / "share" / "atom_previz"
+    assert (share / "package.xml").is_file() and (share / "config" / "sim.yaml").is_file()
+    assert (share / "config" / "scenes" / "paper_4_6_nonrigid_strings.yaml").is_file()
+    assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "atom_previz").is_file()
+    site = next((prefix / "lib").glob("python3*/site-packages"))
+    # reuse the numba cache of the (byte-identical, same-mtime) source tree if there is one; else it compiles
+    for f in (ROOT / "atom_previz").rglob("__pycache__/*.nb[ic]"):
+        dest = site / f.relative_to(ROOT)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(f, dest)
+    dom = domain_id(2)
+    run_env = ros_env(dom, {"PYTHONPATH": str(site), "AMENT_PREFIX_PATH": str(prefix)})
+    run_env.pop("VIRTUAL_ENV", None)
+    proc = start_sim([], dom, cmd=[str(exe)], env=run_env, cwd=tmp_path)  # default scene from share/
+    client = Client(dom, "colcon_tester")
+    try:
+        client.subscribe(PointCloud2, "/atom_previz/cloud")
+        client.subscribe(MarkerArray, "/atom_previz/markers")
+        client.subscribe(Clock, "/clock")
+        client.spin_until(lambda: proc.poll() is not None or len(client.last) == 3, 120,
+                          "cloud, markers and clock from the installed sim")
+        assert proc.poll() is None, stop(proc)
+        assert client.last["/atom_previz/cloud"].width == 140
+        assert [m.ns for m in client.last["/atom_previz/markers"].markers] == ["left", "right"]
+    finally:
+        client.close()
+        code, out, err = stop(proc)
+    assert code == 0, err
+    assert str(share) in err + out  # it ran the installed package, on the installed default scene
+
+
+def test_sim_yaml_matches_the_node_defaults():
+    import yaml
+
+    from atom_previz.ros.node import DEFAULTS, find_sim_yaml
+
+    path = find_sim_yaml()
+    assert path is not None and path.name == "sim.yaml"
+    params = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
+    assert params == {k: d for k, (d, _, _) in DEFAULTS.items()}

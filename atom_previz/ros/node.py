@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from rclpy.exceptions import ParameterException
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -484,14 +485,17 @@ def run(args, ros_argv: list[str]) -> int:
             node = SimNode(overrides)
         except (ParamError, StartupError) as e:
             return fail(str(e))
-        except rclpy.exceptions.ParameterException as e:
+        except ParameterException as e:
             return fail(f"parameter: {' '.join(str(e).split())}")
+        except Exception:
+            if not rclpy.ok():  # SIGTERM while starting up: the context is gone, just stop
+                return 0
+            raise
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        try:
-            executor.spin()
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
+        executor.spin()
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     finally:
         if node is not None:
