@@ -25,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "sim = atom_previz.ros.node:main",
+            "controller = atom_previz.ros.controller:main",
         ],
     },
 )

@@ -13,6 +13,8 @@ import sys
 COMMANDS = {
     "run": ("atom_previz.commands.run", "run a scene headless and print a summary or the final state"),
     "scenes": ("atom_previz.commands.scenes", "list the packaged scenes"),
+    "controller": ("atom_previz.commands.controller", "the ROS 2 controller node: an MLP pushes the pusher's hand"),
+    "demo": ("atom_previz.commands.demo", "sim + controller on one ROS graph: the pusher task end to end"),
     "train": ("atom_previz.commands.train", "train the packaged pusher controller (MLP, CMA-ES), headless"),
     "sim": ("atom_previz.commands.sim", "the ROS 2 node: run a scene live, take force commands, publish atoms"),
 }

@@ -1,0 +1,138 @@
+"""The `controller` node: a trained MLP policy in the loop over ROS 2.
+
+    ros2 run atom_previz controller [--weights FILE] [--rate HZ] [--sim /atom_previz]
+    python -m atom_previz controller ...
+
+Subscribes the sim's `~/cloud` (atom positions and velocities, component
+index per point), computes the task's features, and publishes one force
+3-vector per actuator on the sim's `~/actuators` at `rate` Hz of simulation
+time (the cloud's stamps). It waits for a sim that is not up yet, and when the
+sim is reset (its time goes backwards) it simply carries on from the new state.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Float64MultiArray
+
+from atom_previz.control import MLP, tasks
+from atom_previz.engine import SceneError, load_scene
+from atom_previz.ros import messages
+
+CLOUD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+
+
+class StartupError(RuntimeError):
+    pass
+
+
+def default_weights() -> str:
+    from atom_previz.engine.scene import packaged_file
+
+    p = packaged_file("controllers/pusher_mlp.json")
+    return str(p) if p else "config/controllers/pusher_mlp.json"
+
+
+class ControllerNode(Node):
+    def __init__(self, weights: str | None = None, rate: float = 20.0, sim: str = "/atom_previz", **kw):
+        super().__init__("atom_previz_controller", **kw)
+        weights = self.declare_parameter("weights", weights or default_weights()).value
+        self.rate = float(self.declare_parameter("rate", float(rate)).value)
+        sim = str(self.declare_parameter("sim", sim).value).rstrip("/")
+        if not (math.isfinite(self.rate) and self.rate > 0):
+            raise StartupError(f"parameter rate: must be a positive number of Hz, got {self.rate!r}")
+        try:
+            self.net, meta = MLP.load(weights)
+        except ValueError as e:
+            raise StartupError(f"parameter weights: {e}") from None
+        if meta.get("task") != "push":
+            raise StartupError(f"parameter weights: {weights}: task {meta.get('task')!r} is not one this "
+                               "controller knows (push)")
+        try:
+            model = load_scene(meta.get("scene", "pusher"))
+        except SceneError as e:
+            raise StartupError(str(e)) from None
+        names = [c.name for c in model.components]
+        self.hand, self.puck = names.index("hand"), names.index("puck")
+        self.n_actuators = len(model.actuators)
+        self.last = -math.inf
+        self.sent = 0
+        self.pub = self.create_publisher(Float64MultiArray, f"{sim}/actuators", COMMAND_QOS)
+        self.sub = self.create_subscription(PointCloud2, f"{sim}/cloud", self._on_cloud, CLOUD_QOS)
+        self.get_logger().info(f"controller: {weights} -> {sim}/actuators at {self.rate:g} Hz (sim time)")
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        t = messages.to_seconds(msg.header.stamp)
+        if t < self.last:  # the sim was reset or restarted
+            self.last = -math.inf
+        if t - self.last < 1.0 / self.rate - 1e-9:
+            return
+        try:
+            a = messages.cloud_array(msg)
+        except Exception as e:  # noqa: BLE001 - a malformed cloud is skipped, not fatal
+            self.get_logger().warning(f"~/cloud: cannot decode ({e}); skipped", throttle_duration_sec=2.0)
+            return
+        comp = a["component"]
+        x = np.stack([a["x"], a["y"], a["z"]], axis=1).astype(np.float64)
+        v = np.stack([a["vx"], a["vy"], a["vz"]], axis=1).astype(np.float64)
+        h, p = comp == self.hand, comp == self.puck
+        if not h.any() or not p.any():
+            return
+        f = tasks.features(x[p].mean(axis=0), v[p].mean(axis=0), x[h].mean(axis=0), v[h].mean(axis=0))
+        forces = tasks.forces_from_action(self.net(f))
+        self.pub.publish(Float64MultiArray(data=[float(c) for c in forces.ravel()]))
+        self.last = t
+        self.sent += 1
+
+
+def run(args, ros_argv) -> int:
+    from atom_previz.cli import fail
+
+    try:
+        rclpy.init(args=ros_argv)
+    except Exception as e:  # noqa: BLE001
+        return fail(f"--ros-args: {' '.join(str(e).split())}")
+    node = None
+    try:
+        try:
+            node = ControllerNode(args.weights, args.rate, args.sim)
+        except StartupError as e:
+            return fail(str(e))
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        ex.spin()
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(argv=None) -> int:
+    """Console script `controller` (what `ros2 run atom_previz controller` executes)."""
+    from rclpy.utilities import remove_ros_args
+
+    from atom_previz.cli import OneLineParser
+    from atom_previz.commands.controller import add_arguments
+
+    argv = list(sys.argv if argv is None else argv)
+    parser = OneLineParser(prog="controller", description="the atom_previz MLP controller node")
+    add_arguments(parser)
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    return run(args, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
