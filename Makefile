@@ -33,3 +33,13 @@ bench-node: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache
+
+# controllers (issue 7): train the pusher MLP (CMA-ES), measure it, run the demo over DDS
+train: $(STAMP)
+	$(PY) -m atom_previz train --generations 150 --seed 0 --seeds-per-eval 6
+
+bench-control: $(STAMP)
+	$(PY) scripts/bench_control.py
+
+demo: $(STAMP)
+	$(PY) -m atom_previz demo --record out/demo_bag
