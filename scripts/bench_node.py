@@ -1,0 +1,136 @@
+#!/usr/bin/env python3
+"""Node figures (issue 3): achieved real-time factor and message build times.
+
+    python scripts/bench_node.py [--sizes 1000 10000 100000] [--seconds 6] [--no-node]
+
+Scenes: two bonded blocks (bonds within 2.5 on a 2.2 lattice) closing in on
+each other, collisions between them; dt 0.01. For each size the `sim` node runs
+as a separate process (real DDS, this process subscribes to ~/cloud,
+~/markers, /clock and /diagnostics like RViz would) at publish_rate 30 Hz,
+once at real_time_factor 1 and once at 0 (as fast as possible). The achieved
+real-time factor is simulated time over wall time as heard on /clock here.
+Timing figures depend on the machine's load: run it on a quiet machine.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "test"))
+
+from atom_previz.engine import World, build_model  # noqa: E402
+
+
+def scene(n_atoms: int) -> dict:
+    """Two blocks of n_atoms / 2 each, bonded to lattice neighbours, moving towards each other."""
+    side = max(1, round((n_atoms / 2) ** (1 / 3)))
+    nx = ny = nz = side
+    dims = [nx, ny, nz]
+    block = {"counts": dims, "spacing": 2.2}
+    return {"name": f"bench_{2 * nx * ny * nz}", "description": "node benchmark: two bonded blocks colliding",
+            "tau": 0.01, "dt": 0.01, "steps": 10**9, "components": [
+                {"name": "left", "block": dict(block, start=[-2.2 * nx - 3.0, 0, 0]), "velocity": [1.0, 0, 0],
+                 "bonds": {"within": 2.5}},
+                {"name": "right", "block": dict(block, start=[3.0, 0, 0]), "velocity": [-1.0, 0, 0],
+                 "bonds": {"within": 2.5}}],
+            "collide": "all"}
+
+
+def time_it(fn, repeat: int) -> float:
+    fn()
+    best = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best.append(time.perf_counter() - t)
+    return float(np.median(best))
+
+
+def bench_messages(sizes) -> None:
+    from atom_previz.ros import messages as M
+
+    print("message build time (median; CDR = the serialized bytes the node publishes)")
+    print(f"{'atoms':>8} {'cloud CDR':>10} {'markers CDR':>12} {'cloud obj':>10} {'markers obj':>12}")
+    for n in sizes:
+        m = build_model(scene(n))
+        w = World(m)
+        st = w.state
+        rep = 30 if m.n_atoms <= 20000 else 15
+        c = time_it(lambda: M.point_cloud_cdr(m, st, 1.0), rep)
+        k = time_it(lambda: M.marker_array_cdr(m, st, 1.0), rep)
+        co = time_it(lambda: M.point_cloud(m, st, 1.0), 5)
+        ko = time_it(lambda: M.marker_array(m, st, 1.0), 3)
+        print(f"{m.n_atoms:>8} {c * 1e3:>8.2f}ms {k * 1e3:>10.2f}ms {co * 1e3:>8.1f}ms {ko * 1e3:>10.1f}ms")
+
+
+def bench_node(sizes, seconds: float) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import PointCloud2
+    from visualization_msgs.msg import MarkerArray
+
+    from atom_previz.ros.messages import to_seconds
+    from ros_helpers import Client, start_sim, stop
+
+    print(f"\nnode: dt 0.01, publish_rate 30 Hz, {seconds:g} s measured after warm-up; RTF = sim time / wall time")
+    print(f"{'atoms':>8} {'bonds':>7} {'target':>6} {'achieved RTF':>12} {'node says':>9} {'cloud Hz':>8} "
+          f"{'step ms':>8} {'publish ms':>10}")
+    domain = 150 + os.getpid() % 50
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            data = scene(n)
+            path = Path(tmp) / f"{data['name']}.yaml"
+            path.write_text(yaml.safe_dump(data))
+            m = build_model(data)
+            for target in (1.0, 0.0):
+                proc = start_sim([str(path), "--real-time-factor", str(target), "--publish-rate", "30"], domain)
+                client = Client(domain, "bench")
+                try:
+                    client.subscribe(PointCloud2, "/atom_previz/cloud", raw=True)
+                    client.subscribe(MarkerArray, "/atom_previz/markers", raw=True)
+                    client.subscribe(Clock, "/clock")
+                    client.subscribe(DiagnosticArray, "/diagnostics")
+                    client.spin_until(lambda: proc.poll() is not None or client.count["/diagnostics"] >= 2, 180,
+                                      "the node to warm up")
+                    if proc.poll() is not None:
+                        print(f"{m.n_atoms:>8} node failed: {stop(proc)[2].strip()[-300:]}")
+                        continue
+                    t0, w0, c0 = to_seconds(client.last["/clock"].clock), time.monotonic(), client.count[
+                        "/atom_previz/cloud"]
+                    client.spin_for(seconds)
+                    t1, w1, c1 = to_seconds(client.last["/clock"].clock), time.monotonic(), client.count[
+                        "/atom_previz/cloud"]
+                    d = {kv.key: kv.value for kv in client.fresh("/diagnostics").status[0].values}
+                    rtf = (t1 - t0) / (w1 - w0)
+                    print(f"{m.n_atoms:>8} {m.n_bonds:>7} {target:>6g} {rtf:>12.3f} {float(d['real_time_factor']):>9.3f} "
+                          f"{(c1 - c0) / (w1 - w0):>8.1f} {float(d['step_time_ms']):>8.2f} "
+                          f"{float(d['publish_time_ms']):>10.2f}", flush=True)
+                finally:
+                    client.close()
+                    stop(proc)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
+    p.add_argument("--seconds", type=float, default=6.0)
+    p.add_argument("--no-node", action="store_true", help="only the message build times")
+    a = p.parse_args()
+    print(f"machine: {os.cpu_count()} cpu(s), load average {os.getloadavg()[0]:.2f} (shared machines are noisy)")
+    bench_messages([n for n in a.sizes if n >= 10000] or a.sizes)
+    if not a.no_node:
+        bench_node(a.sizes, a.seconds)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
