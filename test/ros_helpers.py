@@ -35,9 +35,9 @@ def start_sim(args: list[str], domain: int, cmd: list[str] | None = None, env: d
                             cwd=cwd or ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def stop(proc: subprocess.Popen, timeout: float = 15.0) -> tuple[int, str, str]:
+def stop(proc: subprocess.Popen, timeout: float = 15.0, sig=signal.SIGTERM) -> tuple[int, str, str]:
     if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
     try:
         out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:

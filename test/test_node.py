@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import signal
 import textwrap
 from pathlib import Path
 
@@ -212,26 +213,53 @@ def test_bad_commands_are_rejected_and_counted(sim):
         assert key in d
 
 
-def test_parameters_at_run_time(sim):
+def set_param(client, name, value):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
-    def set_param(name, value):
-        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
-        req = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
-        return sim.call(SetParameters, "/atom_previz/set_parameters", req).results[0]
+    v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    req = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
+    return client.call(SetParameters, "/atom_previz/set_parameters", req).results[0]
 
-    bad = set_param("real_time_factor", -2.0)
+
+def test_parameters_at_run_time(sim):
+    import time
+
+    bad = set_param(sim, "real_time_factor", -2.0)
     assert not bad.successful and "real_time_factor" in bad.reason
-    ro = set_param("dt", 0.001)
-    assert not ro.successful
-    ok = set_param("real_time_factor", 2.0)
-    assert ok.successful
-    t0, w0 = sim_time(sim), __import__("time").monotonic()
+    assert not set_param(sim, "publish_rate", 0.0).successful
+    assert not set_param(sim, "dt", 0.001).successful  # read-only
+    assert set_param(sim, "real_time_factor", 2.0).successful
+    t0, w0 = sim_time(sim), time.monotonic()
     sim.spin_for(1.0)
-    t1, w1 = sim_time(sim), __import__("time").monotonic()
+    t1, w1 = sim_time(sim), time.monotonic()
     assert (t1 - t0) / (w1 - w0) > 1.2  # faster than real time (2x requested; the machine may be busy)
-    assert set_param("real_time_factor", 1.0).successful
+    assert set_param(sim, "real_time_factor", 1.0).successful
+    assert set_param(sim, "publish_rate", 4.0).successful
+    sim.fresh("/atom_previz/cloud")
+    n0, w0 = sim.count["/atom_previz/cloud"], time.monotonic()
+    sim.spin_for(1.5)
+    rate = (sim.count["/atom_previz/cloud"] - n0) / (time.monotonic() - w0)
+    assert 1.5 < rate < 7.0, rate
+    assert set_param(sim, "publish_rate", 20.0).successful
+
+
+def test_blow_up_stops_the_simulation_and_reset_recovers(sim):
+    assert set_param(sim, "max_force", 0.0).successful  # no clamp
+    send_wrench(sim, "b", force=(3e9, 0.0, 0.0))
+    sim.spin_until(lambda: sim.last["/diagnostics"].status[0].level == b"\x02", 20, "an ERROR in /diagnostics")
+    assert "blew up" in sim.last["/diagnostics"].status[0].message
+    t = sim_time(sim)
+    sim.spin_for(0.3)
+    assert sim_time(sim) == t and sim.proc.poll() is None
+    a = cloud(sim)
+    assert np.isfinite(np.stack([a["x"], a["vx"]])).all()  # the last good state
+    reset(sim)
+    assert set_param(sim, "max_force", 100.0).successful
+    t = sim_time(sim)
+    sim.spin_for(0.3)
+    assert sim_time(sim) > t
+    sim.spin_until(lambda: sim.last["/diagnostics"].status[0].level != b"\x02", 20, "the ERROR to clear")
 
 
 def test_zz_sigterm_stops_cleanly(sim):
@@ -302,8 +330,9 @@ def test_colcon_build_installs_a_working_sim(tmp_path):
         assert [m.ns for m in client.last["/atom_previz/markers"].markers] == ["left", "right"]
     finally:
         client.close()
-        code, out, err = stop(proc)
+        code, out, err = stop(proc, sig=signal.SIGINT)  # Ctrl-C
     assert code == 0, err
+    assert "Traceback" not in err
     assert str(share) in err + out  # it ran the installed package, on the installed default scene
 
 
