@@ -5,6 +5,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,20 +31,34 @@ def ros_env(domain: int, extra: dict | None = None) -> dict:
 
 def start_sim(args: list[str], domain: int, cmd: list[str] | None = None, env: dict | None = None,
               cwd=None) -> subprocess.Popen:
+    """Start the node; its stdout/stderr go to temporary files (a full pipe would block the node)."""
     cmd = cmd or [sys.executable, "-m", "atom_previz", "sim"]
-    return subprocess.Popen(cmd + args, env=env or ros_env(domain, {"PYTHONPATH": str(ROOT)}),
-                            cwd=cwd or ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
+    proc = subprocess.Popen(cmd + args, env=env or ros_env(domain, {"PYTHONPATH": str(ROOT)}),
+                            cwd=cwd or ROOT, stdout=out, stderr=err, text=True)
+    proc.out_file, proc.err_file = out, err
+    return proc
+
+
+def output(proc: subprocess.Popen) -> tuple[str, str]:
+    texts = []
+    for f in (proc.out_file, proc.err_file):
+        f.flush()
+        f.seek(0)
+        texts.append(f.read())
+    return texts[0], texts[1]
 
 
 def stop(proc: subprocess.Popen, timeout: float = 15.0, sig=signal.SIGTERM) -> tuple[int, str, str]:
+    """Signal the node (SIGTERM by default), wait for it; -> (exit code, stdout, stderr)."""
     if proc.poll() is None:
         proc.send_signal(sig)
     try:
-        out, err = proc.communicate(timeout=timeout)
+        proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
         proc.kill()
-        out, err = proc.communicate()
-    return proc.returncode, out, err
+        proc.wait()
+    return (proc.returncode, *output(proc))
 
 
 class Client:

@@ -99,7 +99,8 @@ def test_bad_commands_name_the_field_and_change_nothing(model, call, words):
     with pytest.raises(CommandError) as e:
         call(cmd)
     msg = str(e.value)
-    assert "\n" not in msg and msg.startswith("/atom_previz/")
+    assert "\n" not in msg and msg.startswith("/atom_previz/") and msg.startswith(e.value.topic)
+    assert e.value.field and e.value.field.split(".")[0] in msg
     for w in words:
         assert w in msg, msg
     np.testing.assert_array_equal(field(cmd, model), before)

@@ -22,7 +22,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from atom_previz.engine import load_scene  # noqa: E402
 from atom_previz.ros.messages import cloud_array, to_seconds  # noqa: E402
 
-from ros_helpers import Client, domain_id, start_sim, stop  # noqa: E402
+from ros_helpers import Client, domain_id, output, start_sim, stop  # noqa: E402
 
 SCENE = textwrap.dedent("""\
     name: two_strings
@@ -124,6 +124,19 @@ def test_clock_advances_and_stamps_are_sim_time(sim):
     assert t1 > t0
     pc = sim.fresh("/atom_previz/cloud")
     assert abs(to_seconds(pc.header.stamp) - to_seconds(sim.last["/clock"].clock)) < 1.0
+    # a node with use_sim_time follows it (the /clock QoS matches rclpy's time source)
+    import rclpy
+
+    other = rclpy.create_node("sim_time_user", context=sim.context,
+                              parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)])
+    sim.executor.add_node(other)
+    try:
+        sim.spin_until(lambda: other.get_clock().now().nanoseconds > 0, 20, "sim time on a use_sim_time node")
+        now = other.get_clock().now().nanoseconds * 1e-9
+        assert abs(now - to_seconds(sim.last["/clock"].clock)) < 1.0
+    finally:
+        sim.executor.remove_node(other)
+        other.destroy_node()
 
 
 def test_wrench_moves_one_component_only(sim):
@@ -266,14 +279,19 @@ def test_zz_sigterm_stops_cleanly(sim):
     code, out, err = stop(sim.proc)
     assert code == 0, err
     assert "Traceback" not in err and "Traceback" not in out
+    # the rejections were warned about, naming topic and field, each on one line
+    assert "rejected: /atom_previz/wrench: wrench.force.x is nan" in err, err
+    assert "rejected: /atom_previz/actuators: data has 2 values, expected 6" in err, err
+    assert "rejected: /atom_previz/wrench: header.frame_id 'no_such_part' is not a component" in err, err
+    assert "rejected: /atom_previz/actuators: data[2] (a/tip z) is nan" in err, err
 
 
 def test_bad_startup_is_one_line():
     for args in (["no_such_scene"], ["--rtf", "-1"], ["--ros-args", "-p", "publish_rate:=fast"],
                  ["--integrator", "leapfrog"]):
         proc = start_sim(args, domain_id(1))
-        out, err = proc.communicate(timeout=60)
-        code = proc.returncode
+        proc.wait(timeout=60)
+        code, (out, err) = proc.returncode, output(proc)
         lines = [ln for ln in err.splitlines() if ln.strip()]
         assert code == 2 and len(lines) == 1 and "error" in lines[0], (args, err)
         assert "Traceback" not in err

@@ -26,7 +26,12 @@ import numpy as np
 
 
 class CommandError(ValueError):
-    """A rejected command; the message is one line naming topic and field."""
+    """A rejected command; the message is one line naming topic and field (also in .topic, .field)."""
+
+    def __init__(self, message: str, topic: str = "", field: str = ""):
+        super().__init__(message)
+        self.topic = topic
+        self.field = field
 
 
 class _Target:
@@ -49,7 +54,8 @@ def _check_vec(topic: str, field: str, vec) -> np.ndarray:
     v = np.asarray(vec, dtype=np.float64)
     if not np.all(np.isfinite(v)):
         bad = int(np.flatnonzero(~np.isfinite(v))[0])
-        raise CommandError(f"{topic}: {field}.{'xyz'[bad]} is {v[bad]!r}; every value must be finite")
+        raise CommandError(f"{topic}: {field}.{'xyz'[bad]} is {float(v[bad])!r}; every value must be finite",
+                           topic, field)
     return v
 
 
@@ -91,11 +97,11 @@ class Commands:
         t = self.WRENCH
         if not frame_id:
             raise CommandError(f"{t}: header.frame_id is empty; name a component or actuator "
-                               f"({self._names()})")
+                               f"({self._names()})", t, "header.frame_id")
         target = self.targets.get(frame_id)
         if target is None:
             raise CommandError(f"{t}: header.frame_id {frame_id!r} is not a component or actuator of the scene "
-                               f"({self._names()})")
+                               f"({self._names()})", t, "header.frame_id")
         f = _check_vec(t, "wrench.force", force)
         tq = _check_vec(t, "wrench.torque", torque)
         f, c1 = _clamp(f, self.max_force)
@@ -114,15 +120,15 @@ class Commands:
         v = np.asarray(values, dtype=np.float64).reshape(-1)
         if a == 0:
             raise CommandError(f"{t}: the scene declares no actuators; use ~/wrench with header.frame_id "
-                               f"naming a component ({self._names()})")
+                               f"naming a component ({self._names()})", t, "data")
         if v.shape[0] != 3 * a:
             names = ", ".join(x.name for x in self.actuators)
             raise CommandError(f"{t}: data has {v.shape[0]} values, expected {3 * a} "
-                               f"(one [fx, fy, fz] per actuator, in order: {names})")
+                               f"(one [fx, fy, fz] per actuator, in order: {names})", t, "data.size")
         if not np.all(np.isfinite(v)):
             bad = int(np.flatnonzero(~np.isfinite(v))[0])
             raise CommandError(f"{t}: data[{bad}] ({self.actuators[bad // 3].name} {'xyz'[bad % 3]}) is "
-                               f"{v[bad]!r}; every value must be finite")
+                               f"{float(v[bad])!r}; every value must be finite", t, "data")
         forces = v.reshape(a, 3).copy()
         clamped = False
         if self.max_force > 0:

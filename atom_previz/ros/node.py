@@ -313,14 +313,15 @@ class SimNode(Node):
         self.pub_clock.publish(messages.clock(self._stamp()))
         self._last_clock_step = self.world.state.step
 
-    def _publish_state(self) -> None:
+    def _publish_state(self, force: bool = False) -> None:
         t0 = time.perf_counter()
         st = self.world.state
         stamp = self._stamp()
         fid = self.p["frame_id"]
-        if self.p["markers"]:
+        # nothing is built for a topic nobody listens to (a late joiner still gets the last frame, then fresh ones)
+        if self.p["markers"] and (force or self.pub_markers.get_subscription_count()):
             self.pub_markers.publish(messages.marker_array_cdr(self.model, st, stamp, fid, self.p["bonds"]))
-        if self.p["cloud"]:
+        if self.p["cloud"] and (force or self.pub_cloud.get_subscription_count()):
             self.pub_cloud.publish(messages.point_cloud_cdr(self.model, st, stamp, fid))
         self._publish_cost = 0.8 * self._publish_cost + 0.2 * (time.perf_counter() - t0)
 
@@ -338,12 +339,12 @@ class SimNode(Node):
 
     def _publish_all(self) -> None:
         self._publish_clock()
-        self._publish_state()
+        self._publish_state(force=True)
         self._publish_diagnostics(time.monotonic())
 
     # --- warnings ---------------------------------------------------------------------------------
     def _warn(self, kind: str, text: str) -> None:
-        """A warning at most every WARN_PERIOD s per kind, with the count of those held back."""
+        """A warning at most every WARN_PERIOD s per kind (topic and field), with the count held back."""
         now = time.monotonic()
         last = self._last_warn.get(kind)
         if last is not None and now - last < WARN_PERIOD:
@@ -361,7 +362,7 @@ class SimNode(Node):
                                                self.world.state.time)
         except CommandError as e:
             self.rejected += 1
-            self._warn(self.sub_wrench.topic_name, f"rejected: {e}")
+            self._warn(f"{e.topic} {e.field}", f"rejected: {e}")
             return
         self._accept(clamped, self.sub_wrench.topic_name, "wrench.force/wrench.torque")
 
@@ -370,7 +371,7 @@ class SimNode(Node):
             clamped = self.commands.set_actuators(np.asarray(msg.data, dtype=np.float64), self.world.state.time)
         except CommandError as e:
             self.rejected += 1
-            self._warn(self.sub_actuators.topic_name, f"rejected: {e}")
+            self._warn(f"{e.topic} {e.field}", f"rejected: {e}")
             return
         self._accept(clamped, self.sub_actuators.topic_name, "data")
 
