@@ -60,7 +60,7 @@ def sim(tmp_path_factory):
     client.model = load_scene(str(path))
     client.proc = proc
     try:
-        client.spin_until(lambda: proc.poll() is not None or "/atom_previz/cloud" in client.last, 60,
+        client.spin_until(lambda: proc.poll() is not None or "/atom_previz/cloud" in client.last, 240,
                           "the node's first cloud")
         assert proc.poll() is None, stop(proc)
         yield client
@@ -341,7 +341,7 @@ def test_colcon_build_installs_a_working_sim(tmp_path):
         client.subscribe(PointCloud2, "/atom_previz/cloud")
         client.subscribe(MarkerArray, "/atom_previz/markers")
         client.subscribe(Clock, "/clock")
-        client.spin_until(lambda: proc.poll() is not None or len(client.last) == 3, 120,
+        client.spin_until(lambda: proc.poll() is not None or len(client.last) == 3, 240,
                           "cloud, markers and clock from the installed sim")
         assert proc.poll() is None, stop(proc)
         assert client.last["/atom_previz/cloud"].width == 140

@@ -15,7 +15,6 @@ import math
 import os
 import sys
 import time
-from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +39,7 @@ from visualization_msgs.msg import MarkerArray
 from atom_previz.engine import INTEGRATORS, SceneError, SimulationError, World, load_scene
 from atom_previz.ros import messages
 from atom_previz.ros.commands import CommandError, Commands
+from atom_previz.ros.schedule import RateMeter, Schedule
 
 NODE_NAME = "atom_previz"
 
@@ -200,10 +200,11 @@ class SimNode(Node):
         self._suppressed: dict[str, int] = {}
         self._step_cost = None  # s per step (EMA)
         self._publish_cost = 0.0  # s per publication (EMA)
-        self._rtf_samples: deque = deque()
         self._last_clock_step = -1
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         now = time.monotonic()
+        self.schedule = Schedule(self.world.dt, self.p["real_time_factor"], now, self.world.state.step)
+        self.meter = RateMeter(RTF_WINDOW)
         self._anchor(now)
         self._next_pub = now
         self._next_diag = now
@@ -218,11 +219,9 @@ class SimNode(Node):
 
     # --- schedule -------------------------------------------------------------------------------
     def _anchor(self, now: float) -> None:
-        """Restart the absolute schedule: step `step` is due at wall time `now`."""
-        self._anchor_wall = now
-        self._anchor_step = self.world.state.step
-        self._rtf_samples.clear()
-        self._rtf_samples.append((now, self.world.state.time))
+        """Restart the absolute schedule (and the RTF window) from the current step at wall time `now`."""
+        self.schedule.set_rate(self.p["real_time_factor"], now, self.world.state.step)
+        self.meter.reset(now, self.world.state.time)
 
     def _make_timer(self) -> None:
         if self._timer is not None:
@@ -255,21 +254,16 @@ class SimNode(Node):
     def _advance(self, now: float) -> None:
         w = self.world
         st = w.state
-        rtf = self.p["real_time_factor"]
         budget_end = now + 0.8 * self._tick_period
-        if rtf > 0:
-            target = self._anchor_step + int(math.floor((now - self._anchor_wall) * rtf / w.dt + 1e-9))
-        else:
-            target = st.step + 10**9
+        target = self.schedule.target(now)
         while st.step < target:
             t = time.monotonic()
             if t >= budget_end and self._step_cost is not None:
                 break
-            k = target - st.step
             if self._step_cost is None:
                 k = 1
             else:
-                k = max(1, min(k, int((budget_end - t) / self._step_cost)))
+                k = int(max(1, min(target - st.step, (budget_end - t) / self._step_cost)))
             expiry = self.commands.next_expiry()
             if expiry < math.inf:
                 k = max(1, min(k, int(math.ceil((expiry - st.time) / w.dt - 1e-9))))
@@ -283,22 +277,15 @@ class SimNode(Node):
             cost = (time.perf_counter() - t0) / k
             self._step_cost = cost if self._step_cost is None else 0.8 * self._step_cost + 0.2 * cost
         self.commands.apply(st.x, st.time, w.control.force)
-        if rtf > 0:
-            per_tick = max(1, int(rtf * self._tick_period / w.dt))
-            if target - st.step > per_tick:  # cannot keep up: run as fast as we can, drop the backlog
-                self._anchor_wall = now
-                self._anchor_step = st.step
-        self._rtf_samples.append((now, st.time))
-        while len(self._rtf_samples) > 2 and now - self._rtf_samples[1][0] >= RTF_WINDOW:
-            self._rtf_samples.popleft()
+        end = time.monotonic()
+        # cannot keep up: run as fast as we can and drop the backlog (never queue work)
+        self.schedule.settle(end, st.step, slack_steps=max(1, int(self.schedule.rtf * self._tick_period / w.dt)))
+        self.meter.add(end, st.time)
 
     def achieved_rtf(self) -> float:
         if self.p["paused"] or self.fault:
             return 0.0
-        s = self._rtf_samples
-        if len(s) < 2 or s[-1][0] - s[0][0] <= 0:
-            return float("nan")
-        return (s[-1][1] - s[0][1]) / (s[-1][0] - s[0][0])
+        return self.meter.value()
 
     def _on_fault(self, e: SimulationError) -> None:
         self.fault = str(e)
