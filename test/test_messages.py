@@ -99,3 +99,29 @@ def test_clock_time_and_diagnostics(world):
     assert float(values["real_time_factor"]) == 0.5 and float(values["kinetic_energy"]) > 0
     assert values["momentum"].startswith("[") and "contacts" in values
     assert st.level == st.WARN
+
+
+def test_builders_are_thread_safe_and_templates_per_model():
+    from concurrent.futures import ThreadPoolExecutor
+
+    m = build_model({"components": [{"name": "b", "block": {"counts": [20, 20, 10], "start": [0, 0, 0],
+                                                           "spacing": 2.0}}], "collide": "none"})
+    states = []
+    for k in range(4):
+        w = World(m)
+        w.state.x[:] += k
+        states.append(w.state)
+
+    def build(k):
+        return k, M.cloud_array(M.point_cloud_cdr(m, states[k], float(k)))
+
+    with ThreadPoolExecutor(4) as ex:
+        for k, a in ex.map(build, [0, 1, 2, 3] * 5):
+            np.testing.assert_allclose(a["x"], states[k].x[:, 0], rtol=1e-6)
+    # many models: the template cache evicts, every model still gets its own layout
+    for n in range(1, 25):
+        mn = build_model({"components": [{"name": "s", "string": {"count": n, "start": [0, 0, 0],
+                                                                   "step": [2.5, 0, 0]}}]})
+        wn = World(mn)
+        assert M.point_cloud(mn, wn.state, 0.0).width == n
+        assert len(M.marker_array(mn, wn.state, 0.0).markers[0].points) == n

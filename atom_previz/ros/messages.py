@@ -24,6 +24,7 @@ from __future__ import annotations
 import colorsys
 import math
 import struct
+import threading
 from collections import OrderedDict
 
 import numpy as np
@@ -106,18 +107,20 @@ class _Template:
 
 _CACHE: "OrderedDict[tuple, _Template]" = OrderedDict()
 _CACHE_SIZE = 16
+_LOCK = threading.Lock()  # the builders may be called from several threads (node, recorder)
 
 
 def _cached(key, model, make):
-    t = _CACHE.get(key)
-    if t is not None and t.model is model:
-        _CACHE.move_to_end(key)
+    with _LOCK:
+        t = _CACHE.get(key)
+        if t is not None and t.model is model:
+            _CACHE.move_to_end(key)
+            return t
+        t = _Template(make(), model)
+        _CACHE[key] = t
+        while len(_CACHE) > _CACHE_SIZE:
+            _CACHE.popitem(last=False)
         return t
-    t = _Template(make(), model)
-    _CACHE[key] = t
-    while len(_CACHE) > _CACHE_SIZE:
-        _CACHE.popitem(last=False)
-    return t
 
 
 def _split(data: bytes, markers: list) -> list:
@@ -256,16 +259,20 @@ def point_cloud_cdr(model, state, stamp, frame_id: str = "world") -> bytes:
     x, y, z, vx, vy, vz float32; atom uint32 (index in scene order); component uint16 (index in
     scene order)."""
     key = ("cloud", id(model), frame_id)
-    buf = _CACHE.get(key)
-    if buf is None or buf.model is not model:
-        buf = _CloudBuffer(_cloud_template(model, frame_id), model)
-        _CACHE[key] = buf
-        while len(_CACHE) > _CACHE_SIZE:
-            _CACHE.popitem(last=False)
-    buf.data[buf.stamp_at:buf.stamp_at + 8] = _stamp_bytes(stamp)
-    buf.points[:, 0:3] = state.x
-    buf.points[:, 3:6] = state.v
-    return bytes(buf.data)
+    sb = _stamp_bytes(stamp)
+    with _LOCK:
+        buf = _CACHE.get(key)
+        if buf is None or buf.model is not model:
+            buf = _CloudBuffer(_cloud_template(model, frame_id), model)
+            _CACHE[key] = buf
+            while len(_CACHE) > _CACHE_SIZE:
+                _CACHE.popitem(last=False)
+        else:
+            _CACHE.move_to_end(key)
+        buf.data[buf.stamp_at:buf.stamp_at + 8] = sb
+        buf.points[:, 0:3] = state.x
+        buf.points[:, 3:6] = state.v
+        return bytes(buf.data)
 
 
 def point_cloud(model, state, stamp, frame_id: str = "world") -> PointCloud2:
