@@ -363,3 +363,22 @@ def test_sim_yaml_matches_the_node_defaults():
     assert path is not None and path.name == "sim.yaml"
     params = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
     assert params == {k: d for k, (d, _, _) in DEFAULTS.items()}
+
+
+def test_package_xml_and_setup_cfg_for_ros2_run():
+    import configparser
+    import xml.etree.ElementTree as ET
+
+    from ros_helpers import ROOT
+
+    root = ET.parse(ROOT / "package.xml").getroot()
+    assert root.get("format") == "3" and root.findtext("name") == "atom_previz"
+    deps = {e.text for e in root.findall("exec_depend")}
+    assert {"rclpy", "std_msgs", "geometry_msgs", "sensor_msgs", "visualization_msgs", "rosgraph_msgs",
+            "diagnostic_msgs", "std_srvs", "python3-numpy"} <= deps
+    assert root.find("export").findtext("build_type") == "ament_python"
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    assert cfg["develop"]["script_dir"] == "$base/lib/atom_previz"
+    assert cfg["install"]["install_scripts"] == "$base/lib/atom_previz"
+    assert "sim = atom_previz.ros.node:main" in (ROOT / "setup.py").read_text()
