@@ -111,7 +111,8 @@ def bench_node(sizes, seconds: float) -> None:
                         "/atom_previz/cloud"]
                     d = {kv.key: kv.value for kv in client.fresh("/diagnostics").status[0].values}
                     rtf = (t1 - t0) / (w1 - w0)
-                    print(f"{m.n_atoms:>8} {m.n_bonds:>7} {target:>6g} {rtf:>12.3f} {float(d['real_time_factor']):>9.3f} "
+                    said = float(d["real_time_factor"])
+                    print(f"{m.n_atoms:>8} {m.n_bonds:>7} {target:>6g} {rtf:>12.3f} {said:>9.3f} "
                           f"{(c1 - c0) / (w1 - w0):>8.1f} {float(d['step_time_ms']):>8.2f} "
                           f"{float(d['publish_time_ms']):>10.2f}", flush=True)
                 finally:

@@ -321,7 +321,8 @@ def diagnostics(world, stamp, *, real_time_factor: float = float("nan"), target_
     slow = (not paused and target_real_time_factor > 0 and math.isfinite(rtf)
             and rtf < 0.9 * target_real_time_factor)
     if slow:
-        level, message = DiagnosticStatus.WARN, f"running slower than requested ({rtf:.3g}x of {target_real_time_factor:g}x)"
+        level = DiagnosticStatus.WARN
+        message = f"running slower than requested ({rtf:.3g}x of {target_real_time_factor:g}x)"
     elif rejected:
         level, message = DiagnosticStatus.WARN, f"{rejected} command(s) rejected"
     else:
