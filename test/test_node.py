@@ -288,7 +288,7 @@ def test_zz_sigterm_stops_cleanly(sim):
 
 def test_bad_startup_is_one_line():
     for args in (["no_such_scene"], ["--rtf", "-1"], ["--ros-args", "-p", "publish_rate:=fast"],
-                 ["--integrator", "leapfrog"]):
+                 ["--integrator", "leapfrog"], ["--ros-args", "--bogus"], ["--dt", "abc"]):
         proc = start_sim(args, domain_id(1))
         proc.wait(timeout=60)
         code, (out, err) = proc.returncode, output(proc)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -168,6 +169,12 @@ class SimNode(Node):
             d = ParameterDescriptor(description=desc, read_only=ro, dynamic_typing=True)
             value = self.declare_parameter(name, defaults[name], d).value
             self.p[name] = validate(name, value)  # ParamError -> caller (startup)
+        known = set(DEFAULTS) | {"use_sim_time", "start_type_description_service"}
+        unknown = sorted(n for n in getattr(self, "_parameter_overrides", {})
+                         if n not in known and not n.startswith("qos_overrides."))
+        if unknown:
+            self.get_logger().warning(f"ignoring unknown parameter(s) {', '.join(unknown)} "
+                                      f"(parameters: {', '.join(DEFAULTS)})")
         try:
             model = load_scene(self.p["scene"])
         except SceneError as e:
@@ -453,6 +460,15 @@ def _overrides(args) -> dict:
     return {k: getattr(args, k) for k in FLAG_PARAMS if getattr(args, k, None) is not None}
 
 
+def _ros_error(e: Exception) -> str:
+    """rcl's error text without the C source locations."""
+    if type(e).__name__ == "UnknownROSArgsError":
+        return "unknown ROS argument(s): " + str(e).strip("[]").replace("'", "").replace(",", "")
+    text = " ".join(str(e).split())
+    text = re.split(r", at /\S+:\d+", text)[0]
+    return text.replace("failed to initialize rcl: ", "")
+
+
 def run(args, ros_argv: list[str]) -> int:
     """Start the node with CLI flags `args` (override parameters) and ROS arguments; spin until stopped."""
     from atom_previz.cli import fail
@@ -466,7 +482,7 @@ def run(args, ros_argv: list[str]) -> int:
     try:
         rclpy.init(args=ros_argv)
     except Exception as e:  # noqa: BLE001 - bad --ros-args: one line
-        return fail(f"--ros-args: {' '.join(str(e).split())}")
+        return fail(f"--ros-args: {_ros_error(e)}")
     node = None
     try:
         try:
