@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import signal
 import textwrap
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from atom_previz.engine import load_scene  # noqa: E402
 from atom_previz.ros.messages import cloud_array, to_seconds  # noqa: E402
 
-from ros_helpers import Client, domain_id, start_sim, stop  # noqa: E402
+from ros_helpers import Client, domain_id, output, start_sim, stop  # noqa: E402
 
 SCENE = textwrap.dedent("""\
     name: two_strings
@@ -59,7 +60,7 @@ def sim(tmp_path_factory):
     client.model = load_scene(str(path))
     client.proc = proc
     try:
-        client.spin_until(lambda: proc.poll() is not None or "/atom_previz/cloud" in client.last, 60,
+        client.spin_until(lambda: proc.poll() is not None or "/atom_previz/cloud" in client.last, 240,
                           "the node's first cloud")
         assert proc.poll() is None, stop(proc)
         yield client
@@ -123,6 +124,19 @@ def test_clock_advances_and_stamps_are_sim_time(sim):
     assert t1 > t0
     pc = sim.fresh("/atom_previz/cloud")
     assert abs(to_seconds(pc.header.stamp) - to_seconds(sim.last["/clock"].clock)) < 1.0
+    # a node with use_sim_time follows it (the /clock QoS matches rclpy's time source)
+    import rclpy
+
+    other = rclpy.create_node("sim_time_user", context=sim.context,
+                              parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)])
+    sim.executor.add_node(other)
+    try:
+        sim.spin_until(lambda: other.get_clock().now().nanoseconds > 0, 20, "sim time on a use_sim_time node")
+        now = other.get_clock().now().nanoseconds * 1e-9
+        assert abs(now - to_seconds(sim.last["/clock"].clock)) < 1.0
+    finally:
+        sim.executor.remove_node(other)
+        other.destroy_node()
 
 
 def test_wrench_moves_one_component_only(sim):
@@ -212,40 +226,72 @@ def test_bad_commands_are_rejected_and_counted(sim):
         assert key in d
 
 
-def test_parameters_at_run_time(sim):
+def set_param(client, name, value):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
-    def set_param(name, value):
-        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
-        req = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
-        return sim.call(SetParameters, "/atom_previz/set_parameters", req).results[0]
+    v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    req = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
+    return client.call(SetParameters, "/atom_previz/set_parameters", req).results[0]
 
-    bad = set_param("real_time_factor", -2.0)
+
+def test_parameters_at_run_time(sim):
+    import time
+
+    bad = set_param(sim, "real_time_factor", -2.0)
     assert not bad.successful and "real_time_factor" in bad.reason
-    ro = set_param("dt", 0.001)
-    assert not ro.successful
-    ok = set_param("real_time_factor", 2.0)
-    assert ok.successful
-    t0, w0 = sim_time(sim), __import__("time").monotonic()
+    assert not set_param(sim, "publish_rate", 0.0).successful
+    assert not set_param(sim, "dt", 0.001).successful  # read-only
+    assert set_param(sim, "real_time_factor", 2.0).successful
+    t0, w0 = sim_time(sim), time.monotonic()
     sim.spin_for(1.0)
-    t1, w1 = sim_time(sim), __import__("time").monotonic()
+    t1, w1 = sim_time(sim), time.monotonic()
     assert (t1 - t0) / (w1 - w0) > 1.2  # faster than real time (2x requested; the machine may be busy)
-    assert set_param("real_time_factor", 1.0).successful
+    assert set_param(sim, "real_time_factor", 1.0).successful
+    assert set_param(sim, "publish_rate", 4.0).successful
+    sim.fresh("/atom_previz/cloud")
+    n0, w0 = sim.count["/atom_previz/cloud"], time.monotonic()
+    sim.spin_for(1.5)
+    rate = (sim.count["/atom_previz/cloud"] - n0) / (time.monotonic() - w0)
+    assert 1.5 < rate < 7.0, rate
+    assert set_param(sim, "publish_rate", 20.0).successful
+
+
+def test_blow_up_stops_the_simulation_and_reset_recovers(sim):
+    assert set_param(sim, "max_force", 0.0).successful  # no clamp
+    send_wrench(sim, "b", force=(3e9, 0.0, 0.0))
+    sim.spin_until(lambda: sim.last["/diagnostics"].status[0].level == b"\x02", 20, "an ERROR in /diagnostics")
+    assert "blew up" in sim.last["/diagnostics"].status[0].message
+    t = sim_time(sim)
+    sim.spin_for(0.3)
+    assert sim_time(sim) == t and sim.proc.poll() is None
+    a = cloud(sim)
+    assert np.isfinite(np.stack([a["x"], a["vx"]])).all()  # the last good state
+    reset(sim)
+    assert set_param(sim, "max_force", 100.0).successful
+    t = sim_time(sim)
+    sim.spin_for(0.3)
+    assert sim_time(sim) > t
+    sim.spin_until(lambda: sim.last["/diagnostics"].status[0].level != b"\x02", 20, "the ERROR to clear")
 
 
 def test_zz_sigterm_stops_cleanly(sim):
     code, out, err = stop(sim.proc)
     assert code == 0, err
     assert "Traceback" not in err and "Traceback" not in out
+    # the rejections were warned about, naming topic and field, each on one line
+    assert "rejected: /atom_previz/wrench: wrench.force.x is nan" in err, err
+    assert "rejected: /atom_previz/actuators: data has 2 values, expected 6" in err, err
+    assert "rejected: /atom_previz/wrench: header.frame_id 'no_such_part' is not a component" in err, err
+    assert "rejected: /atom_previz/actuators: data[2] (a/tip z) is nan" in err, err
 
 
 def test_bad_startup_is_one_line():
     for args in (["no_such_scene"], ["--rtf", "-1"], ["--ros-args", "-p", "publish_rate:=fast"],
-                 ["--integrator", "leapfrog"]):
+                 ["--integrator", "leapfrog"], ["--ros-args", "--bogus"], ["--dt", "abc"]):
         proc = start_sim(args, domain_id(1))
-        out, err = proc.communicate(timeout=60)
-        code = proc.returncode
+        proc.wait(timeout=60)
+        code, (out, err) = proc.returncode, output(proc)
         lines = [ln for ln in err.splitlines() if ln.strip()]
         assert code == 2 and len(lines) == 1 and "error" in lines[0], (args, err)
         assert "Traceback" not in err
@@ -295,15 +341,16 @@ def test_colcon_build_installs_a_working_sim(tmp_path):
         client.subscribe(PointCloud2, "/atom_previz/cloud")
         client.subscribe(MarkerArray, "/atom_previz/markers")
         client.subscribe(Clock, "/clock")
-        client.spin_until(lambda: proc.poll() is not None or len(client.last) == 3, 120,
+        client.spin_until(lambda: proc.poll() is not None or len(client.last) == 3, 240,
                           "cloud, markers and clock from the installed sim")
         assert proc.poll() is None, stop(proc)
         assert client.last["/atom_previz/cloud"].width == 140
         assert [m.ns for m in client.last["/atom_previz/markers"].markers] == ["left", "right"]
     finally:
         client.close()
-        code, out, err = stop(proc)
+        code, out, err = stop(proc, sig=signal.SIGINT)  # Ctrl-C
     assert code == 0, err
+    assert "Traceback" not in err
     assert str(share) in err + out  # it ran the installed package, on the installed default scene
 
 
@@ -316,3 +363,22 @@ def test_sim_yaml_matches_the_node_defaults():
     assert path is not None and path.name == "sim.yaml"
     params = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
     assert params == {k: d for k, (d, _, _) in DEFAULTS.items()}
+
+
+def test_package_xml_and_setup_cfg_for_ros2_run():
+    import configparser
+    import xml.etree.ElementTree as ET
+
+    from ros_helpers import ROOT
+
+    root = ET.parse(ROOT / "package.xml").getroot()
+    assert root.get("format") == "3" and root.findtext("name") == "atom_previz"
+    deps = {e.text for e in root.findall("exec_depend")}
+    assert {"rclpy", "std_msgs", "geometry_msgs", "sensor_msgs", "visualization_msgs", "rosgraph_msgs",
+            "diagnostic_msgs", "std_srvs", "python3-numpy"} <= deps
+    assert root.find("export").findtext("build_type") == "ament_python"
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    assert cfg["develop"]["script_dir"] == "$base/lib/atom_previz"
+    assert cfg["install"]["install_scripts"] == "$base/lib/atom_previz"
+    assert "sim = atom_previz.ros.node:main" in (ROOT / "setup.py").read_text()

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import sys
 import time
-from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +40,7 @@ from visualization_msgs.msg import MarkerArray
 from atom_previz.engine import INTEGRATORS, SceneError, SimulationError, World, load_scene
 from atom_previz.ros import messages
 from atom_previz.ros.commands import CommandError, Commands
+from atom_previz.ros.schedule import RateMeter, Schedule
 
 NODE_NAME = "atom_previz"
 
@@ -168,6 +169,12 @@ class SimNode(Node):
             d = ParameterDescriptor(description=desc, read_only=ro, dynamic_typing=True)
             value = self.declare_parameter(name, defaults[name], d).value
             self.p[name] = validate(name, value)  # ParamError -> caller (startup)
+        known = set(DEFAULTS) | {"use_sim_time", "start_type_description_service"}
+        unknown = sorted(n for n in getattr(self, "_parameter_overrides", {})
+                         if n not in known and not n.startswith("qos_overrides."))
+        if unknown:
+            self.get_logger().warning(f"ignoring unknown parameter(s) {', '.join(unknown)} "
+                                      f"(parameters: {', '.join(DEFAULTS)})")
         try:
             model = load_scene(self.p["scene"])
         except SceneError as e:
@@ -200,10 +207,11 @@ class SimNode(Node):
         self._suppressed: dict[str, int] = {}
         self._step_cost = None  # s per step (EMA)
         self._publish_cost = 0.0  # s per publication (EMA)
-        self._rtf_samples: deque = deque()
         self._last_clock_step = -1
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         now = time.monotonic()
+        self.schedule = Schedule(self.world.dt, self.p["real_time_factor"], now, self.world.state.step)
+        self.meter = RateMeter(RTF_WINDOW)
         self._anchor(now)
         self._next_pub = now
         self._next_diag = now
@@ -218,11 +226,9 @@ class SimNode(Node):
 
     # --- schedule -------------------------------------------------------------------------------
     def _anchor(self, now: float) -> None:
-        """Restart the absolute schedule: step `step` is due at wall time `now`."""
-        self._anchor_wall = now
-        self._anchor_step = self.world.state.step
-        self._rtf_samples.clear()
-        self._rtf_samples.append((now, self.world.state.time))
+        """Restart the absolute schedule (and the RTF window) from the current step at wall time `now`."""
+        self.schedule.set_rate(self.p["real_time_factor"], now, self.world.state.step)
+        self.meter.reset(now, self.world.state.time)
 
     def _make_timer(self) -> None:
         if self._timer is not None:
@@ -255,21 +261,16 @@ class SimNode(Node):
     def _advance(self, now: float) -> None:
         w = self.world
         st = w.state
-        rtf = self.p["real_time_factor"]
         budget_end = now + 0.8 * self._tick_period
-        if rtf > 0:
-            target = self._anchor_step + int(math.floor((now - self._anchor_wall) * rtf / w.dt + 1e-9))
-        else:
-            target = st.step + 10**9
+        target = self.schedule.target(now)
         while st.step < target:
             t = time.monotonic()
             if t >= budget_end and self._step_cost is not None:
                 break
-            k = target - st.step
             if self._step_cost is None:
                 k = 1
             else:
-                k = max(1, min(k, int((budget_end - t) / self._step_cost)))
+                k = int(max(1, min(target - st.step, (budget_end - t) / self._step_cost)))
             expiry = self.commands.next_expiry()
             if expiry < math.inf:
                 k = max(1, min(k, int(math.ceil((expiry - st.time) / w.dt - 1e-9))))
@@ -283,22 +284,15 @@ class SimNode(Node):
             cost = (time.perf_counter() - t0) / k
             self._step_cost = cost if self._step_cost is None else 0.8 * self._step_cost + 0.2 * cost
         self.commands.apply(st.x, st.time, w.control.force)
-        if rtf > 0:
-            per_tick = max(1, int(rtf * self._tick_period / w.dt))
-            if target - st.step > per_tick:  # cannot keep up: run as fast as we can, drop the backlog
-                self._anchor_wall = now
-                self._anchor_step = st.step
-        self._rtf_samples.append((now, st.time))
-        while len(self._rtf_samples) > 2 and now - self._rtf_samples[1][0] >= RTF_WINDOW:
-            self._rtf_samples.popleft()
+        end = time.monotonic()
+        # cannot keep up: run as fast as we can and drop the backlog (never queue work)
+        self.schedule.settle(end, st.step, slack_steps=max(1, int(self.schedule.rtf * self._tick_period / w.dt)))
+        self.meter.add(end, st.time)
 
     def achieved_rtf(self) -> float:
         if self.p["paused"] or self.fault:
             return 0.0
-        s = self._rtf_samples
-        if len(s) < 2 or s[-1][0] - s[0][0] <= 0:
-            return float("nan")
-        return (s[-1][1] - s[0][1]) / (s[-1][0] - s[0][0])
+        return self.meter.value()
 
     def _on_fault(self, e: SimulationError) -> None:
         self.fault = str(e)
@@ -313,14 +307,15 @@ class SimNode(Node):
         self.pub_clock.publish(messages.clock(self._stamp()))
         self._last_clock_step = self.world.state.step
 
-    def _publish_state(self) -> None:
+    def _publish_state(self, force: bool = False) -> None:
         t0 = time.perf_counter()
         st = self.world.state
         stamp = self._stamp()
         fid = self.p["frame_id"]
-        if self.p["markers"]:
+        # nothing is built for a topic nobody listens to (a late joiner still gets the last frame, then fresh ones)
+        if self.p["markers"] and (force or self.pub_markers.get_subscription_count()):
             self.pub_markers.publish(messages.marker_array_cdr(self.model, st, stamp, fid, self.p["bonds"]))
-        if self.p["cloud"]:
+        if self.p["cloud"] and (force or self.pub_cloud.get_subscription_count()):
             self.pub_cloud.publish(messages.point_cloud_cdr(self.model, st, stamp, fid))
         self._publish_cost = 0.8 * self._publish_cost + 0.2 * (time.perf_counter() - t0)
 
@@ -338,12 +333,12 @@ class SimNode(Node):
 
     def _publish_all(self) -> None:
         self._publish_clock()
-        self._publish_state()
+        self._publish_state(force=True)
         self._publish_diagnostics(time.monotonic())
 
     # --- warnings ---------------------------------------------------------------------------------
     def _warn(self, kind: str, text: str) -> None:
-        """A warning at most every WARN_PERIOD s per kind, with the count of those held back."""
+        """A warning at most every WARN_PERIOD s per kind (topic and field), with the count held back."""
         now = time.monotonic()
         last = self._last_warn.get(kind)
         if last is not None and now - last < WARN_PERIOD:
@@ -361,7 +356,7 @@ class SimNode(Node):
                                                self.world.state.time)
         except CommandError as e:
             self.rejected += 1
-            self._warn(self.sub_wrench.topic_name, f"rejected: {e}")
+            self._warn(f"{e.topic} {e.field}", f"rejected: {e}")
             return
         self._accept(clamped, self.sub_wrench.topic_name, "wrench.force/wrench.torque")
 
@@ -370,7 +365,7 @@ class SimNode(Node):
             clamped = self.commands.set_actuators(np.asarray(msg.data, dtype=np.float64), self.world.state.time)
         except CommandError as e:
             self.rejected += 1
-            self._warn(self.sub_actuators.topic_name, f"rejected: {e}")
+            self._warn(f"{e.topic} {e.field}", f"rejected: {e}")
             return
         self._accept(clamped, self.sub_actuators.topic_name, "data")
 
@@ -465,6 +460,15 @@ def _overrides(args) -> dict:
     return {k: getattr(args, k) for k in FLAG_PARAMS if getattr(args, k, None) is not None}
 
 
+def _ros_error(e: Exception) -> str:
+    """rcl's error text without the C source locations."""
+    if type(e).__name__ == "UnknownROSArgsError":
+        return "unknown ROS argument(s): " + str(e).strip("[]").replace("'", "").replace(",", "")
+    text = " ".join(str(e).split())
+    text = re.split(r", at /\S+:\d+", text)[0]
+    return text.replace("failed to initialize rcl: ", "")
+
+
 def run(args, ros_argv: list[str]) -> int:
     """Start the node with CLI flags `args` (override parameters) and ROS arguments; spin until stopped."""
     from atom_previz.cli import fail
@@ -478,7 +482,7 @@ def run(args, ros_argv: list[str]) -> int:
     try:
         rclpy.init(args=ros_argv)
     except Exception as e:  # noqa: BLE001 - bad --ros-args: one line
-        return fail(f"--ros-args: {' '.join(str(e).split())}")
+        return fail(f"--ros-args: {_ros_error(e)}")
     node = None
     try:
         try:
