@@ -8,9 +8,7 @@ from ros_helpers import ROOT, Client, domain_id, ros_env, start_sim, stop
 
 
 def start_controller(domain):
-    return subprocess.Popen([sys.executable, "-m", "atom_previz", "controller"], cwd=ROOT,
-                            env=ros_env(domain, {"PYTHONPATH": str(ROOT)}), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return start_sim([], domain, cmd=[sys.executable, "-m", "atom_previz", "controller"])
 
 
 def test_controller_waits_for_the_sim_and_survives_a_reset():
