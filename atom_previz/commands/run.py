@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from pathlib import Path
 
 
 def add_arguments(p) -> None:
@@ -15,6 +16,13 @@ def add_arguments(p) -> None:
     p.add_argument("--integrator", choices=INTEGRATORS, help="default: the scene's `integrator`")
     p.add_argument("--json", action="store_true",
                    help='print one JSON object {"time", "steps", "positions", "velocities"}')
+    p.add_argument("--record", metavar="DIR",
+                   help="record a rosbag2 bag (MCAP) into DIR: markers, cloud, /clock, /diagnostics; "
+                        "log times = simulation time")
+    p.add_argument("--record-rate", type=float, default=30.0, metavar="HZ",
+                   help="states written per second of simulation time (default 30)")
+    p.add_argument("--record-compression", choices=("none", "zstd", "lz4"), default="none",
+                   help="MCAP chunk compression (default none, as rosbag2)")
 
 
 def main(args) -> int:
@@ -27,6 +35,8 @@ def main(args) -> int:
         return fail(f"--steps must be >= 0, got {args.steps}")
     if args.dt is not None and not (np.isfinite(args.dt) and args.dt > 0):
         return fail(f"--dt must be a positive finite number, got {args.dt}")
+    if not (np.isfinite(args.record_rate) and args.record_rate > 0):
+        return fail(f"--record-rate must be a positive number of Hz, got {args.record_rate}")
     try:
         model = load_scene(args.scene)
     except SceneError as e:
@@ -35,11 +45,20 @@ def main(args) -> int:
     steps = model.steps if args.steps is None else args.steps
     e0 = world.energy()
     p0 = world.momentum()
+    if args.record:
+        from atom_previz.record.session import WorldRecorder
+
+        args._recorder = WorldRecorder(world, args.record, rate=args.record_rate, compression=args.record_compression)
     t0 = time.perf_counter()
-    try:
-        world.step(steps)
-    except SimulationError as e:
-        return fail(f"{model.source}: {e}", 3)
+    if args.record:
+        code = _run_recorded(world, steps, args)
+        if code is not None:
+            return code
+    else:
+        try:
+            world.step(steps)
+        except SimulationError as e:
+            return fail(f"{model.source}: {e}", 3)
     wall = time.perf_counter() - t0
     st = world.state
     if args.json:
@@ -62,4 +81,66 @@ def main(args) -> int:
         v = st.v[c.start:c.stop].mean(axis=0)
         x = st.x[c.start:c.stop].mean(axis=0)
         print(f"  {c.name:12s} centroid {np.round(x, 4).tolist()}  mean velocity {np.round(v, 4).tolist()}")
+    if args.record:
+        return _report_recording(args)
+    return 0
+
+
+class _Stop(Exception):
+    """SIGTERM (or SIGINT) asked the run to stop; the bag is finished on the way out."""
+
+    def __init__(self, signum):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _run_recorded(world, steps, args):
+    """Step the world, writing a state at every record tick; None when it ran to the end."""
+    import signal
+
+    from atom_previz.cli import fail
+    from atom_previz.engine import SimulationError
+
+    def stop(signum, frame):
+        raise _Stop(signum)
+
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    rec = args._recorder
+    t0 = time.perf_counter()
+    end = world.state.step + steps
+    code = None
+    try:
+        rec.record_state()
+        while world.state.step < end:
+            world.step(min(end - world.state.step, rec.steps_until_due()))
+            if rec.ok and rec.due():
+                wall = time.perf_counter() - t0
+                rec.record_state(real_time_factor=world.state.time / wall if wall > 0 else float("inf"))
+    except SimulationError as e:
+        code = fail(f"{world.model.source}: {e}", 3)
+    except _Stop as s:
+        name = signal.Signals(s.signum).name
+        code = 128 + s.signum
+        print(f"atom_previz: {name} at step {world.state.step} (t={world.state.time:.6g}); finishing the bag",
+              file=sys.stderr)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if rec.ok and rec.last_step != world.state.step:
+            rec.record_state()  # the last state reached is always in the bag
+        meta = rec.close()
+        if meta is not None and code is not None:
+            print(f"atom_previz: bag {args.record} closed: {meta['message_count']} messages up to "
+                  f"t={meta['duration']['nanoseconds'] * 1e-9:.6g}", file=sys.stderr)
+    return code
+
+
+def _report_recording(args) -> int:
+    rec = args._recorder
+    if rec.error:
+        return 4  # the error was reported when it happened; the simulation still ran
+    meta = rec.recorder.metadata
+    size = sum(f.stat().st_size for f in Path(args.record).iterdir())
+    print(f"recorded    {args.record}: {meta['message_count']} messages ({rec.states} states at "
+          f"{args.record_rate:g} Hz of sim time), {size / 1e6:.3g} MB")
     return 0

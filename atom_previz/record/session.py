@@ -1,0 +1,150 @@
+"""WorldRecorder: what a previsualization bag holds, written from a World at a record rate.
+
+    rec = WorldRecorder(world, "run1", rate=30.0)      # opens run1/ (errors reported, never raised)
+    rec.record_state()                                   # markers, cloud, /clock, /diagnostics at state.time
+    world.step(rec.steps_until_due()); rec.maybe_record_state()
+    rec.record_command("/atom_previz/wrench", msg)       # every force command received, at state.time
+    rec.close()
+
+Log times are simulation time in nanoseconds (as `ros2 bag record --use-sim-time`), and every
+header stamp equals its message's log time, so a bag replays at simulated speed.
+"""
+from __future__ import annotations
+
+import datetime
+import json
+import math
+from pathlib import Path
+
+from .writer import Recorder
+
+NAMESPACE = "/atom_previz"
+
+
+def topic_types(namespace: str = NAMESPACE) -> dict:
+    """topic -> message class of everything a bag holds (the node's interface, ARCHITECTURE.md)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import PointCloud2
+    from std_msgs.msg import Float64MultiArray
+    from visualization_msgs.msg import MarkerArray
+
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    return {f"{ns}/markers": MarkerArray, f"{ns}/cloud": PointCloud2, "/clock": Clock,
+            "/diagnostics": DiagnosticArray, f"{ns}/wrench": WrenchStamped, f"{ns}/actuators": Float64MultiArray}
+
+
+def scene_info(model, rate: float, extra: dict | None = None) -> dict:
+    """The `atom_previz` metadata record: enough to know next week what this bag is."""
+    text = ""
+    try:
+        if model.source and Path(model.source).is_file():
+            text = Path(model.source).read_text(encoding="utf-8")
+    except OSError:
+        text = ""
+    from atom_previz import __version__
+
+    info = {
+        "atom_previz": __version__, "scene": model.name, "scene_source": str(model.source), "description": model.description,
+        "atoms": model.n_atoms, "bonds": model.n_bonds, "dt": repr(float(model.dt)), "tau": repr(float(model.tau)),
+        "integrator": model.integrator, "record_rate": repr(float(rate)),
+        "components": json.dumps([[c.name, c.start, c.stop] for c in model.components]),
+        "actuators": json.dumps([a.name for a in model.actuators]),
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "scene_text": text,
+    }
+    info.update(extra or {})
+    return {k: str(v) for k, v in info.items()}
+
+
+def stamp_ns(seconds: float) -> int:
+    return int(round(float(seconds) * 1e9))
+
+
+class WorldRecorder:
+    """Records a World into a bag at `rate` Hz of simulation time (plus any commands)."""
+
+    def __init__(self, world, directory, rate: float = 30.0, namespace: str = NAMESPACE, compression: str = "none",
+                 on_error=None, info: dict | None = None, bonds: bool = False, frame_id: str = "world"):
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+            raise ValueError(f"record rate must be a positive number of Hz, got {rate!r}")
+        self.world = world
+        self.rate = float(rate)
+        self.frame_id = frame_id
+        self.bonds = bonds
+        self.topics = topic_types(namespace)
+        names = list(self.topics)
+        self.markers_topic, self.cloud_topic, self.clock_topic, self.diag_topic = names[:4]
+        self.wrench_topic, self.actuators_topic = names[4:6]
+        self.recorder = Recorder(on_error=on_error)
+        self.recorder.open(directory, self.topics, info=scene_info(world.model, rate, info), compression=compression)
+        self.states = 0
+        self.commands = 0
+        self.last_step = None
+
+    @property
+    def ok(self) -> bool:
+        return self.recorder.active
+
+    @property
+    def error(self):
+        return self.recorder.error
+
+    def _next_due(self) -> float:
+        """Simulation time of the next record tick after the last recorded state."""
+        t = self.world.state.time
+        return (math.floor(t * self.rate + 1e-9) + 1) / self.rate
+
+    def steps_until_due(self) -> int:
+        dt = self.world.dt
+        return max(1, math.ceil((self._next_due() - self.world.state.time) / dt - 1e-9))
+
+    def due(self) -> bool:
+        """True when the state reached a new record tick since the last recorded state."""
+        if self.last_step is None:
+            return True
+        st = self.world.state
+        if st.step == self.last_step:
+            return False
+        last_t = self.last_step * self.world.dt
+        return math.floor(st.time * self.rate + 1e-9) > math.floor(last_t * self.rate + 1e-9)
+
+    def maybe_record_state(self, **diag) -> bool:
+        return self.record_state(**diag) if self.due() else False
+
+    def record_state(self, real_time_factor: float = float("nan"), **diag) -> bool:
+        """Write markers, cloud, /clock and /diagnostics of the current state (stamp = log time)."""
+        if not self.recorder.active:
+            return False
+        from builtin_interfaces.msg import Time
+
+        from atom_previz.ros import messages as m
+
+        w = self.world
+        ns = stamp_ns(w.state.time)
+        stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        rec = self.recorder
+        ok = (rec.write(self.markers_topic, m.marker_array_cdr(w.model, w.state, stamp, self.frame_id, self.bonds), ns)
+              and rec.write(self.cloud_topic, m.point_cloud_cdr(w.model, w.state, stamp, self.frame_id), ns)
+              and rec.write(self.clock_topic, m.clock(stamp), ns)
+              and rec.write(self.diag_topic, m.diagnostics(w, stamp, real_time_factor=real_time_factor, **diag), ns))
+        if ok:
+            self.states += 1
+            self.last_step = w.state.step
+        return ok
+
+    def record_command(self, topic: str, msg) -> bool:
+        """Write a received force command (message or CDR bytes) at the current simulation time.
+
+        `topic` is the full name (e.g. /atom_previz/wrench), or 'wrench' / 'actuators'."""
+        full = {"wrench": self.wrench_topic, "actuators": self.actuators_topic}.get(topic, topic)
+        ok = self.recorder.write(full, msg, stamp_ns(self.world.state.time))
+        self.commands += ok
+        return ok
+
+    def flush(self) -> bool:
+        return self.recorder.flush()
+
+    def close(self) -> dict | None:
+        return self.recorder.close()
