@@ -13,6 +13,9 @@ import sys
 COMMANDS = {
     "run": ("atom_previz.commands.run", "run a scene headless and print a summary or the final state"),
     "scenes": ("atom_previz.commands.scenes", "list the packaged scenes"),
+    "render": ("atom_previz.commands.render", "draw a bag or a scene: filmstrip, coordinate plot (--plot) or GIF"),
+    "play": ("atom_previz.commands.play", "republish a bag's topics with /clock at recorded speed (needs rclpy)"),
+    "recover": ("atom_previz.commands.recover", "make a killed recording readable again (keeps complete chunks)"),
 }
 
 
