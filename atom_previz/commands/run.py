@@ -101,8 +101,10 @@ def _run_recorded(world, steps, args):
     from atom_previz.cli import fail
     from atom_previz.engine import SimulationError
 
+    stopped = []
+
     def stop(signum, frame):
-        raise _Stop(signum)
+        stopped.append(signum)  # acted on between two record ticks: a state is written whole or not at all
 
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     rec = args._recorder
@@ -112,6 +114,8 @@ def _run_recorded(world, steps, args):
     try:
         rec.record_state()
         while world.state.step < end:
+            if stopped:
+                raise _Stop(stopped[0])
             world.step(min(end - world.state.step, rec.steps_until_due()))
             if rec.ok and rec.due():
                 wall = time.perf_counter() - t0
@@ -124,11 +128,11 @@ def _run_recorded(world, steps, args):
         print(f"atom_previz: {name} at step {world.state.step} (t={world.state.time:.6g}); finishing the bag",
               file=sys.stderr)
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
         if rec.ok and rec.last_step != world.state.step:
             rec.record_state()  # the last state reached is always in the bag
-        meta = rec.close()
+        meta = rec.close()  # a second Ctrl-C here is ignored: the bag is finished first
+        for s, h in old.items():
+            signal.signal(s, h)
         if meta is not None and code is not None:
             print(f"atom_previz: bag {args.record} closed: {meta['message_count']} messages up to "
                   f"t={meta['duration']['nanoseconds'] * 1e-9:.6g}", file=sys.stderr)

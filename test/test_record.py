@@ -1,0 +1,322 @@
+"""Recording (issue 4): rosbag2 layout, read back by mcap, rosbags and Foxglove's libraries; faults."""
+import errno
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("rclpy")
+
+from geometry_msgs.msg import WrenchStamped  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+from atom_previz.engine import World, load_scene  # noqa: E402
+from atom_previz.record import schema  # noqa: E402
+from atom_previz.record.reader import Bag, BagError, recover  # noqa: E402
+from atom_previz.record.session import WorldRecorder, stamp_ns  # noqa: E402
+from atom_previz.record.writer import Recorder  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+NS = "/atom_previz"
+TOPICS = [f"{NS}/markers", f"{NS}/cloud", "/clock", "/diagnostics", f"{NS}/wrench", f"{NS}/actuators"]
+STAMPED = {f"{NS}/cloud", "/diagnostics", f"{NS}/wrench"}
+
+
+@pytest.fixture(scope="module")
+def bag_dir(tmp_path_factory):
+    """600 steps of the 4.6 scene at 30 Hz, with a wrench and an actuator command every 50 steps."""
+    d = tmp_path_factory.mktemp("bags") / "strings"
+    w = World(load_scene("paper_4_6_nonrigid_strings"))
+    rec = WorldRecorder(w, d, rate=30.0)
+    assert rec.ok, rec.error
+    rec.record_state()
+    while w.state.step < 600:
+        if w.state.step % 50 == 0:
+            ws = WrenchStamped()
+            ws.header.frame_id = "left"
+            ws.header.stamp.sec, ws.header.stamp.nanosec = divmod(stamp_ns(w.state.time), 1_000_000_000)
+            ws.wrench.force.x = 1.0
+            rec.record_command("wrench", ws)
+            rec.record_command("actuators", Float64MultiArray(data=[0.0, 0.0, 1.0]))
+        w.step(min(600 - w.state.step, rec.steps_until_due(), 50 - w.state.step % 50))
+        rec.maybe_record_state()
+    if rec.last_step != w.state.step:
+        rec.record_state()
+    assert rec.close() is not None
+    return d
+
+
+def test_bag_directory_layout_and_metadata_yaml(bag_dir):
+    assert sorted(p.name for p in bag_dir.iterdir()) == ["metadata.yaml", "strings_0.mcap"]
+    info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap"
+    assert info["relative_file_paths"] == ["strings_0.mcap"]
+    assert info["files"][0]["path"] == "strings_0.mcap"
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    assert sorted(counts) == sorted(TOPICS)
+    assert counts["/clock"] == 181  # t = 0, 1/30, ..., 6.0
+    assert counts[f"{NS}/wrench"] == counts[f"{NS}/actuators"] == 12
+    assert sum(counts.values()) == info["message_count"] == info["files"][0]["message_count"]
+    assert info["starting_time"]["nanoseconds_since_epoch"] == 0
+    assert info["duration"]["nanoseconds"] == stamp_ns(6.0)
+    for t in info["topics_with_message_count"]:
+        md = t["topic_metadata"]
+        assert md["serialization_format"] == "cdr"
+        assert md["type_description_hash"].startswith("RIHS01_")
+        q = md["offered_qos_profiles"][0]
+        assert q["reliability"] == "reliable" and q["durability"] == "volatile" and q["history"] == "unknown"
+
+
+def test_mcap_records_as_rosbag2_writes_them(bag_dir):
+    with open(bag_dir / "strings_0.mcap", "rb") as f:
+        r = make_reader(f)
+        assert r.get_header().profile == "ros2"
+        s = r.get_summary()
+        metas = {m.name: m.metadata for m in r.iter_metadata()}
+        by_topic = {}
+        for sch, ch, msg in r.iter_messages():
+            by_topic.setdefault(ch.topic, []).append(msg.log_time)
+    assert s.statistics.message_count == sum(len(v) for v in by_topic.values())
+    assert s.statistics.chunk_count == len(s.chunk_indexes) > 1
+    assert all(ci.message_index_offsets for ci in s.chunk_indexes)  # message indexes per chunk
+    for ch in s.channels.values():
+        sch = s.schemas[ch.schema_id]
+        assert ch.message_encoding == "cdr" and sch.encoding == "ros2msg"
+        assert sch.data.decode() == schema.full_definition(sch.name)
+        assert set(ch.metadata) == {"offered_qos_profiles", "topic_type_hash"}
+        assert ch.metadata["topic_type_hash"] == schema.type_hash(sch.name) != ""
+        qos = yaml.safe_load(ch.metadata["offered_qos_profiles"])
+        assert qos[0]["reliability"] == "reliable" and qos[0]["deadline"] == schema.INFINITE
+    # the rosbag2 metadata record holds what metadata.yaml holds
+    serialized = yaml.safe_load(metas["rosbag2"]["serialized_metadata"])
+    on_disk = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert serialized == on_disk
+    # and the bag explains itself: scene, dt, the scene text
+    assert metas["atom_previz"]["scene"] == "paper_4_6_nonrigid_strings"
+    assert float(metas["atom_previz"]["dt"]) == 0.01 and "components:" in metas["atom_previz"]["scene_text"]
+    # chunks close at least every half second of simulation: a hard kill loses < 1 s
+    assert max(ci.message_end_time - ci.message_start_time for ci in s.chunk_indexes) < 1_000_000_000
+
+
+def test_definition_text_assembled_like_rosbag2():
+    text = schema.full_definition("sensor_msgs/msg/PointCloud2")
+    assert text.startswith(schema.msg_text("sensor_msgs/msg/PointCloud2"))
+    lines = text.split("\n")
+    heads = [lines[i + 1] for i, line in enumerate(lines) if line == "=" * 80]
+    # depth first, dependencies in sorted order, each once (LocalMessageDefinitionSource)
+    assert heads == ["MSG: sensor_msgs/PointField", "MSG: std_msgs/Header", "MSG: builtin_interfaces/Time"]
+    ma = schema.full_definition("visualization_msgs/msg/MarkerArray")
+    heads = [h for h in ma.split("\n") if h.startswith("MSG: ")]
+    assert heads[0] == "MSG: visualization_msgs/Marker" and len(heads) == len(set(heads))
+    assert "MSG: std_msgs/Header" in heads and "MSG: geometry_msgs/Point" in heads
+
+
+def test_rosbags_reads_every_message(bag_dir):
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    want = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    seen = {}
+    with Reader(bag_dir) as r:
+        assert r.message_count == info["message_count"]
+        assert {c.topic: c.msgcount for c in r.connections} == want
+        for conn, t, raw in r.messages():
+            msg = ts.deserialize_cdr(raw, conn.msgtype)
+            seen[conn.topic] = seen.get(conn.topic, 0) + 1
+            if conn.topic in STAMPED:
+                assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == t
+            elif conn.topic == "/clock":
+                assert msg.clock.sec * 10**9 + msg.clock.nanosec == t
+            elif conn.topic == f"{NS}/markers":
+                assert len(msg.markers) == 2 and all(
+                    m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == t for m in msg.markers)
+                assert sum(len(m.points) for m in msg.markers) == 140
+    assert seen == {k: v for k, v in want.items() if v}
+
+
+def test_log_times_follow_simulation_time(bag_dir):
+    bag = Bag(bag_dir)
+    clock = [t for _, _, t, _ in bag.raw_messages(["/clock"])]
+    steps = np.rint(np.array(clock) / 1e7).astype(int)  # dt = 0.01
+    assert steps[0] == 0 and steps[-1] == 600
+    assert np.all(np.diff(steps) >= 3) and np.all(np.diff(steps) <= 4)  # 30 Hz of sim time, dt 0.01
+    _, _, msg = next(iter(bag.messages([f"{NS}/cloud"])))
+    from atom_previz.ros.messages import cloud_array
+
+    a = cloud_array(msg)
+    np.testing.assert_allclose(np.stack([a["x"], a["y"], a["z"]], 1),
+                               load_scene("paper_4_6_nonrigid_strings").x0, atol=1e-6)
+
+
+NPM_PACKAGES = ["@mcap/core@2.2.2", "@foxglove/rosmsg@5.0.5", "@foxglove/rosmsg2-serialization@3.1.0"]
+
+
+def _foxglove_modules():
+    cache = Path(os.environ.get("ATOM_PREVIZ_NPM_CACHE", Path.home() / ".cache" / "atom_previz" / "foxglove-npm"))
+    mods = cache / "node_modules"
+    if all((mods / p.rsplit("@", 1)[0] / "package.json").is_file() for p in NPM_PACKAGES):
+        return mods
+    if shutil.which("node") is None or shutil.which("npm") is None:
+        pytest.skip("Node.js/npm not installed")
+    cache.mkdir(parents=True, exist_ok=True)
+    (cache / "package.json").write_text('{"name": "atom-previz-foxglove-check", "private": true}\n')
+    try:
+        p = subprocess.run(["npm", "install", "--no-audit", "--no-fund", "--prefix", str(cache), *NPM_PACKAGES],
+                           capture_output=True, text=True, timeout=180)
+    except subprocess.TimeoutExpired:
+        pytest.skip("npm registry unreachable (npm install timed out)")
+    if p.returncode != 0:
+        if any(k in p.stderr for k in ("ENOTFOUND", "EAI_AGAIN", "ECONNREFUSED", "ETIMEDOUT", "network")):
+            pytest.skip(f"npm registry unreachable: {p.stderr.strip().splitlines()[-1]}")
+        pytest.fail(f"npm install failed: {p.stderr[-500:]}")
+    return mods
+
+
+def test_foxglove_libraries_decode_every_message(bag_dir):
+    mods = _foxglove_modules()
+    p = subprocess.run(["node", str(ROOT / "test" / "foxglove_decode.cjs"), str(bag_dir / "strings_0.mcap")],
+                       capture_output=True, text=True, timeout=60, env={**os.environ, "NODE_PATH": str(mods)})
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["errors"] == [] and out["profile"] == "ros2"
+    counts = Bag(bag_dir).counts()
+    assert {t: c["count"] for t, c in out["channels"].items()} == counts
+    for topic, c in out["channels"].items():
+        assert c["schemaEncoding"] == "ros2msg" and c["messageEncoding"] == "cdr"
+        assert c["stampMismatches"] == 0, topic
+    assert out["channels"][f"{NS}/cloud"]["first"]["width"] == 140
+    assert out["channels"][f"{NS}/markers"]["first"]["markers"] == 2
+    assert out["statistics"] == sum(counts.values())
+    assert set(out["metadata"]) == {"rosbag2", "atom_previz"}
+
+
+# --- faults ------------------------------------------------------------------------------------------
+def test_unwritable_path_is_reported_and_simulation_goes_on(tmp_path):
+    errors = []
+    w = World(load_scene("paper_4_1_bond"))
+    rec = WorldRecorder(w, "/proc/atom_previz_no/bag", on_error=errors.append)
+    assert not rec.ok and len(errors) == 1 and "/proc/atom_previz_no/bag" in errors[0]
+    w.step(10)
+    assert rec.record_state() is False and rec.close() is None
+    p = subprocess.run([sys.executable, "-m", "atom_previz", "run", "paper_4_1_bond", "--steps", "50",
+                        "--record", "/proc/atom_previz_no/bag"], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 4 and "ran         50 steps" in p.stdout
+    assert p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
+
+
+def test_disk_full_is_reported_once_and_simulation_goes_on(tmp_path):
+    errors = []
+    w = World(load_scene("paper_4_6_nonrigid_strings"))
+    rec = WorldRecorder(w, tmp_path / "full", on_error=errors.append)
+    rec.record_state()
+
+    def full(data):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    rec.recorder.bag._stream.write = full
+    for _ in range(100):  # crosses several chunk flushes
+        w.step(rec.steps_until_due())
+        rec.maybe_record_state()
+    assert w.state.step > 300 and not rec.ok
+    assert len(errors) == 1 and "No space left on device" in errors[0] and "recover" in errors[0]
+    assert rec.close() is None
+
+
+def test_existing_bag_is_not_overwritten(tmp_path, bag_dir):
+    errors = []
+    r = Recorder(on_error=errors.append)
+    assert not r.open(bag_dir, {"/clock": "rosgraph_msgs/msg/Clock"})
+    assert "already exists" in errors[0]
+    assert Bag(bag_dir).counts()["/clock"] == 181
+
+
+def _record_and_signal(tmp_path, sig, name="killed"):
+    d = tmp_path / name
+    p = subprocess.Popen([sys.executable, "-m", "atom_previz", "run", "paper_4_6_nonrigid_strings", "--steps",
+                          "2000000", "--record", str(d)], cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    f = d / f"{name}_0.mcap"
+    import time
+
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (f.is_file() and f.stat().st_size > 300_000):
+        time.sleep(0.05)
+    assert f.is_file(), "recording did not start"
+    p.send_signal(sig)
+    out, err = p.communicate(timeout=30)
+    return d, p.returncode, out, err
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_sigint_sigterm_finish_the_bag(tmp_path, sig):
+    import signal
+
+    s = getattr(signal, sig)
+    d, code, out, err = _record_and_signal(tmp_path, s)
+    assert code == 128 + s, err
+    assert sig in err and "Traceback" not in err
+    bag = Bag(d)  # complete: summary, footer, metadata.yaml
+    info = yaml.safe_load((d / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["message_count"] == bag.summary.statistics.message_count > 0
+    from rosbags.rosbag2 import Reader
+
+    with Reader(d) as r:
+        assert sum(1 for _ in r.messages()) == info["message_count"]
+    # the last state reached is in the bag
+    counts = bag.counts()
+    assert counts["/clock"] == counts[f"{NS}/cloud"] == counts[f"{NS}/markers"] == counts["/diagnostics"]
+
+
+def test_sigkill_leaves_a_recoverable_bag(tmp_path):
+    import signal
+
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    d, code, _, _ = _record_and_signal(tmp_path, signal.SIGKILL)
+    assert code == -signal.SIGKILL
+    assert not (d / "metadata.yaml").exists()
+    with pytest.raises(BagError, match="recover"):
+        Bag(d)
+    # what survived: complete chunks on disk right after the kill
+    ends = []
+    with open(d / "killed_0.mcap", "rb") as f:
+        try:
+            for rec in StreamReader(f, emit_chunks=True).records:
+                if isinstance(rec, Chunk):
+                    ends.append(rec.message_end_time)
+        except Exception:  # noqa: BLE001 - the torn tail
+            pass
+    p = subprocess.run([sys.executable, "-m", "atom_previz", "recover", str(d)], capture_output=True, text=True,
+                       cwd=ROOT)
+    assert p.returncode == 0 and p.stdout.startswith("recovered"), p.stderr
+    bag = Bag(d)
+    info = yaml.safe_load((d / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["custom_data"]["recovered"] == "true"
+    assert bag.summary.statistics.message_end_time == max(ends)
+    from rosbags.rosbag2 import Reader
+
+    with Reader(d) as r:
+        clock = [t for c, t, _ in r.messages() if c.topic == "/clock"]
+        assert len(clock) == info["topics_with_message_count"][2]["message_count"]
+    steps = np.rint(np.array(clock) / 1e7).astype(int)
+    assert steps[0] == 0 and np.all(np.diff(steps) <= 4)  # nothing missing before the last complete chunk
+
+
+def test_recover_on_bad_input_is_one_line(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "atom_previz", "recover", str(tmp_path / "nothing")],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "junk_0.mcap").write_bytes(b"not an mcap file at all")
+    with pytest.raises(BagError):
+        recover(tmp_path / "junk")
