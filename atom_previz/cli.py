@@ -16,6 +16,7 @@ COMMANDS = {
     "render": ("atom_previz.commands.render", "draw a bag or a scene: filmstrip, coordinate plot (--plot) or GIF"),
     "play": ("atom_previz.commands.play", "republish a bag's topics with /clock at recorded speed (needs rclpy)"),
     "recover": ("atom_previz.commands.recover", "make a killed recording readable again (keeps complete chunks)"),
+    "sim": ("atom_previz.commands.sim", "the ROS 2 node: run a scene live, take force commands, publish atoms"),
 }
 
 
