@@ -16,3 +16,5 @@
     command_timeout: 0.5    # simulation seconds a force command holds; 0 = until replaced
     max_force: 100.0        # force and torque magnitudes are clamped to this; 0 = no clamp
     paused: false           # start paused / pause (also the ~/pause service)
+    record: ""              # bag directory to record into (rosbag2, MCAP); "" = no recording (read-only)
+    record_rate: 30.0       # Hz of simulation time at which states are recorded (read-only)

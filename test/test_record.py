@@ -320,3 +320,23 @@ def test_recover_on_bad_input_is_one_line(tmp_path):
     (tmp_path / "junk" / "junk_0.mcap").write_bytes(b"not an mcap file at all")
     with pytest.raises(BagError):
         recover(tmp_path / "junk")
+
+
+def test_render_filmstrip_plot_and_gif_from_a_bag_and_a_scene(bag_dir, tmp_path, capsys):
+    from atom_previz.cli import main
+
+    png = b"\x89PNG\r\n\x1a\n"
+    assert main(["render", str(bag_dir), "-o", str(tmp_path / "f.png"), "--frames", "4", "--view", "iso"]) == 0
+    assert (tmp_path / "f.png").read_bytes()[:8] == png
+    assert main(["render", str(bag_dir), "--plot", "x", "--atoms", "ends", "-o", str(tmp_path / "p.png")]) == 0
+    assert (tmp_path / "p.png").read_bytes()[:8] == png
+    assert main(["render", str(bag_dir), "--gif", "--frames", "5", "-o", str(tmp_path / "a.gif")]) == 0
+    assert (tmp_path / "a.gif").read_bytes()[:6] == b"GIF89a"
+    assert main(["render", "paper_4_1_bond", "--plot", "y", "--steps", "200", "-o", str(tmp_path / "s.png")]) == 0
+    assert (tmp_path / "s.png").stat().st_size > 5000
+    from atom_previz.record import render
+
+    traj = render.from_bag(Bag(bag_dir))
+    assert traj.components == ["left", "right"] and traj.steps[0] == 0 and traj.steps[-1] == 600
+    assert render.choose_frames(traj, at=[0, 300, 600]) == [0, int(np.argmin(np.abs(traj.steps - 300))),
+                                                          len(traj.steps) - 1]

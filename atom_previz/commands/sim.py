@@ -20,12 +20,14 @@ def add_arguments(p) -> None:
     p.add_argument("--no-cloud", dest="cloud", action="store_false", default=None, help="do not publish ~/cloud")
     p.add_argument("--bonds", dest="bonds", action="store_true", default=None, help="add bonds to ~/markers")
     p.add_argument("--paused", dest="paused", action="store_true", default=None, help="start paused")
+    p.add_argument("--record", metavar="DIR", help="parameter `record`: record a bag into DIR")
+    p.add_argument("--record-rate", dest="record_rate", type=float, help="parameter `record_rate` (Hz of sim time)")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None,
                    help="ROS arguments (remapping, -p name:=value, --params-file FILE), as for any node")
 
 
 FLAG_PARAMS = ("scene", "integrator", "dt", "real_time_factor", "publish_rate", "frame_id", "command_timeout",
-               "max_force", "markers", "cloud", "bonds", "paused")
+               "max_force", "markers", "cloud", "bonds", "paused", "record", "record_rate")
 
 
 def main(args) -> int:

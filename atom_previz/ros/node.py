@@ -57,6 +57,8 @@ DEFAULTS = {
     "command_timeout": (0.5, "simulation seconds a force command holds; 0 = until replaced", False),
     "max_force": (100.0, "force/torque magnitudes are clamped to this; 0 = no clamp", False),
     "paused": (False, "simulation paused (also the ~/pause service)", False),
+    "record": ("", "bag directory to record into (rosbag2, MCAP); empty = no recording", True),
+    "record_rate": (30.0, "Hz of simulation time at which states are recorded", True),
 }
 
 MIN_LOOP_RATE = 100.0  # Hz: the stepping granularity when publish_rate is lower
@@ -128,7 +130,7 @@ def _number(name, value, lo=None, lo_open=False, hi=None):
 
 def validate(name: str, value):
     """A parameter value -> its checked, normalised value; ParamError naming it otherwise."""
-    if name in ("scene", "frame_id", "integrator"):
+    if name in ("scene", "frame_id", "integrator", "record"):
         if not isinstance(value, str):
             raise ParamError(f"parameter {name}: must be a string, got {value!r}")
         if name == "scene" and not value:
@@ -147,6 +149,8 @@ def validate(name: str, value):
         return _number(name, value, lo=0.0)
     if name == "real_time_factor":
         return _number(name, value, lo=0.0, hi=1e6)
+    if name == "record_rate":
+        return _number(name, value, lo=0.0, lo_open=True, hi=1e6)
     if name == "publish_rate":
         return _number(name, value, lo=0.0, lo_open=True, hi=MAX_PUBLISH_RATE)
     if name in ("command_timeout", "max_force"):
@@ -207,6 +211,9 @@ class SimNode(Node):
         self._next_pub = now
         self._next_diag = now
         self._timer = None
+        self.recorder = None
+        self._episode = 0
+        self._open_recorder()
         self._make_timer()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
@@ -272,6 +279,8 @@ class SimNode(Node):
             expiry = self.commands.next_expiry()
             if expiry < math.inf:
                 k = max(1, min(k, int(math.ceil((expiry - st.time) / w.dt - 1e-9))))
+            if self.recorder is not None:
+                k = min(k, self.recorder.steps_until_due())
             self.commands.apply(st.x, st.time, w.control.force)
             t0 = time.perf_counter()
             try:
@@ -279,6 +288,7 @@ class SimNode(Node):
             except SimulationError as e:
                 self._on_fault(e)
                 return
+            self._record_state()
             cost = (time.perf_counter() - t0) / k
             self._step_cost = cost if self._step_cost is None else 0.8 * self._step_cost + 0.2 * cost
         self.commands.apply(st.x, st.time, w.control.force)
@@ -354,6 +364,8 @@ class SimNode(Node):
 
     # --- commands ---------------------------------------------------------------------------------
     def _on_wrench(self, msg: WrenchStamped) -> None:
+        if self.recorder is not None:
+            self.recorder.record_command("wrench", msg)  # every command received, accepted or not
         f, t = msg.wrench.force, msg.wrench.torque
         try:
             clamped = self.commands.set_wrench(msg.header.frame_id, (f.x, f.y, f.z), (t.x, t.y, t.z),
@@ -365,6 +377,8 @@ class SimNode(Node):
         self._accept(clamped, self.sub_wrench.topic_name, "wrench.force/wrench.torque")
 
     def _on_actuators(self, msg: Float64MultiArray) -> None:
+        if self.recorder is not None:
+            self.recorder.record_command("actuators", msg)
         try:
             clamped = self.commands.set_actuators(np.asarray(msg.data, dtype=np.float64), self.world.state.time)
         except CommandError as e:
@@ -383,12 +397,17 @@ class SimNode(Node):
 
     # --- services ---------------------------------------------------------------------------------
     def _on_reset(self, request, response):
+        if self.recorder is not None:  # time restarts at 0: the next episode goes to a new bag
+            self._close_recorder()
+            self._episode += 1
         self.world.reset()
         self.commands.clear()
         self.commands.apply(self.world.state.x, 0.0, self.world.control.force)
         self.world.control.force[:] = 0.0
         self.fault = ""
         self._anchor(time.monotonic())
+        if self._episode and self.p["record"]:
+            self._open_recorder()
         self._publish_all()
         response.success = True
         response.message = f"reset to the initial state of {self.model.name}, time 0"
@@ -421,10 +440,53 @@ class SimNode(Node):
             response.message = str(e)
             return response
         self.commands.apply(st.x, st.time, self.world.control.force)
+        self._record_state()
         self._publish_all()
         response.success = True
         response.message = f"t = {st.time:.9g} (step {st.step})"
         return response
+
+    # --- recording (issue 4; atom_previz.record) ---------------------------------------------------
+    def _open_recorder(self) -> None:
+        """Start recording into parameter `record` (episode n > 0 after a reset: `record`.reset<n>)."""
+        if not self.p["record"]:
+            return
+        from atom_previz.record.session import WorldRecorder
+
+        directory = self.p["record"] + (f".reset{self._episode}" if self._episode else "")
+        rec = WorldRecorder(self.world, directory, rate=self.p["record_rate"], namespace=self.get_fully_qualified_name(),
+                            frame_id=self.p["frame_id"], bonds=self.p["bonds"],
+                            on_error=lambda text: self.get_logger().error(f"recording: {text}"),
+                            info={"node": self.get_fully_qualified_name()})
+        if rec.ok:
+            self.recorder = rec
+            self.get_logger().info(f"recording into {directory} at {self.p['record_rate']:g} Hz of simulation time")
+            self._record_state()
+
+    def _record_state(self) -> None:
+        rec = self.recorder
+        if rec is None:
+            return
+        if not rec.ok:  # an I/O error was reported; the simulation goes on without recording
+            self.recorder = None
+            return
+        if rec.due():
+            rec.record_state(real_time_factor=self.achieved_rtf(), target_real_time_factor=self.p["real_time_factor"],
+                             accepted=self.accepted, rejected=self.rejected, paused=self.p["paused"],
+                             name=self.get_name())
+
+    def _close_recorder(self) -> None:
+        rec, self.recorder = self.recorder, None
+        if rec is not None:
+            if rec.ok and rec.last_step != self.world.state.step:
+                rec.record_state()
+            meta = rec.close()
+            if meta is not None:
+                self.get_logger().info(f"bag {rec.recorder.directory} closed: {meta['message_count']} messages")
+
+    def destroy_node(self):
+        self._close_recorder()  # Ctrl-C / SIGTERM end here too: the bag is finished properly
+        return super().destroy_node()
 
     # --- parameters at run time -----------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
