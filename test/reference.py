@@ -1,0 +1,71 @@
+"""Obvious, slow reference implementations of the paper's laws (for the tests only)."""
+from __future__ import annotations
+
+import numpy as np
+
+from atom_previz.engine.model import RULE_ALL, RULE_EXCEPT_BONDED, RULE_NONE
+
+
+def fb(ci, ck, r, linear=False):
+    """Eq. 3 on atom i: (c_k - c_i)(1 - r^2/|c_k - c_i|^2); linear: (c_k - c_i)(1 - r/|c_k - c_i|)."""
+    d = ck - ci
+    d2 = float(d @ d)
+    return d * (1.0 - r / np.sqrt(d2)) if linear else d * (1.0 - r * r / d2)
+
+
+def fc(ci, ck):
+    """Eq. 4: min{0, fb(i, 2, k)} - only the coefficient's sign decides."""
+    d = ck - ci
+    d2 = float(d @ d)
+    c = 1.0 - 4.0 / d2
+    return d * min(0.0, c)
+
+
+def allowed_pairs(model) -> list[tuple[int, int]]:
+    """Every pair (i < k) the scene lets collide, by brute force over all pairs."""
+    bonded = {(min(int(a), int(b)), max(int(a), int(b))) for a, b in model.bonds}
+    explicit = {(min(int(a), int(b)), max(int(a), int(b))) for a, b in model.pairs}
+    out = []
+    n = model.n_atoms
+    for i in range(n):
+        for k in range(i + 1, n):
+            gi, gk = model.group[i], model.group[k]
+            rule = model.rule[gi, gk]
+            ok = False
+            if rule != RULE_NONE:
+                ok = True
+                if gi == gk and abs(int(model.group_index[i]) - int(model.group_index[k])) < model.self_gap[gi]:
+                    ok = False
+                if rule == RULE_EXCEPT_BONDED and (i, k) in bonded:
+                    ok = False
+                assert rule in (RULE_ALL, RULE_EXCEPT_BONDED)
+            if ok or (i, k) in explicit:
+                out.append((i, k))
+    return out
+
+
+def impulses(model, x, pairs=None) -> np.ndarray:
+    """Sum of bond and collision impulses per tick on every atom, pair by pair (numpy over pairs)."""
+    pairs = allowed_pairs(model) if pairs is None else pairs
+    j = np.zeros_like(x)
+    b = np.asarray(model.bonds, dtype=np.int64).reshape(-1, 2)
+    d = x[b[:, 1]] - x[b[:, 0]]
+    d2 = (d * d).sum(axis=1)
+    r = model.bond_rest
+    coef = np.where(model.bond_law == 1, 1.0 - r / np.sqrt(d2), 1.0 - r * r / d2)  # Eq. 3 / linear
+    np.add.at(j, b[:, 0], coef[:, None] * d)
+    np.add.at(j, b[:, 1], -coef[:, None] * d)  # fb(k, r, i) = -fb(i, r, k)
+    p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    d = x[p[:, 1]] - x[p[:, 0]]
+    coef = np.minimum(0.0, 1.0 - 4.0 / (d * d).sum(axis=1))  # Eq. 4
+    np.add.at(j, p[:, 0], coef[:, None] * d)
+    np.add.at(j, p[:, 1], -coef[:, None] * d)
+    return j
+
+
+def paper_step(model, x, v, pairs):
+    """Appendix A's Atom::move() after summing impulses: v += j; c += tick * v."""
+    j = impulses(model, x, pairs) - model.damping[:, None] * v
+    v = v + j + model.tau * model.gravity
+    x = x + model.tau * v
+    return x, v
