@@ -33,3 +33,22 @@ bench-node: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache
+
+# recording figures (issue 4): steps/s with and without recording, bytes per simulated second
+.PHONY: bench-record pictures
+bench-record: $(STAMP)
+	$(PY) scripts/bench_record.py
+
+# the pictures in docs/ (issue 4): recorded headless into out/pictures, rendered from the bags
+PICS := out/pictures
+pictures: $(STAMP)
+	rm -rf $(PICS) && mkdir -p $(PICS)
+	$(PY) -m atom_previz run paper_4_6_nonrigid_strings --record $(PICS)/strings_4_6 > /dev/null
+	$(PY) -m atom_previz render $(PICS)/strings_4_6 -o docs/figure18_nonrigid_strings.png --view iso \
+		--at 0,400,800,1200,1600,2000,2800,4000
+	$(PY) -m atom_previz render $(PICS)/strings_4_6 --gif --view iso --frames 60 -o docs/figure18_nonrigid_strings.gif
+	$(PY) -m atom_previz run paper_4_1_bond --record $(PICS)/bond_4_1 --record-rate 100 > /dev/null
+	$(PY) -m atom_previz render $(PICS)/bond_4_1 --plot y -o docs/figure2_bond_y.png
+	$(PY) -m atom_previz render paper_4_5_strings_rigid --plot x -o docs/figure15_rigid_strings_x.png
+	$(PY) -m atom_previz render paper_4_2_string_2bonds --view iso --at 0,100,200,300,400,500,700,870 \
+		-o docs/figure5_string_2bonds.png

@@ -140,9 +140,16 @@ def _projection(view: str, x: np.ndarray):
 
 
 def _colors(traj: Trajectory) -> np.ndarray:
+    """RGB per atom: the component's colour in RViz, unless its name is a colour ("red", "blue")."""
+    from matplotlib.colors import BASE_COLORS, CSS4_COLORS, to_rgb
+
     from atom_previz.ros.messages import component_colors
 
-    return component_colors(len(traj.components))[traj.group]
+    comp = component_colors(len(traj.components))
+    for i, name in enumerate(traj.components):
+        if name.lower() in CSS4_COLORS or name.lower() in BASE_COLORS:
+            comp[i] = to_rgb(name.lower())
+    return comp[traj.group]
 
 
 def choose_frames(traj: Trajectory, frames: int | None = None, at: list[int] | None = None) -> list[int]:
@@ -186,7 +193,7 @@ def filmstrip(traj: Trajectory, out: str, frames: int | None = None, at=None, vi
     span = hi - lo
     cell = 2.6
     aspect = span[1] / span[0] if span[0] > 0 else 1.0
-    fig, axes = plt.subplots(rows, cols, figsize=(cell * cols, max(1.2, cell * aspect) * rows + 0.6),
+    fig, axes = plt.subplots(rows, cols, figsize=(cell * cols, (max(1.2, cell * aspect) + 0.45) * rows + 0.5),
                              squeeze=False)
     colors = _colors(traj)
     for a, ax in enumerate(axes.ravel()):
