@@ -71,7 +71,9 @@ def test_bag_directory_layout_and_metadata_yaml(bag_dir):
         assert md["serialization_format"] == "cdr"
         assert md["type_description_hash"].startswith("RIHS01_")
         q = md["offered_qos_profiles"][0]
-        assert q["reliability"] == "reliable" and q["durability"] == "volatile" and q["history"] == "unknown"
+        latched = md["name"] in (f"{NS}/markers", f"{NS}/cloud")  # as the node offers them
+        assert q["reliability"] == "reliable" and q["history"] == "unknown"
+        assert q["durability"] == ("transient_local" if latched else "volatile")
 
 
 def test_mcap_records_as_rosbag2_writes_them(bag_dir):

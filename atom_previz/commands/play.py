@@ -38,7 +38,7 @@ def main(args) -> int:
     try:
         player = Player(bag, None, rate=args.rate, loop=args.loop, topics=args.topics,
                         should_stop=lambda: not rclpy.ok())
-        player.publish = ros_publisher(node, player.types)
+        player.publish = ros_publisher(node, player.types, bag.offered_qos())
         st = bag.summary.statistics
         span = (st.message_end_time - st.message_start_time) * 1e-9
         print(f"playing {args.bag}: {st.message_count} messages on {len(player.types)} topic(s), "

@@ -65,7 +65,7 @@ def main(args) -> int:
         json.dump({"time": st.time, "steps": st.step, "positions": st.x.tolist(), "velocities": st.v.tolist()},
                   sys.stdout)
         sys.stdout.write("\n")
-        return 0
+        return 4 if args.record and args._recorder.error else 0
     e1 = world.energy()
     p1 = world.momentum()
     print(f"scene       {model.name}: {model.description}")

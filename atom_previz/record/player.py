@@ -69,17 +69,26 @@ def _clock_cdr(ns: int) -> bytes:
     return serialize_message(c)
 
 
-def ros_publisher(node, types: dict, depth: int = 10):
-    """A publish(topic, type, data) for Player that creates one rclpy publisher per topic."""
-    from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
+def ros_publisher(node, types: dict, offered: dict | None = None, depth: int = 10):
+    """A publish(topic, type, data) for Player that creates one rclpy publisher per topic.
+
+    QoS: reliable, depth 10; transient local where the bag's offered QoS says so (the node's
+    ~/markers and ~/cloud), so that RViz joining late still gets the last state."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     from .reader import message_class
 
     pubs = {}
-    qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
     for topic, type_name in list(types.items()) + [("/clock", "rosgraph_msgs/msg/Clock")]:
-        if topic not in pubs:
-            pubs[topic] = node.create_publisher(message_class(type_name), topic, qos)
+        if topic in pubs:
+            continue
+        profiles = (offered or {}).get(topic) or [{}]
+        latched = all(p.get("durability") == "transient_local" for p in profiles)
+        best_effort = all(p.get("reliability") == "best_effort" for p in profiles)
+        qos = QoSProfile(depth=depth,
+                         reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        pubs[topic] = node.create_publisher(message_class(type_name), topic, qos)
 
     def publish(topic, type_name, data):
         pubs[topic].publish(data)

@@ -94,6 +94,16 @@ class Bag:
         """topic -> type of every channel."""
         return {c.topic: self.summary.schemas[c.schema_id].name for c in self.summary.channels.values()}
 
+    def offered_qos(self) -> dict[str, list]:
+        """topic -> offered QoS profiles (dicts) from the channel metadata."""
+        out = {}
+        for c in self.summary.channels.values():
+            try:
+                out[c.topic] = yaml.safe_load(c.metadata.get("offered_qos_profiles", "")) or []
+            except yaml.YAMLError:
+                out[c.topic] = []
+        return out
+
     def counts(self) -> dict[str, int]:
         st = self.summary.statistics
         return {c.topic: st.channel_message_counts.get(cid, 0) for cid, c in self.summary.channels.items()}

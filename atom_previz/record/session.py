@@ -35,6 +35,18 @@ def topic_types(namespace: str = NAMESPACE) -> dict:
             "/diagnostics": DiagnosticArray, f"{ns}/wrench": WrenchStamped, f"{ns}/actuators": Float64MultiArray}
 
 
+def topic_specs(topics: dict) -> dict:
+    """topic -> (class, offered QoS): what the node offers (~/markers and ~/cloud are transient local,
+    so RViz joining late gets the last state; the rest volatile)."""
+    from .schema import qos_profile
+
+    out = {}
+    for name, cls in topics.items():
+        latched = name.endswith("/markers") or name.endswith("/cloud")
+        out[name] = (cls, [qos_profile(durability="transient_local" if latched else "volatile")])
+    return out
+
+
 def scene_info(model, rate: float, extra: dict | None = None) -> dict:
     """The `atom_previz` metadata record: enough to know next week what this bag is."""
     text = ""
@@ -78,7 +90,8 @@ class WorldRecorder:
         self.markers_topic, self.cloud_topic, self.clock_topic, self.diag_topic = names[:4]
         self.wrench_topic, self.actuators_topic = names[4:6]
         self.recorder = Recorder(on_error=on_error)
-        self.recorder.open(directory, self.topics, info=scene_info(world.model, rate, info), compression=compression)
+        self.recorder.open(directory, topic_specs(self.topics), info=scene_info(world.model, rate, info),
+                           compression=compression)
         self.states = 0
         self.commands = 0
         self.last_step = None
