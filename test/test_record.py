@@ -77,8 +77,12 @@ def test_bag_directory_layout_and_metadata_yaml(bag_dir):
 
 
 def test_mcap_records_as_rosbag2_writes_them(bag_dir):
+    with open(bag_dir / "strings_0.mcap", "rb") as f:  # the whole file, data section CRC included
+        from mcap.stream_reader import StreamReader
+
+        assert sum(1 for _ in StreamReader(f, validate_crcs=True).records) > 100
     with open(bag_dir / "strings_0.mcap", "rb") as f:
-        r = make_reader(f)
+        r = make_reader(f, validate_crcs=True)
         assert r.get_header().profile == "ros2"
         s = r.get_summary()
         metas = {m.name: m.metadata for m in r.iter_metadata()}
@@ -159,33 +163,38 @@ def test_log_times_follow_simulation_time(bag_dir):
                                load_scene("paper_4_6_nonrigid_strings").x0, atol=1e-6)
 
 
-NPM_PACKAGES = ["@mcap/core@2.2.2", "@foxglove/rosmsg@5.0.5", "@foxglove/rosmsg2-serialization@3.1.0"]
+FOXGLOVE = ROOT / "test" / "foxglove"  # package.json + package-lock.json pin every npm package
 
 
 def _foxglove_modules():
+    """node_modules with @mcap/core, @foxglove/rosmsg, @foxglove/rosmsg2-serialization (npm ci, cached)."""
     cache = Path(os.environ.get("ATOM_PREVIZ_NPM_CACHE", Path.home() / ".cache" / "atom_previz" / "foxglove-npm"))
     mods = cache / "node_modules"
-    if all((mods / p.rsplit("@", 1)[0] / "package.json").is_file() for p in NPM_PACKAGES):
+    lock = (FOXGLOVE / "package-lock.json").read_text()
+    if (cache / "package-lock.json").is_file() and (cache / "package-lock.json").read_text() == lock \
+            and (mods / "@mcap" / "core" / "package.json").is_file():
         return mods
     if shutil.which("node") is None or shutil.which("npm") is None:
         pytest.skip("Node.js/npm not installed")
     cache.mkdir(parents=True, exist_ok=True)
-    (cache / "package.json").write_text('{"name": "atom-previz-foxglove-check", "private": true}\n')
+    for name in ("package.json", "package-lock.json"):
+        shutil.copy(FOXGLOVE / name, cache / name)
     try:
-        p = subprocess.run(["npm", "install", "--no-audit", "--no-fund", "--prefix", str(cache), *NPM_PACKAGES],
+        p = subprocess.run(["npm", "ci", "--no-audit", "--no-fund", "--prefix", str(cache)],
                            capture_output=True, text=True, timeout=180)
     except subprocess.TimeoutExpired:
-        pytest.skip("npm registry unreachable (npm install timed out)")
+        pytest.skip("npm registry unreachable (npm ci timed out)")
     if p.returncode != 0:
-        if any(k in p.stderr for k in ("ENOTFOUND", "EAI_AGAIN", "ECONNREFUSED", "ETIMEDOUT", "network")):
+        if any(k in p.stderr for k in ("ENOTFOUND", "EAI_AGAIN", "ECONNREFUSED", "ETIMEDOUT", "ECONNRESET",
+                                       "network")):
             pytest.skip(f"npm registry unreachable: {p.stderr.strip().splitlines()[-1]}")
-        pytest.fail(f"npm install failed: {p.stderr[-500:]}")
+        pytest.fail(f"npm ci failed: {p.stderr[-500:]}")
     return mods
 
 
 def test_foxglove_libraries_decode_every_message(bag_dir):
     mods = _foxglove_modules()
-    p = subprocess.run(["node", str(ROOT / "test" / "foxglove_decode.cjs"), str(bag_dir / "strings_0.mcap")],
+    p = subprocess.run(["node", str(FOXGLOVE / "decode.cjs"), str(bag_dir / "strings_0.mcap")],
                        capture_output=True, text=True, timeout=60, env={**os.environ, "NODE_PATH": str(mods)})
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)

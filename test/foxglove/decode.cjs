@@ -1,7 +1,8 @@
 // Decode an MCAP file the way Foxglove does: @mcap/core's indexed reader (summary, chunk and
 // message indexes), @foxglove/rosmsg to parse each `ros2msg` schema, and
 // @foxglove/rosmsg2-serialization to decode every CDR message.
-// usage: NODE_PATH=<cache>/node_modules node foxglove_decode.cjs FILE.mcap  -> JSON on stdout
+// usage: NODE_PATH=<cache>/node_modules node decode.cjs FILE.mcap  -> JSON on stdout
+// (versions pinned by package.json / package-lock.json next to this file; test_record.py runs npm ci)
 const fs = require("fs");
 const { McapIndexedReader } = require("@mcap/core");
 const { parse } = require("@foxglove/rosmsg");
