@@ -85,7 +85,8 @@ def test_mcap_records_as_rosbag2_writes_them(bag_dir):
         r = make_reader(f, validate_crcs=True)
         assert r.get_header().profile == "ros2"
         s = r.get_summary()
-        metas = {m.name: m.metadata for m in r.iter_metadata()}
+        records = [(m.name, m.metadata) for m in r.iter_metadata()]
+        metas = dict(records)  # the last of each name
         by_topic = {}
         for sch, ch, msg in r.iter_messages():
             by_topic.setdefault(ch.topic, []).append(msg.log_time)
@@ -100,6 +101,9 @@ def test_mcap_records_as_rosbag2_writes_them(bag_dir):
         assert ch.metadata["topic_type_hash"] == schema.type_hash(sch.name) != ""
         qos = yaml.safe_load(ch.metadata["offered_qos_profiles"])
         assert qos[0]["reliability"] == "reliable" and qos[0]["deadline"] == schema.INFINITE
+    # rosbag2 writes its metadata record on open (no topics yet) and again on close
+    opening = [yaml.safe_load(m["serialized_metadata"]) for n, m in records if n == "rosbag2"]
+    assert len(opening) == 2 and opening[0]["message_count"] == 0 and opening[0]["topics_with_message_count"] == []
     # the rosbag2 metadata record holds what metadata.yaml holds
     serialized = yaml.safe_load(metas["rosbag2"]["serialized_metadata"])
     on_disk = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]

@@ -37,6 +37,7 @@ LIBRARY = "atom_previz"
 # mcap-cpp's default chunk size, which rosbag2_storage_mcap keeps
 CHUNK_SIZE = 768 * 1024
 COMPRESSIONS = ("none", "zstd", "lz4")
+INT64_MAX = 2**63 - 1
 
 
 class RecordError(RuntimeError):
@@ -132,6 +133,12 @@ class BagWriter:
         if self.info:
             # scene, dt, integrator, the scene text...: the bag explains itself next week
             self._writer.add_metadata("atom_previz", self.info)
+        # SequentialWriter::open() calls update_metadata(init_metadata()) once: a `rosbag2` record with
+        # no topics and starting_time = nanoseconds::max(); close() writes the final one after it
+        opening = metadata_dict([], self.file_name, 0, 0, 0, custom_data=self._custom())
+        opening["starting_time"]["nanoseconds_since_epoch"] = INT64_MAX
+        opening["files"][0]["starting_time"]["nanoseconds_since_epoch"] = INT64_MAX
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(opening)})
         self.topics: dict[str, TopicInfo] = {}
         self._schemas: dict[str, int] = {}
         self.count = 0
@@ -191,9 +198,12 @@ class BagWriter:
         self._chunk_first_ns = None
         self._last_flush_wall = time.monotonic()
 
+    def _custom(self) -> dict:
+        return {k: v for k, v in self.info.items() if k != "scene_text"}
+
     def metadata(self) -> dict:
         return metadata_dict(list(self.topics.values()), self.file_name, self.start_ns or 0, self.end_ns, self.count,
-                             custom_data={k: v for k, v in self.info.items() if k != "scene_text"})
+                             custom_data=self._custom())
 
     def close(self) -> dict:
         """Finish the MCAP file (rosbag2 metadata record, summary, footer) and write metadata.yaml."""
