@@ -25,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "sim = atom_previz.ros.node:main",
+            "play = atom_previz.commands.play:console",
         ],
     },
 )

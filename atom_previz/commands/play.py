@@ -32,7 +32,7 @@ def main(args) -> int:
 
     from atom_previz.record.player import Player, ros_publisher
 
-    rclpy.init()
+    rclpy.init(args=getattr(args, "ros_argv", None))
     node = rclpy.create_node("atom_previz_player")
     code = 0
     try:
@@ -53,3 +53,17 @@ def main(args) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def console() -> int:
+    """Console script `play` (`ros2 run atom_previz play BAG [--ros-args ...]`)."""
+    from rclpy.utilities import remove_ros_args
+
+    from atom_previz.cli import OneLineParser
+
+    argv = list(sys.argv)
+    parser = OneLineParser(prog="play", description=__doc__.split(":", 1)[1].strip())
+    add_arguments(parser)
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    args.ros_argv = argv
+    return int(main(args) or 0)
