@@ -483,7 +483,11 @@ class SimNode(Node):
                 rec.record_state()
             meta = rec.close()
             if meta is not None:
-                self.get_logger().info(f"bag {rec.recorder.directory} closed: {meta['message_count']} messages")
+                text = f"bag {rec.recorder.directory} closed: {meta['message_count']} messages"
+                if self.context.ok():
+                    self.get_logger().info(text)
+                else:  # shutting down: /rosout is gone
+                    print(f"[atom_previz]: {text}", file=sys.stderr)
 
     def destroy_node(self):
         self._close_recorder()  # Ctrl-C / SIGTERM end here too: the bag is finished properly
