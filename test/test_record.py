@@ -355,3 +355,22 @@ def test_render_filmstrip_plot_and_gif_from_a_bag_and_a_scene(bag_dir, tmp_path,
     assert traj.components == ["left", "right"] and traj.steps[0] == 0 and traj.steps[-1] == 600
     assert render.choose_frames(traj, at=[0, 300, 600]) == [0, int(np.argmin(np.abs(traj.steps - 300))),
                                                           len(traj.steps) - 1]
+
+
+def test_a_real_write_error_mid_run_is_reported_and_the_run_completes(tmp_path):
+    """RLIMIT_FSIZE makes the kernel refuse writes past 300 kB (EFBIG), like a full disk."""
+    import resource
+
+    d = tmp_path / "limited"
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
+
+    p = subprocess.run([sys.executable, "-m", "atom_previz", "run", "paper_4_6_nonrigid_strings", "--steps", "1500",
+                        "--record", str(d)], cwd=ROOT, capture_output=True, text=True, preexec_fn=limit)
+    assert p.returncode == 4, p.stderr
+    assert "ran         1500 steps" in p.stdout  # the simulation went on to the end
+    assert p.stderr.count("\n") == 1 and "File too large" in p.stderr and "recover" in p.stderr
+    r = recover(d)
+    assert not r["was_complete"] and r["messages"] > 0
+    assert abs(4 * Bag(d).counts()["/clock"] - r["messages"]) <= 3  # 4 messages a state
