@@ -54,17 +54,24 @@ def from_scene(model, steps: int | None = None, every: int | None = None) -> Tra
                       [c.name for c in model.components])
 
 
-def from_bag(bag) -> Trajectory:
-    """The cloud topic of a bag (atom, component fields), times from log times, steps from dt."""
+def from_bag(bag, max_states: int = 2000) -> Trajectory:
+    """The cloud topic of a bag (atom, component fields), times from log times, steps from dt.
+
+    Keeps at most about `max_states` states (evenly strided, the last one always), so that a long
+    bag of a large scene does not fill the memory."""
     from atom_previz.ros.messages import cloud_array
 
     cloud_topics = [t for t, ty in bag.topics.items() if ty == "sensor_msgs/msg/PointCloud2"]
     if not cloud_topics:
         raise RenderError(f"{bag.directory}: no sensor_msgs/msg/PointCloud2 topic to draw atoms from")
     topic = sorted(cloud_topics, key=lambda t: (not t.endswith("/cloud"), t))[0]
+    total = bag.counts().get(topic, 0)
+    stride = max(1, math.ceil(total / max_states))
     xs, ts = [], []
     group = None
-    for _, _, log_ns, data in bag.raw_messages(topics=[topic]):
+    for k, (_, _, log_ns, data) in enumerate(bag.raw_messages(topics=[topic])):
+        if k % stride and k != total - 1:
+            continue
         try:
             a = cloud_array(data)
         except ValueError as e:
