@@ -35,6 +35,8 @@ def main(args) -> int:
         return fail(f"--steps must be >= 0, got {args.steps}")
     if args.dt is not None and not (np.isfinite(args.dt) and args.dt > 0):
         return fail(f"--dt must be a positive finite number, got {args.dt}")
+    if args.record is not None and not args.record.strip():
+        return fail("--record needs a directory")
     if not (np.isfinite(args.record_rate) and args.record_rate > 0):
         return fail(f"--record-rate must be a positive number of Hz, got {args.record_rate}")
     try:
