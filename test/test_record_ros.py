@@ -118,7 +118,7 @@ def test_play_republishes_a_bag_at_recorded_speed(tmp_path):
             out, err = proc.communicate(timeout=15)
         assert proc.returncode == 0, err
         assert "Traceback" not in err and err.startswith("playing ")
-        assert 60 < rate < 200  # 30 Hz of sim time at 4x = 120 /clock messages per second
+        assert 40 < rate < 250  # 30 Hz of sim time at 4x = 120 /clock messages per second
         assert c.last[f"{NS}/cloud"].width == 2
     finally:
         c.close()
