@@ -26,6 +26,7 @@ setup(
         "console_scripts": [
             "sim = atom_previz.ros.node:main",
             "controller = atom_previz.ros.controller:main",
+            "play = atom_previz.commands.play:console",
         ],
     },
 )
