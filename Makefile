@@ -42,7 +42,9 @@ bench-control: $(STAMP)
 	$(PY) scripts/bench_control.py
 
 demo: $(STAMP)
+	rm -rf out/demo_bag && mkdir -p out
 	$(PY) -m atom_previz demo --record out/demo_bag
+
 # recording figures (issue 4): steps/s with and without recording, bytes per simulated second
 .PHONY: bench-record pictures
 bench-record: $(STAMP)

@@ -42,14 +42,20 @@ def test_controller_waits_for_the_sim_and_survives_a_reset():
     assert "Traceback" not in err, err
 
 
-def test_demo_succeeds_over_dds():
+def test_demo_succeeds_over_dds_and_its_bag_holds_the_commands(tmp_path):
+    from atom_previz.record.reader import Bag
+
     domain = domain_id(105)
-    r = subprocess.run([sys.executable, "-m", "atom_previz", "demo", "--json"], cwd=ROOT, capture_output=True,
-                       text=True, timeout=180, env=ros_env(domain, {"PYTHONPATH": str(ROOT)}))
+    bag = tmp_path / "demo_bag"
+    r = subprocess.run([sys.executable, "-m", "atom_previz", "demo", "--json", "--record", str(bag)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=180, env=ros_env(domain, {"PYTHONPATH": str(ROOT)}))
     assert r.returncode == 0, r.stderr + r.stdout
     out = json.loads(r.stdout)
     assert out["success"] and out["score"] < 1.0 and out["sim_time"] >= 20.0
     assert out["commands"] > 100
+    counts = Bag(bag).counts()
+    assert counts["/atom_previz/actuators"] >= out["commands"] * 0.9, counts
+    assert counts["/atom_previz/cloud"] > 20 * 25  # states at 30 Hz of simulation time
 
 
 def test_controller_bad_weights_is_one_line(tmp_path):
