@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test sim scenes bench-engine clean
+.PHONY: venv test sim scenes bench-engine study study-quick clean
 
 venv: $(STAMP)
 
@@ -25,6 +25,13 @@ scenes: $(STAMP)
 # engine figures for the paper's scenes (issue 2); heavier benchmarks live in bench targets
 bench-engine: $(STAMP)
 	$(PY) scripts/bench_engine.py
+
+# speed against accuracy (issue 5): the full study writes docs/study/ (~15 min on 2 shared cores)
+study: $(STAMP)
+	$(PY) -m atom_previz study --out docs/study
+
+study-quick: $(STAMP)
+	$(PY) -m atom_previz study --quick --out build/study-quick
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -13,6 +13,8 @@ import sys
 COMMANDS = {
     "run": ("atom_previz.commands.run", "run a scene headless and print a summary or the final state"),
     "scenes": ("atom_previz.commands.scenes", "list the packaged scenes"),
+    "study": ("atom_previz.commands.study", "speed against accuracy: sweep integrators x dt, write charts and tables"),
+    "advise": ("atom_previz.commands.advise", "the cheapest integrator and dt for a scene under an error tolerance"),
 }
 
 

@@ -1,0 +1,200 @@
+"""One run of the study: a scene, an integrator and a dt, watched while it runs.
+
+A task is a plain dict (picklable, so an executor can ship it to a process or
+a Dask worker); `run(task)` returns a plain dict. The engine is used only
+through its public API (World.step, energy, momentum, force_evaluations).
+
+While the run goes, every `check_dt` of simulated time (or every step when
+dt is larger) the runner applies the study's failure criterion:
+
+  blowup   the engine raised SimulationError (non-finite state, or an atom
+           faster than the scene's max_speed);
+  energy   the total energy grew beyond ENERGY_GROSS times its initial value,
+           or the largest energy over the last third of the run exceeds
+           ENERGY_SECULAR times the largest over the first third (growth that
+           does not stop: bounded oscillation of the energy error is allowed);
+  slip     two atoms went through each other: the separation of a bonded pair,
+           or of a colliding pair closer than 2, turned by more than 90 degrees
+           between two checks; for declared `watch` pairs (head-on scenes) any
+           sign change of the separation along its initial direction counts
+           (this also catches a collision skipped over in one step).
+
+Time spent inside World.step is measured separately from the checks.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+ENERGY_GROSS = 100.0
+ENERGY_SECULAR = 2.0
+
+_MODEL_CACHE: dict = {}
+
+
+def scene_model(scene):
+    """A Model from a packaged scene name, a path, or a scene dict (cached per process)."""
+    from atom_previz.engine import build_model, load_scene
+
+    if isinstance(scene, dict):
+        key = repr(sorted(scene.items(), key=lambda kv: kv[0]))
+        if key not in _MODEL_CACHE:
+            _MODEL_CACHE[key] = build_model(scene, scene.get("name", "<study scene>"))
+        return _MODEL_CACHE[key]
+    if scene not in _MODEL_CACHE:
+        _MODEL_CACHE[scene] = load_scene(scene)
+    return _MODEL_CACHE[scene]
+
+
+def _apply_overrides(model, ov: dict):
+    """bond_law: nonlinear|linear for every bond; x0 / v0 arrays."""
+    ch = {}
+    if "bond_law" in ov:
+        code = 0 if ov["bond_law"] == "nonlinear" else 1
+        law = np.full(model.n_bonds, code, dtype=np.int8)
+        law.setflags(write=False)
+        ch["bond_law"] = law
+    if "max_speed" in ov:
+        ch["max_speed"] = float(ov["max_speed"])
+    return model.replace(**ch) if ch else model
+
+
+def n_steps(T: float, dt: float) -> int:
+    return max(1, int(round(T / dt)))
+
+
+def run(task: dict) -> dict:
+    """Run one task; see the module docstring. Keys of task:
+
+    scene, integrator, dt, T (simulated time), sample_dt (trajectory samples,
+    None = no trajectory), check_dt (criterion checks), overrides (dict),
+    watch ([[i, k], ...] pairs whose order along their initial separation must
+    not flip), stop_on_fail (default True), tag (returned as is).
+    """
+    from atom_previz.engine import SimulationError, World
+
+    model = _apply_overrides(scene_model(task["scene"]), task.get("overrides", {}))
+    dt = float(task["dt"])
+    T = float(task["T"])
+    w = World(model, integrator=task["integrator"], dt=dt)
+    total = n_steps(T, dt)
+    check_stride = max(1, int(round(task.get("check_dt", model.tau) / dt)))
+    sample_dt = task.get("sample_dt")
+    sample_stride = None
+    if sample_dt:
+        sample_stride = max(1, int(round(sample_dt / dt)))
+        sample_stride = max(check_stride, (sample_stride // check_stride) * check_stride)
+    stop_on_fail = task.get("stop_on_fail", True)
+
+    bonds = np.asarray(model.bonds, dtype=np.int64).reshape(-1, 2)
+    declared = np.asarray(model.pairs, dtype=np.int64).reshape(-1, 2)
+    rule_based = bool(np.any(np.asarray(model.rule) != 0))
+    watch = np.asarray(task.get("watch", []), dtype=np.int64).reshape(-1, 2)
+    x0 = w.state.x.copy()
+    watch_dir = x0[watch[:, 1]] - x0[watch[:, 0]] if watch.size else None
+
+    e0 = w.energy()
+    p0 = w.momentum().copy()
+    e_ref = max(abs(e0), 1e-12)
+    third = T / 3.0
+    emax_first = e0
+    emax_last = -math.inf
+    emax = e0
+    status, reason, fail_time = "ok", "", None
+
+    ts, xs, es, ps = [], [], [], []
+    if sample_stride:
+        ts.append(0.0)
+        xs.append(x0.copy())
+        es.append(e0)
+        ps.append(p0.copy())
+
+    wall = 0.0
+    done = 0
+    x_prev = x0.copy()
+    while done < total:
+        k = min(check_stride, total - done)
+        t0 = time.perf_counter()
+        try:
+            w.step(k)
+        except SimulationError as e:
+            wall += time.perf_counter() - t0
+            done = w.state.step
+            status, reason, fail_time = "blowup", str(e).split(";")[0], e.step * dt
+            break
+        wall += time.perf_counter() - t0
+        done += k
+        x = w.state.x
+        t = done * dt
+        e = w.energy()
+        emax = max(emax, e)
+        if t <= third + 1e-12:
+            emax_first = max(emax_first, e)
+        if t >= 2 * third - 1e-12:
+            emax_last = max(emax_last, e)
+        failed = ""
+        if not math.isfinite(e) or e > ENERGY_GROSS * e_ref:
+            failed = f"energy grew {e / e_ref:.3g}x (bound {ENERGY_GROSS:g}x)"
+            status = "energy"
+        else:
+            slip = _slipped(w, x_prev, x, bonds, declared, rule_based, watch, watch_dir)
+            if slip:
+                failed = slip
+                status = "slip"
+        if failed and fail_time is None:
+            reason, fail_time = failed, t
+            if stop_on_fail:
+                break
+        if failed == "":
+            pass
+        x_prev[:] = x
+        if sample_stride and done % sample_stride == 0:
+            ts.append(t)
+            xs.append(x.copy())
+            es.append(e)
+            ps.append(w.momentum().copy())
+
+    if status == "ok" and emax_last > ENERGY_SECULAR * max(emax_first, 1e-300) and emax_last > e0 * (1 + 1e-9):
+        status = "energy"
+        reason = (f"energy keeps growing: max over last third {emax_last / e_ref:.3g}x E0, "
+                  f"over first third {emax_first / e_ref:.3g}x")
+        fail_time = T
+    steps = w.state.step
+    out = dict(tag=task.get("tag"), scene=task["scene"] if isinstance(task["scene"], str) else task["scene"].get("name"),
+               integrator=task["integrator"], dt=dt, T=T, status=status, reason=reason, fail_time=fail_time,
+               steps=steps, force_evals=w.force_evaluations, wall=wall,
+               sim_time=steps * dt, e0=e0, emax=emax, p0=p0, v_final=w.state.v.copy(), x_final=w.state.x.copy())
+    if sample_stride:
+        out.update(t=np.array(ts), x=np.array(xs), e=np.array(es), p=np.array(ps))
+    return out
+
+
+def _slipped(w, x_prev, x, bonds, declared, rule_based, watch, watch_dir) -> str:
+    if bonds.size:
+        d0 = x_prev[bonds[:, 1]] - x_prev[bonds[:, 0]]
+        d1 = x[bonds[:, 1]] - x[bonds[:, 0]]
+        bad = np.flatnonzero(np.einsum("ij,ij->i", d0, d1) < 0)
+        if bad.size:
+            i, k = bonds[bad[0]]
+            return f"bonded atoms {i} and {k} slipped through each other"
+    pairs = declared
+    if rule_based:
+        nb = w.neighbor_pairs()
+        pairs = np.concatenate([pairs, nb]) if pairs.size else nb
+    if pairs.size:
+        d0 = x_prev[pairs[:, 1]] - x_prev[pairs[:, 0]]
+        d1 = x[pairs[:, 1]] - x[pairs[:, 0]]
+        close = np.minimum(np.einsum("ij,ij->i", d0, d0), np.einsum("ij,ij->i", d1, d1)) < 4.0
+        bad = np.flatnonzero(close & (np.einsum("ij,ij->i", d0, d1) < 0))
+        if bad.size:
+            i, k = pairs[bad[0]]
+            return f"colliding atoms {i} and {k} went through each other"
+    if watch.size:
+        d1 = x[watch[:, 1]] - x[watch[:, 0]]
+        bad = np.flatnonzero(np.einsum("ij,ij->i", d1, watch_dir) < 0)
+        if bad.size:
+            i, k = watch[bad[0]]
+            return f"atoms {i} and {k} passed through each other"
+    return ""
