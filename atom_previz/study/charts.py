@@ -110,7 +110,8 @@ def energy_drift(results, path):
                     label=f"{integ}, dt={dt:g}" + ("" if r["status"] == "ok" else f" ({r['status']} at step {r['steps']})"))
     ax.set_xlabel("steps")
     ax.set_ylabel("|E - E0| / E0")
-    ax.set_title("Energy error on the undamped bond (Fig. 2) over 10^5 steps", fontsize=10)
+    n = results["config"].long_steps
+    ax.set_title(f"Energy error on the undamped bond (Fig. 2) over {n:,} steps", fontsize=10)
     ax.legend(fontsize=7)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
@@ -194,10 +195,10 @@ def slip_map(results, path):
                 ax.set_ylabel("approach speed u", fontsize=8)
             if i == 1:
                 ax.set_xlabel("dt", fontsize=8)
-    fig.suptitle(f"Section 3.2 claim: two atoms bonded at rest length {cfg.slip_rest:g} approach head-on; "
+    fig.suptitle(f"Section 3.2 claim: two atoms bonded at rest length {cfg.slip_rest:g} approach head-on\n"
                  f"line: linear-law continuous-time threshold u = r sqrt(2/tau) = {uc:.3g}", fontsize=9)
     _legend(fig)
-    fig.tight_layout(rect=(0, 0.05, 1, 0.95))
+    fig.tight_layout(rect=(0, 0.05, 1, 0.93))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -216,9 +217,9 @@ def tunnel_map(results, path):
         ax.set_xlabel("dt", fontsize=8)
         if j == 0:
             ax.set_ylabel("approach speed u", fontsize=8)
-    fig.suptitle("Collision tunnelling: an atom at speed u hits an atom at rest head-on (Eq. 4)", fontsize=9)
+    fig.suptitle("Collision tunnelling: an atom at speed u\nhits an atom at rest head-on (Eq. 4)", fontsize=9)
     _legend(fig)
-    fig.tight_layout(rect=(0, 0.08, 1, 0.93))
+    fig.tight_layout(rect=(0, 0.08, 1, 0.9))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

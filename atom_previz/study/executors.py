@@ -37,17 +37,23 @@ class Progress:
         if not self.enabled:
             return
         now = time.perf_counter()
-        if not force and now - self._last < 0.2:
-            return
-        self._last = now
-        width = 30
         frac = self.done / self.total if self.total else 1.0
-        bar = "#" * int(frac * width) + "." * (width - int(frac * width))
         end = "\n" if self.done >= self.total else ""
         tty = getattr(self.stream, "isatty", lambda: False)()
-        if not tty and not end:
-            return  # no redraws in logs: only the finished line
-        self.stream.write(f"\r{self.label:24s} [{bar}] {self.done}/{self.total} {now - self.t0:6.1f} s{end}")
+        if tty:
+            if not force and now - self._last < 0.2:
+                return
+            prefix = "\r"
+        else:  # a log file: one line per tenth, no carriage returns
+            tenth = int(frac * 10)
+            if not end and (tenth == getattr(self, "_tenth", -1) or self.done == 0):
+                return
+            self._tenth = tenth
+            prefix, end = "", "\n"
+        self._last = now
+        width = 30
+        bar = "#" * int(frac * width) + "." * (width - int(frac * width))
+        self.stream.write(f"{prefix}{self.label:24s} [{bar}] {self.done}/{self.total} {now - self.t0:6.1f} s{end}")
         self.stream.flush()
 
 

@@ -9,7 +9,8 @@ dt is larger) the runner applies the study's failure criterion:
 
   blowup   the engine raised SimulationError (non-finite state, or an atom
            faster than the scene's max_speed);
-  energy   the total energy grew beyond ENERGY_GROSS times its initial value,
+  energy   (checked ENERGY_CHECKS times per run, at the trajectory samples)
+           the total energy grew beyond ENERGY_GROSS times its initial value,
            or the largest energy over the last third of the run exceeds
            ENERGY_SECULAR times the largest over the first third (growth that
            does not stop: bounded oscillation of the energy error is allowed);
@@ -30,6 +31,7 @@ import numpy as np
 
 ENERGY_GROSS = 100.0
 ENERGY_SECULAR = 2.0
+ENERGY_CHECKS = 256
 
 _MODEL_CACHE: dict = {}
 
@@ -86,6 +88,10 @@ def run(task: dict) -> dict:
     if sample_dt:
         sample_stride = max(1, int(round(sample_dt / dt)))
         sample_stride = max(check_stride, (sample_stride // check_stride) * check_stride)
+    # the energy criterion is checked at most ENERGY_CHECKS times per run (energy costs
+    # far more than the slip test), always at the trajectory samples
+    n_energy = task.get("energy_checks", ENERGY_CHECKS)
+    energy_stride = sample_stride or max(check_stride, (n_steps(T / n_energy, dt) // check_stride) * check_stride)
     stop_on_fail = task.get("stop_on_fail", True)
 
     bonds = np.asarray(model.bonds, dtype=np.int64).reshape(-1, 2)
@@ -128,17 +134,19 @@ def run(task: dict) -> dict:
         done += k
         x = w.state.x
         t = done * dt
-        e = w.energy()
-        emax = max(emax, e)
-        if t <= third + 1e-12:
-            emax_first = max(emax_first, e)
-        if t >= 2 * third - 1e-12:
-            emax_last = max(emax_last, e)
         failed = ""
-        if not math.isfinite(e) or e > ENERGY_GROSS * e_ref:
-            failed = f"energy grew {e / e_ref:.3g}x (bound {ENERGY_GROSS:g}x)"
-            status = "energy"
-        else:
+        e = None
+        if done % energy_stride == 0 or done == total:
+            e = w.energy()
+            emax = max(emax, e)
+            if t <= third + 1e-12:
+                emax_first = max(emax_first, e)
+            if t >= 2 * third - 1e-12:
+                emax_last = max(emax_last, e)
+            if not math.isfinite(e) or e > ENERGY_GROSS * e_ref:
+                failed = f"energy grew {e / e_ref:.3g}x (bound {ENERGY_GROSS:g}x)"
+                status = "energy"
+        if not failed:
             slip = _slipped(w, x_prev, x, bonds, declared, rule_based, watch, watch_dir)
             if slip:
                 failed = slip
@@ -147,13 +155,11 @@ def run(task: dict) -> dict:
             reason, fail_time = failed, t
             if stop_on_fail:
                 break
-        if failed == "":
-            pass
         x_prev[:] = x
         if sample_stride and done % sample_stride == 0:
             ts.append(t)
             xs.append(x.copy())
-            es.append(e)
+            es.append(e if e is not None else w.energy())
             ps.append(w.momentum().copy())
 
     if status == "ok" and emax_last > ENERGY_SECULAR * max(emax_first, 1e-300) and emax_last > e0 * (1 + 1e-9):

@@ -76,11 +76,13 @@ def map_tasks(cfg: sw.SweepConfig):
                     r = cfg.slip_rest
                     T = max(1.0, 8 * r / u)
                     out.append(dict(scene=approach_scene(u, r, law), integrator=integ, dt=dt, T=T,
-                                    check_dt=min(dt, tau / 4), watch=[[0, 1]], tag=("slip", integ, law, dt, u)))
+                                    check_dt=min(dt, tau / 4), watch=[[0, 1]], energy_checks=32,
+                                    tag=("slip", integ, law, dt, u)))
             for u in cfg.tunnel_speeds:
                 T = 2.0 / u + 1.0
                 out.append(dict(scene=approach_scene(u, None), integrator=integ, dt=dt, T=T,
-                                check_dt=min(dt, tau / 4), watch=[[0, 1]], tag=("tunnel", integ, dt, u)))
+                                check_dt=min(dt, tau / 4), watch=[[0, 1]], energy_checks=32,
+                                tag=("tunnel", integ, dt, u)))
     return out
 
 

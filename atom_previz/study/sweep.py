@@ -147,8 +147,9 @@ def stability_task(scene, integrator, lo, hi, T, tau, bisections, tag=None, over
 def run_stability(task: dict) -> dict:
     """Bisect (in log dt) between a stable lo and an unstable hi; the largest stable dt found.
 
-    If lo is None, halve from hi until stable (at most 12 times); if hi is None,
-    double from lo until unstable (at most 12 times).
+    If lo is None, halve from hi until stable (at most `max_halvings` times, default
+    4: the limit is then reported as below hi / 16); if hi is None, double from lo
+    until unstable (at most 12 times).
     """
     def probe(dt):
         r = run(dict(scene=task["scene"], integrator=task["integrator"], dt=dt, T=task["T"],
@@ -167,7 +168,7 @@ def run_stability(task: dict) -> dict:
         else:
             return dict(tag=task["tag"], stable_dt=lo, unstable_dt=None, reason="stable over the whole range")
     if lo is None:
-        for _ in range(12):
+        for _ in range(task.get("max_halvings", 4)):
             ok, r = probe(hi / 2)
             if ok:
                 lo = hi / 2

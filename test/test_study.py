@@ -1,0 +1,151 @@
+"""Speed against accuracy (issue 5): the quick study, convergence orders, energy behaviour,
+the stability limit against linear theory, slip-through detection, and the Dask path.
+
+Timing is printed by the study, never asserted here.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from atom_previz import cli
+from atom_previz.engine.integrators import ORDER
+from atom_previz.study import runner
+from atom_previz.study.executors import DaskExecutor, SerialExecutor
+from atom_previz.study.scenes import approach_scene
+from atom_previz.study.sweep import dispatch
+
+TAU = 0.01
+SMOOTH = ("bond_damped", "bond_small_amplitude", "bond")
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    """`study --quick` through the CLI, as a user runs it; returns its output folder."""
+    out = tmp_path_factory.mktemp("study")
+    assert cli.main(["study", "--quick", "--out", str(out)]) == 0
+    return out
+
+
+def _summary(out):
+    with open(out / "summary.csv") as f:
+        return {(r["scene"], r["integrator"]): r for r in csv.DictReader(f)}
+
+
+def test_quick_study_writes_charts_and_tables(quick):
+    for name in ("results.md", "results.csv", "summary.csv", "pareto.png", "convergence.png", "energy_drift.png",
+                 "stability.png", "slip_map.png", "tunnel_map.png"):
+        assert (quick / name).stat().st_size > 0, name
+    md = (quick / "results.md").read_text()
+    assert "Reference: rk4" in md and "Stability criterion" in md and "noisy" in md
+    with open(quick / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["integrator"] for r in rows} == {"euler", "symplectic_euler", "velocity_verlet", "rk4"}
+    ok = [r for r in rows if r["status"] == "ok"]
+    # cost is measured in the same run as the error, and momentum is conserved (Newton's third law)
+    assert all(float(r["evals_per_s"]) > 0 and r["wall_per_s"] != "" for r in ok)
+    assert max(float(r["mom_err"]) for r in ok) < 1e-9
+
+
+def test_convergence_orders_on_smooth_scenes(quick):
+    """Measured orders on scenes without contact are within 0.3 of the classical ones.
+
+    Explicit Euler on the undamped paper bond (stretched 4 -> 2) leaves the asymptotic
+    range only below dt ~ 1e-5 (the full study reaches it), so there the quick sweep
+    has no asymptotic points and the bond counts for the other three methods.
+    """
+    s = _summary(quick)
+    checked = 0
+    for scene in SMOOTH:
+        for integ, theory in ORDER.items():
+            row = s[(scene, integ)]
+            if scene == "bond" and integ == "euler":
+                continue
+            order = float(row["order_measured"])
+            assert abs(order - theory) <= 0.3, (scene, integ, order, theory)
+            checked += 1
+    assert checked == 11
+
+
+def test_symplectic_euler_stability_limit_matches_linear_theory(quick):
+    """One nonlinear bond near its rest length: coefficient (d^2 - r^2)/d has slope 2 at d = r,
+    the impulse is per tick tau, so each atom's acceleration is 2 (d - r)/tau and the
+    separation obeys d'' = -4 (d - r)/tau (reduced mass 1/2): omega = 2/sqrt(tau).
+    Symplectic Euler is stable for omega dt < 2."""
+    omega = math.sqrt(4.0 / TAU)
+    theory = 2.0 / omega
+    found = float(_summary(quick)[("bond_small_amplitude", "symplectic_euler")]["stable_dt"])
+    assert abs(found / theory - 1.0) < 0.10, (found, theory)
+
+
+def _energy_series(integrator, dt, steps):
+    r = runner.run(dict(scene="paper_4_1_bond", integrator=integrator, dt=dt, T=steps * dt,
+                        sample_dt=steps * dt / 200, check_dt=steps * dt / 200, stop_on_fail=False))
+    assert r["steps"] == steps and r["status"] in ("ok", "energy"), r["reason"]
+    return (r["e"] - r["e0"]) / r["e0"]
+
+
+def test_euler_gains_energy_symplectic_methods_stay_bounded_over_1e5_steps():
+    n = 100_000
+    for integ in ("symplectic_euler", "velocity_verlet"):
+        de = np.abs(_energy_series(integ, TAU, n))
+        first, last = de[1:21].max(), de[-20:].max()
+        assert de.max() < 0.25, (integ, de.max())
+        assert last < 1.1 * first + 1e-12, (integ, first, last)  # bounded: no secular growth
+    # explicit Euler (Eq. 1 as printed) at the paper's dt blows up long before 1e5 steps; at
+    # tau/100 it survives, and its energy grows steadily
+    de = _energy_series("euler", TAU / 100, n)
+    assert de[-1] > 0.05
+    quarters = [de[i * 50:(i + 1) * 50].max() for i in range(4)]
+    assert quarters == sorted(quarters), quarters
+
+
+def _approach(u, rest, law, dt=1e-4):
+    return runner.run(dict(scene=approach_scene(u, rest, law), integrator="symplectic_euler", dt=dt,
+                           T=max(1.0, 8 * rest / u), check_dt=TAU / 4, watch=[[0, 1]]))
+
+
+def test_linear_bond_lets_atoms_slip_through_nonlinear_does_not():
+    """Section 3.2: bond at rest length 0.2, atoms approaching head-on at relative speed u.
+    A linear bond's barrier at d = 0 is r^2/(2 tau): slip above u = r sqrt(2/tau)."""
+    r = 0.2
+    uc = r * math.sqrt(2.0 / TAU)
+    assert _approach(0.8 * uc, r, "linear")["status"] == "ok"
+    slipped = _approach(1.2 * uc, r, "linear")
+    assert slipped["status"] == "slip", slipped["reason"]
+    assert _approach(1.2 * uc, r, "nonlinear")["status"] == "ok"
+
+
+def test_dask_executor_matches_serial_and_drives_advise(capsys):
+    distributed = pytest.importorskip("distributed")
+    tasks = [dict(scene="paper_4_3_headon_rest", integrator=i, dt=dt, T=3.0, sample_dt=0.04, check_dt=TAU, tag=(i, dt))
+             for i in ("symplectic_euler", "rk4") for dt in (0.005, 0.02)]
+    serial = {t["tag"]: r for t, r in SerialExecutor(progress=False).map(dispatch, tasks)}
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp",
+                                  dashboard_address=None) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://")
+        ex = DaskExecutor(address, progress=False)
+        try:
+            remote = {t["tag"]: r for t, r in ex.map(dispatch, tasks)}
+        finally:
+            ex.close()
+        assert remote.keys() == serial.keys()
+        for k in serial:
+            np.testing.assert_array_equal(remote[k]["x"], serial[k]["x"])
+            assert remote[k]["force_evals"] == serial[k]["force_evals"]
+        capsys.readouterr()
+        assert cli.main(["advise", "paper_4_3_headon_rest", "--tol", "0.01", "--json", "--dask", address]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert {"integrator", "dt", "error", "stable_dt"} <= rec.keys()
+    assert rec["error"] <= 0.01 and rec["stable_dt"] >= rec["dt"]
+
+
+def test_advise_reports_unreachable_tolerance_and_bad_scene(capsys):
+    assert cli.main(["advise", "no_such_scene", "--tol", "0.1", "--serial"]) == 2
+    assert "no such scene" in capsys.readouterr().err
+    assert cli.main(["advise", "paper_4_1_bond", "--tol", "-1"]) == 2
