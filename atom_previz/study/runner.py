@@ -18,7 +18,9 @@ dt is larger) the runner applies the study's failure criterion:
            or of a colliding pair closer than 2, turned by more than 90 degrees
            between two checks; for declared `watch` pairs (head-on scenes) any
            sign change of the separation along its initial direction counts
-           (this also catches a collision skipped over in one step).
+           (this also catches a collision skipped over in one step); and a
+           colliding pair never seen in contact whose straight path between two
+           checks passes within one radius (a collision skipped).
 
 Time spent inside World.step is measured separately from the checks.
 """
@@ -197,6 +199,15 @@ def _slipped(w, x_prev, x, bonds, declared, rule_based, watch, watch_dir) -> str
         if bad.size:
             i, k = pairs[bad[0]]
             return f"colliding atoms {i} and {k} went through each other"
+        # a collision skipped between two checks: the straight path between them brings
+        # the centres within one radius while neither check saw the pair in contact
+        dd = d1 - d0
+        s = np.clip(-np.einsum("ij,ij->i", d0, dd) / np.maximum(np.einsum("ij,ij->i", dd, dd), 1e-300), 0.0, 1.0)
+        closest = d0 + s[:, None] * dd
+        skipped = np.flatnonzero(~close & (np.einsum("ij,ij->i", closest, closest) < 1.0))
+        if skipped.size:
+            i, k = pairs[skipped[0]]
+            return f"atoms {i} and {k} skipped their collision (passed within 1 between checks)"
     if watch.size:
         d1 = x[watch[:, 1]] - x[watch[:, 0]]
         bad = np.flatnonzero(np.einsum("ij,ij->i", d1, watch_dir) < 0)

@@ -53,7 +53,8 @@ def approach_scene(u: float, rest: float | None, law: str = "nonlinear", tau: fl
             "collisions": [[0, 1]], "max_speed": 1.0e4}
 
 
-# name -> (scene spec, smooth, k_min for the full study, k_min for --quick, watch pairs)
+# name -> scene spec, smooth, k_min for the full study, k_min for --quick, optional watch
+# pairs and optional steps (trajectory horizon, default the scene's own `steps`)
 STUDY_SCENES = {
     "bond": dict(scene="paper_4_1_bond", smooth=True, k_min=-10, quick=-7),
     "bond_damped": dict(scene="paper_4_1_bond_damped", smooth=True, k_min=-10, quick=-7),
@@ -66,7 +67,9 @@ STUDY_SCENES = {
     "strings_rigid": dict(scene="paper_4_5_strings_rigid", smooth=False, k_min=-6, quick=-4),
     "short_to_long": dict(scene="paper_4_5_short_to_long", smooth=False, k_min=-6, quick=-4),
     "long_to_short": dict(scene="paper_4_5_long_to_short", smooth=False, k_min=-6, quick=-4),
-    "nonrigid_strings": dict(scene="paper_4_6_nonrigid_strings", smooth=False, k_min=-4, quick=-3),
+    # chaotic: rk4 at dt and dt/2 part by 1e-2 at t = 8 and by ~6 at t = 40, so trajectory
+    # errors use the first 8 s (first collision and entanglement); stability uses all 40 s
+    "nonrigid_strings": dict(scene="paper_4_6_nonrigid_strings", smooth=False, k_min=-5, quick=-3, steps=800),
     "stiff_packing": dict(scene="stiff_packing", smooth=False, k_min=-7, quick=-4),
 }
 QUICK_SCENES = ("bond", "bond_damped", "bond_small_amplitude", "headon_rest", "stiff_packing")

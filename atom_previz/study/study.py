@@ -129,7 +129,7 @@ def run_study(cfg: sw.SweepConfig, executor, out: str | Path | None = "docs/stud
     stab_tasks = []
     for name in cfg.scenes:
         entry = sw.scene_entry(name)
-        T, tau = sw.scene_horizon(entry)
+        T, tau = sw.scene_horizon(entry, stability=True)
         for integ in cfg.integrators:
             pts = [(r["dt"], r["status"]) for r in rows if r["scene"] == name and r["integrator"] == integ]
             lo, hi = sw.grid_limits([p[0] for p in pts], [p[1] for p in pts])
@@ -234,7 +234,10 @@ def markdown(results: dict) -> str:
              "simulated second (deterministic); wall time is in the CSV beside it.\n")
     L.append("## Method\n")
     L.append("- ODE: a = (J(x) - m v)/tau + g with J the paper's impulse per tick (Eq. 2-4); dt independent of "
-             "tau = 0.01. Each scene runs for its own horizon (scene `steps` x tau).")
+             "tau = 0.01. Each scene runs for its own horizon (scene `steps` x tau), except the chaotic "
+             "non-rigid strings (Section 4.6): rk4 at dt and dt/2 part by 0.01 at t = 8 s and by ~6 at t = 40 s, "
+             "so their trajectory errors cover the first 8 s (first collision, entanglement); stability runs "
+             "always cover the scene's whole run.")
     L.append("- dt sweep: tau x 2^k from far below the paper's 0.01 up to 32 tau (well past every failure).")
     L.append(f"- Reference: rk4 at the finest sweep dt / {cfg.ref_factor}; its own error is estimated as the max "
              "position difference from rk4 at twice that dt (an upper bound: rk4 at 2h). Errors below "

@@ -61,9 +61,11 @@ def scene_entry(name: str) -> dict:
     return dict(scene=name, smooth=False, k_min=-5, quick=-3, name=name)
 
 
-def scene_horizon(entry: dict) -> tuple[float, float]:
+def scene_horizon(entry: dict, stability: bool = False) -> tuple[float, float]:
+    """(T, tau): the trajectory horizon (entry `steps` or the scene's), or the scene's full run."""
     m = scene_model(entry["scene"])
-    return m.steps * m.tau, m.tau
+    steps = m.steps if stability else entry.get("steps", m.steps)
+    return steps * m.tau, m.tau
 
 
 def sample_dt_for(T: float, tau: float, max_samples: int = 256) -> float:
@@ -149,7 +151,8 @@ def run_stability(task: dict) -> dict:
 
     If lo is None, halve from hi until stable (at most `max_halvings` times, default
     4: the limit is then reported as below hi / 16); if hi is None, double from lo
-    until unstable (at most 12 times).
+    until unstable (at most `max_doublings` times, default 3, and while the run keeps
+    at least 4 steps); if none fails, the limit is reported as "none up to" that dt.
     """
     def probe(dt):
         r = run(dict(scene=task["scene"], integrator=task["integrator"], dt=dt, T=task["T"],
@@ -158,15 +161,22 @@ def run_stability(task: dict) -> dict:
 
     lo, hi = task["lo"], task["hi"]
     fail = None
+    if lo is not None and task.get("verify", True):
+        ok, r = probe(lo)  # the sweep may have used a shorter horizon
+        if not ok:
+            lo, hi, fail = None, lo, r
     if hi is None:
-        for _ in range(12):
+        for _ in range(task.get("max_doublings", 3)):
+            if 2 * lo > task["T"] / 4:  # keep at least 4 steps in the run
+                break
             ok, r = probe(2 * lo)
             if not ok:
                 hi, fail = 2 * lo, r
                 break
             lo = 2 * lo
-        else:
-            return dict(tag=task["tag"], stable_dt=lo, unstable_dt=None, reason="stable over the whole range")
+        if hi is None:
+            return dict(tag=task["tag"], stable_dt=lo, unstable_dt=None,
+                        reason=f"none: no failure up to dt {lo:.3g}")
     if lo is None:
         for _ in range(task.get("max_halvings", 4)):
             ok, r = probe(hi / 2)
