@@ -252,6 +252,22 @@ def markdown(results: dict) -> str:
              "change of the separation along its start direction. The largest stable dt is the largest grid dt "
              f"with every finer one stable, refined by {cfg.bisections} log-bisections.\n")
 
+    L.append("## Reading the results\n")
+    L.append("- Orders are fitted on the finest (up to 4) stable points whose error lies between the floor above "
+             f"and {sw.ERROR_CEILING:g}; '-' means fewer than 2 such points (explicit Euler on bonded scenes "
+             "never gets below 0.1 in the sweep).")
+    L.append("- The engine's symplectic Euler (Appendix A: v += j, then c += tick v) produces exactly the positions "
+             "of velocity Verlet started from velocity v0 + dt a(x0)/2 (without damping): it differs only in "
+             "the start. When the scene starts with zero acceleration (strings at rest length, collisions before "
+             "contact) its positions are second order and identical to velocity Verlet's; when it starts "
+             "stretched (the bonds of Section 4.1) it is first order.")
+    L.append("- Contact makes the force's derivative jump at distance 2 (Eq. 4). The error then depends on where "
+             "the contact begins and ends inside a step, so error against dt is erratic and the fitted slopes of "
+             "collision scenes (about 1 to 2.5) are envelopes of order about 2, for every method including rk4.")
+    L.append("- The criterion detects breakage, not inaccuracy: a collision at a dt so large that it multiplies "
+             f"the energy by less than {ENERGY_GROSS:g} once (e.g. the non-aligned collision with an atom at rest at "
+             "dt >= 0.08, position error >= 8) is not flagged; the error columns show it. "
+             "Map thresholds are grid values (speeds 2^(k/2)).\n")
     L.append("## Per scene: measured order and stability limit\n")
     L.append("| scene | integrator | order (theory) | largest stable dt | fails by | reference dt (err est) |")
     L.append("| --- | --- | --- | --- | --- | --- |")
