@@ -9,10 +9,21 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from . import sweep as sw
 from .runner import scene_model
 
 ADVISE_K = (-5, 3)  # dt = tau * 2**k
+
+
+def _head_on(model) -> bool:
+    """Two atoms moving along the line through their centres: their order must not flip."""
+    if model.n_atoms != 2 or model.n_bonds:
+        return False
+    d = model.x0[1] - model.x0[0]
+    u = model.v0[1] - model.v0[0]
+    return bool(np.linalg.norm(np.cross(d, u)) <= 1e-9 * np.linalg.norm(d) * max(np.linalg.norm(u), 1e-300))
 
 
 def advise(scene: str, tol: float, executor, steps: int | None = None, k_range=ADVISE_K, log=print) -> dict:
@@ -21,7 +32,7 @@ def advise(scene: str, tol: float, executor, steps: int | None = None, k_range=A
     T = (steps if steps is not None else model.steps) * tau
     sdt = sw.sample_dt_for(T, tau)
     grid = sw.dt_grid(tau, *k_range)
-    watch = [[0, 1]] if model.n_atoms == 2 and model.n_bonds == 0 else []
+    watch = [[0, 1]] if _head_on(model) else []
     tasks = [dict(scene=scene, integrator=i, dt=dt, T=T, sample_dt=sdt, check_dt=tau, watch=watch,
                   tag=("sweep", i, dt)) for i in sw.INTEGRATOR_NAMES for dt in grid]
     h = grid[0] / 8
