@@ -244,12 +244,15 @@ def markdown(results: dict) -> str:
              f"max({sw.ERROR_FLOOR:g}, 10 x that estimate) are not used for orders.")
     L.append("- Errors: max position error over the run (at common sample times, up to 256 per run), final "
              "velocity error, energy error |E(t) - E_ref(t)| / E0, momentum error |P(t) - P0|.")
-    L.append(f"- Stability criterion, checked every tau (every step above tau): **blowup** = non-finite state or an "
+    L.append(f"- Stability criterion (slip checked every tau, or every step above tau; energy at 256 points per "
+             "run): **blowup** = non-finite state or an "
              f"atom faster than max_speed (the engine's SimulationError); **energy** = energy above {ENERGY_GROSS:g} "
              f"x E0, or max energy in the last third of the run above {ENERGY_SECULAR:g} x that of the first third "
              "(unbounded growth); **slip** = a bonded pair, or a colliding pair closer than 2, whose separation turns "
              "by more than 90 degrees between checks (atoms went through each other), or for head-on scenes a sign "
-             "change of the separation along its start direction. The largest stable dt is the largest grid dt "
+             "change of the separation along its start direction, or a colliding pair never seen in contact whose "
+             "straight path between two checks passes within 1 (a skipped collision). The largest stable dt is "
+             "the largest grid dt "
              f"with every finer one stable, refined by {cfg.bisections} log-bisections.\n")
 
     L.append("## Reading the results\n")
