@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test sim scenes bench-engine bench-node clean
+.PHONY: venv test sim scenes bench-engine bench-node study study-quick clean
 
 venv: $(STAMP)
 
@@ -30,6 +30,12 @@ bench-engine: $(STAMP)
 # node figures (issue 3): achieved real-time factor at 1k/10k/100k atoms, message build times
 bench-node: $(STAMP)
 	$(PY) scripts/bench_node.py
+# speed against accuracy (issue 5): the full study writes docs/study/ (~15 min on 2 shared cores)
+study: $(STAMP)
+	$(PY) -m atom_previz study --out docs/study
+
+study-quick: $(STAMP)
+	$(PY) -m atom_previz study --quick --out build/study-quick
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -20,6 +20,8 @@ COMMANDS = {
     "recover": ("atom_previz.commands.recover", "make a killed recording readable again (keeps complete chunks)"),
     "train": ("atom_previz.commands.train", "train the packaged pusher controller (MLP, CMA-ES), headless"),
     "sim": ("atom_previz.commands.sim", "the ROS 2 node: run a scene live, take force commands, publish atoms"),
+    "study": ("atom_previz.commands.study", "speed against accuracy: sweep integrators x dt, write charts and tables"),
+    "advise": ("atom_previz.commands.advise", "the cheapest integrator and dt for a scene under an error tolerance"),
 }
 
 
