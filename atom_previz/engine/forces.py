@@ -9,7 +9,7 @@ count, and fb(i, r, k) = -fb(k, r, i) holds bit for bit (c_i - c_k is exactly
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from . import neighbors
 
@@ -18,7 +18,7 @@ LAW_LINEAR = 1
 COLLISION_DISTANCE = 2.0  # sum of the radii of two unit balls
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def bond_coefficient(d2, r, law):
     """Eq. 3 coefficient 1 - r^2/|d|^2 (nonlinear, no square root) or 1 - r/|d| (linear)."""
     if law == LAW_NONLINEAR:
@@ -52,51 +52,64 @@ def add_bond_impulses(x, bond_start, bond_other, bond_rest, bond_law, out):
         out[i, 2] += az
 
 
-@njit(cache=True)
-def add_collision_impulses(x, nbr_start, nbr_idx, out):
-    """out[i] += sum over contacts of fc(i, k) = min{0, fb(i, 2, k)} (Eq. 4).
+def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
+    """out[i] = J_i, the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
 
-    nbr_idx lists, per atom, the candidate partners it may collide with (a
-    Verlet list); only pairs closer than 2 push.
+    A gather: atom i sums its own bonds (CSR order, partners ascending) and
+    then its own Verlet-list partners (ascending; only pairs closer than 2
+    push), so the sums run in the same order whatever the thread count, the
+    skin or the moment the list was built. Written out, with no helper calls
+    inside the loop (numba's per-call array bookkeeping would dominate).
     """
-    n = x.shape[0]
     lim = COLLISION_DISTANCE * COLLISION_DISTANCE
-    for i in range(n):
-        s = nbr_start[i]
-        e = nbr_start[i + 1]
-        if s == e:
-            continue
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
+    for i in prange(x.shape[0]):
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
-        for p in range(s, e):
-            k = nbr_idx[p]
+        bx = 0.0
+        by = 0.0
+        bz = 0.0
+        for e in range(bond_start[i], bond_start[i + 1]):
+            k = bond_other[e]
+            dx = x[k, 0] - xi0
+            dy = x[k, 1] - xi1
+            dz = x[k, 2] - xi2
+            d2 = dx * dx + dy * dy + dz * dz
+            c = bond_coefficient(d2, bond_rest[e], bond_law[e])
+            bx += c * dx
+            by += c * dy
+            bz += c * dz
+        cx = 0.0
+        cy = 0.0
+        cz = 0.0
+        for p in range(nbr_n[i]):
+            k = nbr[i, p]
             dx = x[k, 0] - xi0
             dy = x[k, 1] - xi1
             dz = x[k, 2] - xi2
             d2 = dx * dx + dy * dy + dz * dz
             if d2 < lim:
                 c = 1.0 - lim / d2
-                ax += c * dx
-                ay += c * dy
-                az += c * dz
-        out[i, 0] += ax
-        out[i, 1] += ay
-        out[i, 2] += az
+                cx += c * dx
+                cy += c * dy
+                cz += c * dz
+        out[i, 0] = bx + cx
+        out[i, 1] = by + cy
+        out[i, 2] = bz + cz
+
+
+impulses, impulses_parallel = neighbors.serial_and_parallel(_impulses)
 
 
 @njit(cache=True)
-def count_contacts(x, nbr_start, nbr_idx):
+def count_contacts(x, nbr, nbr_n):
     """Number of colliding pairs (|c_k - c_i| < 2), each pair counted once."""
     n = x.shape[0]
     lim = COLLISION_DISTANCE * COLLISION_DISTANCE
     c = 0
     for i in range(n):
-        for p in range(nbr_start[i], nbr_start[i + 1]):
-            k = nbr_idx[p]
+        for p in range(nbr_n[i]):
+            k = nbr[i, p]
             if k > i:
                 dx = x[k, 0] - x[i, 0]
                 dy = x[k, 1] - x[i, 1]
@@ -115,8 +128,23 @@ def damping_impulse(v: np.ndarray, damping: np.ndarray) -> np.ndarray:
 # one heterogeneous tuple; see world.World for how it is built):
 #   0 bond_start 1 bond_other 2 bond_rest 3 bond_law
 #   4 members 5 skin 6 cutoff 7 group 8 group_index 9 rule 10 self_gap
-#   11 pair_start 12 pair_other 13 x_ref 14 nbr_start 15 nbr_idx 16 meta
-#   17 order 18 keys 19 cell
+#   11 pair_start 12 pair_other 13 x_ref 14 nbr 15 nbr_n 16 meta
+#   17 cell_start 18 cell_atoms 19 grid 20 parallel (bool)
+@njit(cache=True)
+def ensure_list(x, system):
+    """Keep the Verlet list valid for x; False if it needs wider rows (the caller grows it)."""
+    meta = system[16]
+    if neighbors.needs_rebuild(x, system[13], system[4], system[5], meta):
+        if system[20]:
+            return neighbors.build_parallel(x, system[4], system[6], system[7], system[8], system[9], system[10],
+                                            system[0], system[1], system[11], system[12], system[13], system[14],
+                                            system[15], meta, system[17], system[18], system[19])
+        return neighbors.build(x, system[4], system[6], system[7], system[8], system[9], system[10],
+                               system[0], system[1], system[11], system[12], system[13], system[14],
+                               system[15], meta, system[17], system[18], system[19])
+    return True
+
+
 @njit(cache=True)
 def evaluate(x, system, out):
     """out = total impulse per tick on every atom from bonds and collisions (Eq. 3 + 4).
@@ -124,14 +152,11 @@ def evaluate(x, system, out):
     Keeps the Verlet list valid first. Returns False if the list needs more
     capacity (the caller grows it and retries the step).
     """
-    meta = system[16]
-    if neighbors.needs_rebuild(x, system[13], system[4], system[5], meta):
-        if not neighbors.build(x, system[4], system[6], system[7], system[8], system[9], system[10],
-                               system[0], system[1], system[11], system[12], system[13], system[14],
-                               system[15], meta, system[17], system[18], system[19]):
-            return False
-    out[:, :] = 0.0
-    add_bond_impulses(x, system[0], system[1], system[2], system[3], out)
-    add_collision_impulses(x, system[14], system[15], out)
-    meta[neighbors.META_EVALS] += 1
+    if not ensure_list(x, system):
+        return False
+    if system[20]:
+        impulses_parallel(x, system[0], system[1], system[2], system[3], system[14], system[15], out)
+    else:
+        impulses(x, system[0], system[1], system[2], system[3], system[14], system[15], out)
+    system[16][neighbors.META_EVALS] += 1
     return True

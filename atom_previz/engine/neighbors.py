@@ -1,25 +1,45 @@
 """Verlet neighbour lists for collisions, built over a cell grid (no N^2 loop).
 
-Only atoms that take part in some collision rule enter the grid. A pair enters
-an atom's list when it is within 2 + skin and the scene's collision rules allow
-it; the list is rebuilt when any atom has moved more than skin / 2 since the
-last build, so no contact closer than 2 is ever missed.
+Only atoms that take part in some collision rule (the "members") enter the
+grid. A pair enters an atom's list when it is within 2 + skin and the scene's
+collision rules allow it; the list is rebuilt when any member has moved more
+than skin / 2 since the last build, so no contact closer than 2 is ever missed.
+
+Layout (no per-step allocation, a per-atom gather downstream):
+  * the grid is a counting sort of the members by cell (cell_start: CSR over
+    cells, cell_atoms: member atoms in cell order, ascending within a cell);
+  * the list is one fixed-width row per atom, nbr[i, :nbr_n[i]] (int32),
+    sorted by atom index. Sorted rows make every force sum independent of the
+    grid, the skin, the build moment and the thread count: the contact sum of
+    atom i always runs over its partners k in ascending order.
+Rows are filled per atom (each atom writes only its own row), so the parallel
+build is bit-identical to the serial one.
 """
 from __future__ import annotations
 
-import numpy as np
-from numba import njit
+import types
 
-from .model import RULE_ALL, RULE_EXCEPT_BONDED, RULE_NONE
+import numpy as np
+from numba import njit, prange
+
+from .model import RULE_EXCEPT_BONDED, RULE_NONE
+
+COLLISION_DISTANCE = 2.0  # sum of the radii of two unit balls
 
 # meta array layout (int64): the list's bookkeeping, shared with the run loop
-META_VALID = 0  # 1 when the list matches x_ref
+META_VALID = 0  # 1 when the list is valid for the current positions (no member moved > skin/2)
 META_BUILDS = 1  # how many times the list was built
-META_USED = 2  # entries used in nbr_idx
-META_NEED = 3  # entries a failed build needed (capacity overflow)
+META_USED = 2  # entries used in the list (sum of row lengths)
+META_NEED = 3  # row width a failed build needed (capacity overflow)
 META_FCACHE = 4  # 1 when the integrator's cached impulses match the current positions
 META_EVALS = 5  # force evaluations done (for cost accounting)
-META_SIZE = 6
+META_NCELLS = 6  # cells in the grid of the last build
+META_SIZE = 7
+
+
+def cell_capacity(n_members: int) -> int:
+    """Cells the grid may use (the cell size grows for sparse scenes to stay within it)."""
+    return max(2 * n_members, 4096)
 
 
 @njit(cache=True, inline="always")
@@ -39,142 +59,231 @@ def csr_contains(start, other, i, k):
     return False
 
 
-@njit(cache=True)
-def pair_allowed(i, k, group, group_index, rule, self_gap, bond_start, bond_other, pair_start, pair_other):
-    """The scene's collision rules for atoms i != k (symmetric in i, k)."""
-    gi = group[i]
+@njit(cache=True, inline="always")
+def allowed(i, k, gi, gxi, gap_i, group, group_index, rule, bond_start, bond_other, pair_start, pair_other,
+            has_pairs):
+    """The scene's collision rules for atoms i != k (symmetric in i, k); gi, gxi, gap_i are i's."""
     gk = group[k]
     r = rule[gi, gk]
     if r != RULE_NONE:
         ok = True
         if gi == gk:
-            gap = group_index[i] - group_index[k]
+            gap = group_index[k] - gxi
             if gap < 0:
                 gap = -gap
-            if gap < self_gap[gi]:
+            if gap < gap_i:
                 ok = False
         if ok and r == RULE_EXCEPT_BONDED and csr_contains(bond_start, bond_other, i, k):
             ok = False
         if ok:
             return True
-    if pair_start[-1] > 0:
+    if has_pairs:
         return csr_contains(pair_start, pair_other, i, k)
     return False
 
 
 @njit(cache=True)
+def pair_allowed(i, k, group, group_index, rule, self_gap, bond_start, bond_other, pair_start, pair_other):
+    """The scene's collision rules for atoms i != k (symmetric in i, k)."""
+    gi = group[i]
+    return allowed(i, k, gi, group_index[i], self_gap[gi], group, group_index, rule, bond_start, bond_other,
+                   pair_start, pair_other, pair_start[-1] > 0)
+
+
+@njit(cache=True)
 def needs_rebuild(x, x_ref, members, skin, meta):
-    """True when the list is invalid or some member moved more than skin/2 since the build."""
+    """True when the list is invalid or some member moved farther than its margin since the build.
+
+    x_ref[i, :3] is atom i's position at the build and x_ref[i, 3] the square of
+    the displacement it may make before the list can miss a contact: half its
+    margin, which is at least skin/2 (see build). skin is kept for the signature.
+    """
     if meta[META_VALID] == 0:
         return True
-    lim = 0.25 * skin * skin
     for a in range(members.shape[0]):
         i = members[a]
         dx = x[i, 0] - x_ref[i, 0]
         dy = x[i, 1] - x_ref[i, 1]
         dz = x[i, 2] - x_ref[i, 2]
-        if dx * dx + dy * dy + dz * dz > lim:
+        if dx * dx + dy * dy + dz * dz > x_ref[i, 3]:
             return True
     return False
 
 
 @njit(cache=True)
-def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bond_other,
-          pair_start, pair_other, x_ref, nbr_start, nbr_idx, meta, order, keys, cell):
+def bin_members(x, members, cutoff, cell_start, cell_atoms, grid):
+    """Counting sort of the members into cubic cells of side >= cutoff.
+
+    grid (float64[7]) receives lo0, lo1, lo2, cell size, dims0, dims1, dims2.
+    Returns the number of cells used (<= len(cell_start) - 1).
+    """
+    m = members.shape[0]
+    lo0 = np.inf
+    lo1 = np.inf
+    lo2 = np.inf
+    hi0 = -np.inf
+    hi1 = -np.inf
+    hi2 = -np.inf
+    for a in range(m):
+        i = members[a]
+        lo0 = min(lo0, x[i, 0])
+        lo1 = min(lo1, x[i, 1])
+        lo2 = min(lo2, x[i, 2])
+        hi0 = max(hi0, x[i, 0])
+        hi1 = max(hi1, x[i, 1])
+        hi2 = max(hi2, x[i, 2])
+    cap = cell_start.shape[0] - 1
+    cs = cutoff
+    while True:  # grow the cells of sparse scenes until the grid fits the capacity
+        d0 = np.int64((hi0 - lo0) / cs) + 1
+        d1 = np.int64((hi1 - lo1) / cs) + 1
+        d2 = np.int64((hi2 - lo2) / cs) + 1
+        if float(d0) * float(d1) * float(d2) <= cap:
+            break
+        cs *= 1.2599210498948732  # 2 ** (1/3): at most twice fewer cells per round
+    ncells = d0 * d1 * d2
+    grid[0] = lo0
+    grid[1] = lo1
+    grid[2] = lo2
+    grid[3] = cs
+    grid[4] = d0
+    grid[5] = d1
+    grid[6] = d2
+    for c in range(ncells + 1):
+        cell_start[c] = 0
+    for a in range(m):
+        i = members[a]
+        c = cell_key(x[i, 0], x[i, 1], x[i, 2], lo0, lo1, lo2, cs, d0, d1, d2)
+        cell_start[c + 1] += 1
+    for c in range(ncells):
+        cell_start[c + 1] += cell_start[c]
+    for a in range(m):  # members ascend, so each cell lists its atoms in ascending order
+        i = members[a]
+        c = cell_key(x[i, 0], x[i, 1], x[i, 2], lo0, lo1, lo2, cs, d0, d1, d2)
+        cell_atoms[cell_start[c]] = i
+        cell_start[c] += 1
+    for c in range(ncells, 0, -1):
+        cell_start[c] = cell_start[c - 1]
+    cell_start[0] = 0
+    return ncells
+
+
+@njit(cache=True)
+def cell_key(v0, v1, v2, lo0, lo1, lo2, cs, d0, d1, d2):
+    """Row-major cell index of a point (z fastest)."""
+    return (cell_coord(v0, lo0, cs, d0) * d1 + cell_coord(v1, lo1, cs, d1)) * d2 + cell_coord(v2, lo2, cs, d2)
+
+
+@njit(cache=True)
+def cell_coord(v, lo, cs, dims):
+    """Cell coordinate of v along one axis, clamped to the grid."""
+    c = np.int64((v - lo) / cs)
+    if c >= dims:
+        c = dims - 1
+    if c < 0:
+        c = 0
+    return c
+
+
+def serial_and_parallel(py_func):
+    """Compile one kernel source twice: serial and parallel=True.
+
+    The serial copy sees `prange` as plain `range` (numba's serial prange
+    loops run slower than range loops); the parallel copy gets its own name
+    so numba's on-disk cache keeps the two apart. Both run the same per-atom
+    arithmetic in the same order, so their results are bit-identical; only the
+    loop over atoms is shared out among threads. Call this after every global
+    the kernel uses is defined (the serial copy snapshots the module globals).
+    """
+    serial_globals = dict(py_func.__globals__)
+    serial_globals["prange"] = range
+    serial = types.FunctionType(py_func.__code__, serial_globals, py_func.__name__, py_func.__defaults__,
+                                py_func.__closure__)
+    serial.__qualname__ = py_func.__qualname__
+    serial.__doc__ = py_func.__doc__
+    serial.__module__ = py_func.__module__
+    clone = types.FunctionType(py_func.__code__, py_func.__globals__, py_func.__name__ + "_parallel",
+                               py_func.__defaults__, py_func.__closure__)
+    clone.__qualname__ = py_func.__qualname__ + "_parallel"
+    clone.__doc__ = py_func.__doc__
+    clone.__module__ = py_func.__module__
+    return njit(cache=True)(serial), njit(cache=True, parallel=True)(clone)
+
+
+def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bond_other, pair_start,
+           pair_other, x_ref, nbr, nbr_n, meta, cell_start, cell_atoms, grid):
     """Build the full (both directions) Verlet list of the member atoms.
 
-    Returns False when nbr_idx is too small (meta[META_NEED] tells the size).
-    order, keys, cell are scratch arrays of len(members) (int64, int64, (M, 3) int64).
+    Each member's row: its allowed partners within the cutoff, ascending.
+    Returns False when the rows are too narrow (meta[META_NEED] tells the width needed).
+    The loop body is written out (no helper calls): numba's per-call array
+    bookkeeping would cost more than the distance test.
     """
     n = x.shape[0]
-    m = members.shape[0]
     meta[META_VALID] = 0
-    nbr_start[:] = 0
+    for i in prange(n):
+        nbr_n[i] = 0
+    m = members.shape[0]
     if m == 0:
         meta[META_USED] = 0
         meta[META_VALID] = 1
         meta[META_BUILDS] += 1
         return True
-    lo = np.empty(3)
-    hi = np.empty(3)
-    for d in range(3):
-        lo[d] = np.inf
-        hi[d] = -np.inf
-    for a in range(m):
-        i = members[a]
-        for d in range(3):
-            v = x[i, d]
-            if v < lo[d]:
-                lo[d] = v
-            if v > hi[d]:
-                hi[d] = v
-    cs = cutoff
-    # keep the cell count representable: grow cells for very sparse scenes
-    while True:
-        dims0 = np.int64((hi[0] - lo[0]) / cs) + 1
-        dims1 = np.int64((hi[1] - lo[1]) / cs) + 1
-        dims2 = np.int64((hi[2] - lo[2]) / cs) + 1
-        if float(dims0) * float(dims1) * float(dims2) < 4.0e18:
-            break
-        cs *= 2.0
-    for a in range(m):
-        i = members[a]
-        c0 = np.int64((x[i, 0] - lo[0]) / cs)
-        c1 = np.int64((x[i, 1] - lo[1]) / cs)
-        c2 = np.int64((x[i, 2] - lo[2]) / cs)
-        if c0 >= dims0:
-            c0 = dims0 - 1
-        if c1 >= dims1:
-            c1 = dims1 - 1
-        if c2 >= dims2:
-            c2 = dims2 - 1
-        cell[a, 0] = c0
-        cell[a, 1] = c1
-        cell[a, 2] = c2
-        keys[a] = (c0 * dims1 + c1) * dims2 + c2
-    order[:] = np.argsort(keys, kind="mergesort")
-    skeys = keys[order]
-    lim = cutoff * cutoff
-    cap = nbr_idx.shape[0]
-    used = 0
+    meta[META_NCELLS] = bin_members(x, members, cutoff, cell_start, cell_atoms, grid)
     has_pairs = pair_start[n] > 0
-    nxt = 0  # next atom whose row start is still to be written
-    for a in range(m):  # members are in ascending atom order: rows form a CSR over all atoms
+    cutoff2 = cutoff * cutoff
+    lo0 = grid[0]
+    lo1 = grid[1]
+    lo2 = grid[2]
+    cs = grid[3]
+    d0 = np.int64(grid[4])
+    d1 = np.int64(grid[5])
+    d2 = np.int64(grid[6])
+    width = nbr.shape[1]
+    for a in prange(m):
         i = members[a]
-        while nxt <= i:
-            nbr_start[nxt] = used
-            nxt += 1
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
+        c0 = cell_coord(xi0, lo0, cs, d0)
+        c1 = cell_coord(xi1, lo1, cs, d1)
+        c2 = cell_coord(xi2, lo2, cs, d2)
         gi = group[i]
         gxi = group_index[i]
         gap_i = self_gap[gi]
-        z_lo = max(cell[a, 2] - 1, 0)
-        z_hi = min(cell[a, 2] + 1, dims2 - 1)
-        for o0 in range(-1, 2):
-            q0 = cell[a, 0] + o0
-            if q0 < 0 or q0 >= dims0:
-                continue
-            for o1 in range(-1, 2):
-                q1 = cell[a, 1] + o1
-                if q1 < 0 or q1 >= dims1:
-                    continue
-                # the three cells along z of one (q0, q1) column are contiguous in key order
-                base = (q0 * dims1 + q1) * dims2
-                s = np.searchsorted(skeys, base + z_lo)
-                key_hi = base + z_hi
-                while s < m and skeys[s] <= key_hi:
-                    k = members[order[s]]
-                    s += 1
+        z_lo = max(c2 - 1, 0)
+        z_hi = min(c2 + 1, d2 - 1)
+        # atoms outside the 3x3x3 block of cells are at least this far (no cells beyond the grid)
+        face = np.inf
+        if c0 >= 2:
+            face = min(face, xi0 - (lo0 + (c0 - 1) * cs))
+        if c0 + 2 < d0:
+            face = min(face, lo0 + (c0 + 2) * cs - xi0)
+        if c1 >= 2:
+            face = min(face, xi1 - (lo1 + (c1 - 1) * cs))
+        if c1 + 2 < d1:
+            face = min(face, lo1 + (c1 + 2) * cs - xi1)
+        if c2 >= 2:
+            face = min(face, xi2 - (lo2 + (c2 - 1) * cs))
+        if c2 + 2 < d2:
+            face = min(face, lo2 + (c2 + 2) * cs - xi2)
+        face -= 1e-9 * cs  # cell rounding
+        near2 = face * face if face < np.inf else np.inf
+        cnt = 0
+        for q0 in range(max(c0 - 1, 0), min(c0 + 1, d0 - 1) + 1):
+            for q1 in range(max(c1 - 1, 0), min(c1 + 1, d1 - 1) + 1):
+                base = (q0 * d1 + q1) * d2  # the cells along z of one column are contiguous
+                for p in range(cell_start[base + z_lo], cell_start[base + z_hi + 1]):
+                    k = cell_atoms[p]
                     if k == i:
                         continue
                     dx = x[k, 0] - xi0
                     dy = x[k, 1] - xi1
                     dz = x[k, 2] - xi2
-                    if dx * dx + dy * dy + dz * dz > lim:
+                    dd = dx * dx + dy * dy + dz * dz
+                    if dd > cutoff2 and dd >= near2:
                         continue
-                    # pair_allowed(), written out: a call per candidate costs more than the test
+                    # the collision rules (pair_allowed), written out
                     gk = group[k]
                     r = rule[gi, gk]
                     ok = False
@@ -187,44 +296,109 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
                             if gap < gap_i:
                                 ok = False
                         if ok and r == RULE_EXCEPT_BONDED:
-                            lo_b = bond_start[i]
-                            hi_b = bond_start[i + 1]
-                            while lo_b < hi_b:
-                                mid = (lo_b + hi_b) // 2
+                            lo = bond_start[i]
+                            hi = bond_start[i + 1]
+                            while lo < hi:
+                                mid = (lo + hi) // 2
                                 if bond_other[mid] < k:
-                                    lo_b = mid + 1
+                                    lo = mid + 1
                                 elif bond_other[mid] > k:
-                                    hi_b = mid
+                                    hi = mid
                                 else:
                                     ok = False
                                     break
                     if not ok and has_pairs:
-                        lo_b = pair_start[i]
-                        hi_b = pair_start[i + 1]
-                        while lo_b < hi_b:
-                            mid = (lo_b + hi_b) // 2
+                        lo = pair_start[i]
+                        hi = pair_start[i + 1]
+                        while lo < hi:
+                            mid = (lo + hi) // 2
                             if pair_other[mid] < k:
-                                lo_b = mid + 1
+                                lo = mid + 1
                             elif pair_other[mid] > k:
-                                hi_b = mid
+                                hi = mid
                             else:
                                 ok = True
                                 break
                     if not ok:
                         continue
-                    if used < cap:
-                        nbr_idx[used] = k
-                    used += 1
-    while nxt <= n:
-        nbr_start[nxt] = used
-        nxt += 1
-    if used > cap:
-        meta[META_NEED] = used
+                    if dd > cutoff2:  # the nearest allowed partner left out sets the margin
+                        near2 = dd
+                        continue
+                    if cnt < width:  # insert into the sorted row
+                        q = cnt
+                        while q > 0 and nbr[i, q - 1] > k:
+                            nbr[i, q] = nbr[i, q - 1]
+                            q -= 1
+                        nbr[i, q] = k
+                    cnt += 1
+        nbr_n[i] = cnt  # > width: the build failed and the rows must grow
+        # margin: how much closer than at the build any unlisted partner may come before it touches;
+        # atom i may move half of it (its partner the other half). At least skin, as near2 >= cutoff^2.
+        margin = np.sqrt(near2) - COLLISION_DISTANCE
+        x_ref[i, 3] = 0.25 * margin * margin * (1.0 - 1e-12) if margin < np.inf else np.inf
+    most = 0
+    used = 0
+    for a in range(m):
+        cnt = nbr_n[members[a]]
+        if cnt > most:
+            most = cnt
+        used += cnt
+    if most > width:
+        meta[META_NEED] = most
         return False
-    for i in range(n):
-        for d in range(3):
-            x_ref[i, d] = x[i, d]
+    for i in prange(n):
+        x_ref[i, 0] = x[i, 0]
+        x_ref[i, 1] = x[i, 1]
+        x_ref[i, 2] = x[i, 2]
     meta[META_USED] = used
     meta[META_VALID] = 1
     meta[META_BUILDS] += 1
     return True
+
+
+build, build_parallel = serial_and_parallel(_build)
+
+
+def pairs_within(x: np.ndarray, cutoff: float) -> np.ndarray:
+    """All pairs (i < k) closer than cutoff, through the cell grid (no N^2 loop)."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    n = x.shape[0]
+    members = np.arange(n, dtype=np.int64)
+    group = np.zeros(n, dtype=np.int32)
+    rule = np.full((1, 1), 1, dtype=np.int8)  # RULE_ALL
+    zero_csr = np.zeros(n + 1, dtype=np.int64)
+    empty = np.zeros(0, dtype=np.int64)
+    cell_start = np.zeros(cell_capacity(n) + 1, dtype=np.int64)
+    cell_atoms = np.zeros(n, dtype=np.int32)
+    grid = np.zeros(7)
+    width = 16
+    while True:
+        nbr = np.zeros((n, width), dtype=np.int32)
+        nbr_n = np.zeros(n, dtype=np.int32)
+        meta = np.zeros(META_SIZE, dtype=np.int64)
+        if build(x, members, float(cutoff), group, members, rule, np.ones(1, dtype=np.int64), zero_csr, empty,
+                 zero_csr, empty, np.zeros((n, 4)), nbr, nbr_n, meta, cell_start, cell_atoms, grid):
+            break
+        width = int(meta[META_NEED])
+    return rows_to_pairs(nbr, nbr_n)
+
+
+@njit(cache=True)
+def rows_to_pairs(nbr, nbr_n):
+    """The list's rows as (P, 2) int64 pairs i < k, sorted by (i, k)."""
+    n = nbr_n.shape[0]
+    p = 0
+    for i in range(n):
+        for q in range(nbr_n[i]):
+            if nbr[i, q] > i:
+                p += 1
+    out = np.empty((p, 2), dtype=np.int64)
+    p = 0
+    for i in range(n):
+        for q in range(nbr_n[i]):
+            k = nbr[i, q]
+            if k > i:
+                out[p, 0] = i
+                out[p, 1] = k
+                p += 1
+    return out

@@ -423,27 +423,7 @@ def _generate(ctx: _Ctx, comp: dict) -> np.ndarray:
 
 def _pairs_within(x: np.ndarray, cutoff: float) -> np.ndarray:
     """All pairs (i < k) closer than cutoff, through the cell grid (no N^2 loop)."""
-    n = x.shape[0]
-    members = np.arange(n, dtype=np.int64)
-    group = np.zeros(n, dtype=np.int32)
-    rule = np.full((1, 1), RULE_ALL, dtype=np.int8)
-    empty = np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    cap = max(16, 16 * n)
-    while True:
-        nbr_start = np.zeros(n + 1, dtype=np.int64)
-        nbr_idx = np.zeros(cap, dtype=np.int64)
-        meta = np.zeros(neighbors.META_SIZE, dtype=np.int64)
-        ok = neighbors.build(x, members, float(cutoff), group, members, rule, np.ones(1, dtype=np.int64),
-                             empty[0], empty[1], empty[0], empty[1], np.zeros((n, 3)), nbr_start, nbr_idx,
-                             meta, np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
-                             np.zeros((n, 3), dtype=np.int64))
-        if ok:
-            break
-        cap = int(meta[neighbors.META_NEED])
-    rows = np.repeat(np.arange(n), np.diff(nbr_start))
-    cols = nbr_idx[:nbr_start[-1]]
-    keep = rows < cols
-    return np.stack([rows[keep], cols[keep]], axis=1)
+    return neighbors.pairs_within(x, cutoff)
 
 
 def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, is_string: bool, default_law: int):

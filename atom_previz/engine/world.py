@@ -10,12 +10,13 @@ The whole loop over steps runs in numba: no per-atom or per-step Python code.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+import numba
+from numba import njit, prange
 
-from . import integrators, neighbors
+from . import forces, integrators, neighbors
 from .forces import count_contacts
 from .model import Model
-from .neighbors import META_BUILDS, META_EVALS, META_FCACHE, META_NEED, META_SIZE, META_VALID
+from .neighbors import META_BUILDS, META_EVALS, META_FCACHE, META_NEED, META_SIZE, META_USED, META_VALID
 from .state import Control, State
 
 STATUS_OK = 0
@@ -65,7 +66,8 @@ def _bad_atoms(x1, v1, vmax2, fault):
 def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, tau, dt, max_speed, fault):
     """Take up to n_steps steps in place on (x, v), using (xb, vb) as the second buffer.
 
-    Returns (steps_taken, status). On GROW or FAULT the state is the last good one.
+    The generic loop for every integrator. Returns (steps_taken, status). On
+    GROW or FAULT the state is the last good one.
     """
     vmax2 = max_speed * max_speed
     xa = x
@@ -97,6 +99,132 @@ def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, ta
     return done, status
 
 
+# --- the in-place loop for euler and symplectic_euler ------------------------
+# Per step: J = impulses (a gather over atoms); then one pass turns J into
+# every atom's new velocity and checks the would-be new state; then, only if
+# every atom checked out, a pass commits x and v and flags a list rebuild when
+# a member moved more than skin/2. A blow-up so keeps the last good state with
+# no second state buffer. Same arithmetic, term for term, as
+# integrators.euler / integrators.symplectic_euler. Loop bodies are written
+# out: a helper call per atom costs more than the atom's update.
+def _run_inplace(n_steps, euler, x, v, J, system, collidable, damping, gravity, ext, tau, dt, max_speed, fault):
+    """Take up to n_steps euler (euler=True) or symplectic_euler steps in place on (x, v).
+
+    Returns (steps_taken, status) like run_steps.
+    """
+    meta = system[16]
+    x_ref = system[13]
+    skin = system[5]
+    bond_start = system[0]
+    bond_other = system[1]
+    bond_rest = system[2]
+    bond_law = system[3]
+    nbr = system[14]
+    nbr_n = system[15]
+    par = system[20]
+    s = dt / tau
+    vmax2 = max_speed * max_speed
+    g0 = gravity[0]
+    g1 = gravity[1]
+    g2 = gravity[2]
+    n = x.shape[0]
+    if neighbors.needs_rebuild(x, x_ref, system[4], skin, meta):  # the state may have been set directly
+        meta[META_VALID] = 0
+    done = 0
+    status = STATUS_OK
+    while done < n_steps:
+        if meta[META_VALID] == 0:
+            if not forces.ensure_list(x, system):
+                status = STATUS_GROW
+                break
+            nbr = system[14]
+        if par:
+            forces.impulses_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, J)
+        else:
+            forces.impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, J)
+        nbad = 0
+        for i in prange(n):
+            m = damping[i]
+            v0 = v[i, 0]
+            v1 = v[i, 1]
+            v2 = v[i, 2]
+            n0 = v0 + s * (J[i, 0] - m * v0) + dt * (g0 + ext[i, 0])
+            n1 = v1 + s * (J[i, 1] - m * v1) + dt * (g1 + ext[i, 1])
+            n2 = v2 + s * (J[i, 2] - m * v2) + dt * (g2 + ext[i, 2])
+            J[i, 0] = n0
+            J[i, 1] = n1
+            J[i, 2] = n2
+            if euler:
+                y0 = x[i, 0] + dt * v0
+                y1 = x[i, 1] + dt * v1
+                y2 = x[i, 2] + dt * v2
+            else:
+                y0 = x[i, 0] + dt * n0
+                y1 = x[i, 1] + dt * n1
+                y2 = x[i, 2] + dt * n2
+            # |y| < inf is False for NaN and inf (and cheaper than np.isfinite on scalars)
+            ok = n0 * n0 + n1 * n1 + n2 * n2 <= vmax2 and abs(y0) < np.inf and abs(y1) < np.inf
+            if not (ok and abs(y2) < np.inf):
+                nbad += 1
+        if nbad > 0:
+            _record_fault(euler, x, v, J, dt, vmax2, fault, done)
+            status = STATUS_FAULT
+            break
+        moved = 0
+        for i in prange(n):
+            if euler:
+                x[i, 0] = x[i, 0] + dt * v[i, 0]
+                x[i, 1] = x[i, 1] + dt * v[i, 1]
+                x[i, 2] = x[i, 2] + dt * v[i, 2]
+            else:
+                x[i, 0] = x[i, 0] + dt * J[i, 0]
+                x[i, 1] = x[i, 1] + dt * J[i, 1]
+                x[i, 2] = x[i, 2] + dt * J[i, 2]
+            v[i, 0] = J[i, 0]
+            v[i, 1] = J[i, 1]
+            v[i, 2] = J[i, 2]
+            if collidable[i]:
+                dx = x[i, 0] - x_ref[i, 0]
+                dy = x[i, 1] - x_ref[i, 1]
+                dz = x[i, 2] - x_ref[i, 2]
+                if dx * dx + dy * dy + dz * dz > x_ref[i, 3]:
+                    moved += 1
+        meta[META_EVALS] += 1
+        if moved > 0:
+            meta[META_VALID] = 0
+        done += 1
+    meta[META_FCACHE] = 0
+    return done, status
+
+
+@njit(cache=True)
+def _record_fault(euler, x, v, J, dt, vmax2, fault, done):
+    """Name up to three atoms whose would-be new state (new velocity in J) is bad."""
+    nbad = 0
+    for i in range(x.shape[0]):
+        n0 = J[i, 0]
+        n1 = J[i, 1]
+        n2 = J[i, 2]
+        if euler:
+            y0 = x[i, 0] + dt * v[i, 0]
+            y1 = x[i, 1] + dt * v[i, 1]
+            y2 = x[i, 2] + dt * v[i, 2]
+        else:
+            y0 = x[i, 0] + dt * n0
+            y1 = x[i, 1] + dt * n1
+            y2 = x[i, 2] + dt * n2
+        ok = n0 * n0 + n1 * n1 + n2 * n2 <= vmax2 and abs(y0) < np.inf and abs(y1) < np.inf
+        if not (ok and abs(y2) < np.inf):
+            if nbad < 3:
+                fault[1 + nbad] = i
+            nbad += 1
+    fault[4] = nbad
+    fault[0] = done
+
+
+run_inplace, run_inplace_parallel = neighbors.serial_and_parallel(_run_inplace)
+
+
 def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
     """Sort (row, col) entries into CSR rows sorted by col; values follow their entry."""
     order = np.lexsort((cols, rows))
@@ -108,13 +236,25 @@ def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
             *(np.ascontiguousarray(val[order]) for val in values))
 
 
+# Scenes with at least this many atoms step in parallel when numba has more than
+# one thread (a prange region costs a few microseconds per launch, which small
+# scenes such as Section 4.6 cannot pay back). Results are bit-identical either way.
+PARALLEL_MIN_ATOMS = 4096
+_FUSED = (integrators.EULER, integrators.SYMPLECTIC_EULER)
+
+
 class World:
-    """One running scene: model + state + control + the compiled step."""
+    """One running scene: model + state + control + the compiled step.
+
+    `parallel`: None (default) picks serial or parallel kernels by atom count and
+    numba's thread count; True or False forces one. Results do not depend on it.
+    """
 
     def __init__(self, model: Model, integrator: str | None = None, dt: float | None = None):
         if integrator is not None or dt is not None:
             model = model.replace(**{k: val for k, val in (("integrator", integrator), ("dt", dt)) if val is not None})
         self.model = model
+        self.parallel = None
         n = model.n_atoms
         b = model.bonds
         rows = np.concatenate([b[:, 0], b[:, 1]]).astype(np.int64)
@@ -122,35 +262,56 @@ class World:
         rest = np.concatenate([model.bond_rest, model.bond_rest]).astype(np.float64)
         law = np.concatenate([model.bond_law, model.bond_law]).astype(np.int8)
         self._bond_start, self._bond_other, self._bond_rest, self._bond_law = _csr(n, rows, cols, rest, law)
+        del rows, cols, rest, law
         p = model.pairs
         self._pair_start, self._pair_other = _csr(
             n, np.concatenate([p[:, 0], p[:, 1]]).astype(np.int64), np.concatenate([p[:, 1], p[:, 0]]).astype(np.int64))
-        self._members = np.flatnonzero(model.collidable).astype(np.int64)
+        self._collidable = np.ascontiguousarray(model.collidable, dtype=np.bool_)
+        self._members = np.flatnonzero(self._collidable).astype(np.int64)
         m = self._members.shape[0]
-        self._x_ref = np.zeros((n, 3))
-        self._nbr_start = np.zeros(n + 1, dtype=np.int64)
-        self._nbr_idx = np.zeros(max(16, 8 * m), dtype=np.int64)
+        self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
+        self._nbr = np.zeros((n, 8 if m else 0), dtype=np.int32)
+        self._nbr_n = np.zeros(n, dtype=np.int32)
         self._meta = np.zeros(META_SIZE, dtype=np.int64)
-        self._order = np.zeros(m, dtype=np.int64)
-        self._keys = np.zeros(m, dtype=np.int64)
-        self._cell = np.zeros((m, 3), dtype=np.int64)
-        self._ws = tuple(np.zeros((n, 3)) for _ in range(6))
-        self._xb = np.zeros((n, 3))
-        self._vb = np.zeros((n, 3))
+        self._cell_start = np.zeros(neighbors.cell_capacity(m) + 1, dtype=np.int32)
+        self._cell_atoms = np.zeros(m, dtype=np.int32)
+        self._grid = np.zeros(7)
+        code = integrators.CODES[model.integrator]
+        # work arrays by need: J (all), J_cached (velocity_verlet), xs vs kx kv (rk4); second state buffer
+        # only for the generic loop (velocity_verlet, rk4)
+        need = {integrators.VELOCITY_VERLET: (0, 1), integrators.RK4: (0, 2, 3, 4, 5)}.get(code, (0,))
+        self._ws = tuple(np.zeros((n if w in need else 0, 3)) for w in range(6))
+        nb = 0 if code in _FUSED else n
+        self._xb = np.zeros((nb, 3))
+        self._vb = np.zeros((nb, 3))
         self._fault = np.zeros(5, dtype=np.int64)
         self._gravity = np.ascontiguousarray(model.gravity, dtype=np.float64)
         self._damping = np.ascontiguousarray(model.damping, dtype=np.float64)
         self.control = Control(n)
         self.state = State(model.x0.copy(), model.v0.copy())
         self._system = None
-        self._pack()
+        self._pack(False)
 
-    def _pack(self) -> None:
+    def _pack(self, parallel: bool) -> None:
         m = self.model
         self._system = (self._bond_start, self._bond_other, self._bond_rest, self._bond_law,
                         self._members, float(m.skin), 2.0 + float(m.skin), m.group, m.group_index, m.rule,
-                        m.self_gap, self._pair_start, self._pair_other, self._x_ref, self._nbr_start,
-                        self._nbr_idx, self._meta, self._order, self._keys, self._cell)
+                        m.self_gap, self._pair_start, self._pair_other, self._x_ref, self._nbr,
+                        self._nbr_n, self._meta, self._cell_start, self._cell_atoms, self._grid, bool(parallel))
+
+    def _use_parallel(self) -> bool:
+        if self.parallel is not None:
+            return bool(self.parallel)
+        return self.model.n_atoms >= PARALLEL_MIN_ATOMS and numba.get_num_threads() > 1
+
+    def _grow_list(self) -> None:
+        """Widen the neighbour rows to what the failed build needed (plus a margin)."""
+        need = int(self._meta[META_NEED])
+        width = max(need + max(4, need // 4), self._nbr.shape[1] + 1)
+        self._nbr = np.zeros((self.model.n_atoms, width), dtype=np.int32)
+        self._meta[META_VALID] = 0
+        self._meta[META_FCACHE] = 0
+        self._pack(self._system[20])
 
     # --- state -------------------------------------------------------------
     @property
@@ -177,21 +338,26 @@ class World:
     def step(self, n: int = 1) -> State:
         """Advance n steps of dt. Raises SimulationError (state = last good) on a blow-up."""
         code = integrators.CODES[self.model.integrator]
+        par = self._use_parallel()
+        if par != self._system[20]:
+            self._pack(par)
         st = self.state
         left = int(n)
         while left > 0:
-            done, status = run_steps(left, code, st.x, st.v, self._xb, self._vb, self._system, self._ws,
-                                     self._damping, self._gravity, self.control.force, self.model.tau,
-                                     self.model.dt, self.model.max_speed, self._fault)
+            if code in _FUSED:
+                run = run_inplace_parallel if par else run_inplace
+                done, status = run(left, code == integrators.EULER, st.x, st.v, self._ws[0], self._system,
+                                   self._collidable, self._damping, self._gravity, self.control.force,
+                                   self.model.tau, self.model.dt, self.model.max_speed, self._fault)
+            else:
+                done, status = run_steps(left, code, st.x, st.v, self._xb, self._vb, self._system, self._ws,
+                                         self._damping, self._gravity, self.control.force, self.model.tau,
+                                         self.model.dt, self.model.max_speed, self._fault)
             st.step += done
             st.time = st.step * self.model.dt
             left -= done
             if status == STATUS_GROW:
-                need = int(self._meta[META_NEED])
-                self._nbr_idx = np.zeros(max(2 * need, 2 * self._nbr_idx.shape[0]), dtype=np.int64)
-                self._meta[META_VALID] = 0
-                self._meta[META_FCACHE] = 0
-                self._pack()
+                self._grow_list()
             elif status == STATUS_FAULT:
                 nbad = int(self._fault[4])
                 atoms = [int(a) for a in self._fault[1:1 + min(3, nbad)]]
@@ -214,27 +380,16 @@ class World:
     def neighbor_pairs(self) -> np.ndarray:
         """The current Verlet list as (P, 2) pairs i < k (rebuilt if stale)."""
         self._ensure_neighbors()
-        s, idx = self._nbr_start, self._nbr_idx
-        rows = np.repeat(np.arange(self.model.n_atoms), np.diff(s))
-        cols = idx[:s[-1]]
-        keep = rows < cols
-        return np.stack([rows[keep], cols[keep]], axis=1)
+        return neighbors.rows_to_pairs(self._nbr, self._nbr_n)
 
     def _ensure_neighbors(self) -> None:
-        while True:
-            if not neighbors.needs_rebuild(self.state.x, self._x_ref, self._members, self.model.skin, self._meta):
-                return
-            sy = self._system
-            if neighbors.build(self.state.x, sy[4], sy[6], sy[7], sy[8], sy[9], sy[10], sy[0], sy[1], sy[11],
-                               sy[12], sy[13], sy[14], sy[15], self._meta, sy[17], sy[18], sy[19]):
-                return
-            self._nbr_idx = np.zeros(2 * int(self._meta[META_NEED]), dtype=np.int64)
-            self._pack()
+        while not forces.ensure_list(self.state.x, self._system):
+            self._grow_list()
 
     def contacts(self) -> int:
         """Colliding pairs now (|c_k - c_i| < 2 among allowed pairs)."""
         self._ensure_neighbors()
-        return int(count_contacts(self.state.x, self._nbr_start, self._nbr_idx))
+        return int(count_contacts(self.state.x, self._nbr, self._nbr_n))
 
     def kinetic_energy(self) -> float:
         v = self.state.v
