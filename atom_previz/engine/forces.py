@@ -52,7 +52,8 @@ def add_bond_impulses(x, bond_start, bond_other, bond_rest, bond_law, out):
         out[i, 2] += az
 
 
-def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
+def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, kick, euler, v, damping, gravity,
+              ext, s, dt, vmax2):
     """out[i] = J_i, the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
 
     A gather: atom i sums its own bonds (CSR order, partners ascending) and
@@ -60,8 +61,19 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
     push), so the sums run in the same order whatever the thread count, the
     skin or the moment the list was built. Written out, with no helper calls
     inside the loop (numba's per-call array bookkeeping would dominate).
+
+    kick=True fuses the velocity update of euler / symplectic_euler into the
+    same pass (one read of the state instead of two): out[i] is then atom i's
+    new velocity v + s (J - m v) + dt (gravity + ext), and the return value
+    counts atoms whose new velocity fails the run's check (speed above
+    sqrt(vmax2), or non-finite). kick=False
+    ignores v .. vmax2 and returns 0.
     """
     lim = COLLISION_DISTANCE * COLLISION_DISTANCE
+    g0 = gravity[0]
+    g1 = gravity[1]
+    g2 = gravity[2]
+    nbad = 0
     for i in prange(x.shape[0]):
         xi0 = x[i, 0]
         xi1 = x[i, 1]
@@ -87,18 +99,55 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
             dx = x[k, 0] - xi0
             dy = x[k, 1] - xi1
             dz = x[k, 2] - xi2
-            d2 = dx * dx + dy * dy + dz * dz
-            if d2 < lim:
-                c = 1.0 - lim / d2
-                cx += c * dx
-                cy += c * dy
-                cz += c * dz
-        out[i, 0] = bx + cx
-        out[i, 1] = by + cy
-        out[i, 2] = bz + cz
+            # min{0, 1 - 4/|d|^2}: no branch (half the partners touch: a branch would mispredict);
+            # a partner not touching adds an exact zero
+            c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
+            cx += c * dx
+            cy += c * dy
+            cz += c * dz
+        j0 = bx + cx
+        j1 = by + cy
+        j2 = bz + cz
+        if kick:
+            m = damping[i]
+            v0 = v[i, 0]
+            v1 = v[i, 1]
+            v2 = v[i, 2]
+            n0 = v0 + s * (j0 - m * v0) + dt * (g0 + ext[i, 0])
+            n1 = v1 + s * (j1 - m * v1) + dt * (g1 + ext[i, 1])
+            n2 = v2 + s * (j2 - m * v2) + dt * (g2 + ext[i, 2])
+            out[i, 0] = n0
+            out[i, 1] = n1
+            out[i, 2] = n2
+            # the run's check: the new speed (False for NaN). The new position x + dt w (w the old
+            # velocity for euler, the new one otherwise) is then finite too: x is (checked on entry
+            # to the run, then each step), w is, and |x| < 1e300 (checked on entry) cannot
+            # overflow in fewer than ~1e300 / (dt max_speed) steps.
+            nbad += 0 if n0 * n0 + n1 * n1 + n2 * n2 <= vmax2 else 1
+        else:
+            out[i, 0] = j0
+            out[i, 1] = j1
+            out[i, 2] = j2
+    return nbad
 
 
-impulses, impulses_parallel = neighbors.serial_and_parallel(_impulses)
+impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses)
+
+
+@njit(cache=True)
+def impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
+    """out[i] = J_i for every atom (Eq. 3 + 4), serial."""
+    e2 = np.zeros((0, 3))
+    impulses_kick(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, False, False, e2,
+                  np.zeros(0), np.zeros(3), e2, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True)
+def impulses_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
+    """impulses(), in parallel over atoms (bit-identical: each atom gathers its own sum)."""
+    e2 = np.zeros((0, 3))
+    impulses_kick_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, False, False, e2,
+                           np.zeros(0), np.zeros(3), e2, 0.0, 0.0, 0.0)
 
 
 @njit(cache=True)

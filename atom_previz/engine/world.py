@@ -124,14 +124,14 @@ def _run_inplace(n_steps, euler, x, v, J, system, collidable, damping, gravity, 
     par = system[20]
     s = dt / tau
     vmax2 = max_speed * max_speed
-    g0 = gravity[0]
-    g1 = gravity[1]
-    g2 = gravity[2]
     n = x.shape[0]
     if neighbors.needs_rebuild(x, x_ref, system[4], skin, meta):  # the state may have been set directly
         meta[META_VALID] = 0
     done = 0
     status = STATUS_OK
+    if not _state_sane(x, v, vmax2, fault):  # what the per-step speed check relies on
+        status = STATUS_FAULT
+        n_steps = 0
     while done < n_steps:
         if meta[META_VALID] == 0:
             if not forces.ensure_list(x, system):
@@ -139,33 +139,11 @@ def _run_inplace(n_steps, euler, x, v, J, system, collidable, damping, gravity, 
                 break
             nbr = system[14]
         if par:
-            forces.impulses_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, J)
+            nbad = forces.impulses_kick_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, J,
+                                                 True, euler, v, damping, gravity, ext, s, dt, vmax2)
         else:
-            forces.impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, J)
-        nbad = 0
-        for i in prange(n):
-            m = damping[i]
-            v0 = v[i, 0]
-            v1 = v[i, 1]
-            v2 = v[i, 2]
-            n0 = v0 + s * (J[i, 0] - m * v0) + dt * (g0 + ext[i, 0])
-            n1 = v1 + s * (J[i, 1] - m * v1) + dt * (g1 + ext[i, 1])
-            n2 = v2 + s * (J[i, 2] - m * v2) + dt * (g2 + ext[i, 2])
-            J[i, 0] = n0
-            J[i, 1] = n1
-            J[i, 2] = n2
-            if euler:
-                y0 = x[i, 0] + dt * v0
-                y1 = x[i, 1] + dt * v1
-                y2 = x[i, 2] + dt * v2
-            else:
-                y0 = x[i, 0] + dt * n0
-                y1 = x[i, 1] + dt * n1
-                y2 = x[i, 2] + dt * n2
-            # |y| < inf is False for NaN and inf (and cheaper than np.isfinite on scalars)
-            ok = n0 * n0 + n1 * n1 + n2 * n2 <= vmax2 and abs(y0) < np.inf and abs(y1) < np.inf
-            if not (ok and abs(y2) < np.inf):
-                nbad += 1
+            nbad = forces.impulses_kick(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, J,
+                                        True, euler, v, damping, gravity, ext, s, dt, vmax2)
         if nbad > 0:
             _record_fault(euler, x, v, J, dt, vmax2, fault, done)
             status = STATUS_FAULT
@@ -198,6 +176,25 @@ def _run_inplace(n_steps, euler, x, v, J, system, collidable, damping, gravity, 
 
 
 @njit(cache=True)
+def _state_sane(x, v, vmax2, fault):
+    """Entry check of the in-place loop: positions finite and below 1e300, speeds <= max_speed.
+
+    Otherwise names up to three atoms in fault (as at step 0) and returns False.
+    """
+    nbad = 0
+    for i in range(x.shape[0]):
+        sp = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+        ok = sp <= vmax2 and abs(x[i, 0]) < 1e300 and abs(x[i, 1]) < 1e300 and abs(x[i, 2]) < 1e300
+        if not ok:
+            if nbad < 3:
+                fault[1 + nbad] = i
+            nbad += 1
+    fault[4] = nbad
+    fault[0] = 0
+    return nbad == 0
+
+
+@njit(cache=True)
 def _record_fault(euler, x, v, J, dt, vmax2, fault, done):
     """Name up to three atoms whose would-be new state (new velocity in J) is bad."""
     nbad = 0
@@ -213,8 +210,8 @@ def _record_fault(euler, x, v, J, dt, vmax2, fault, done):
             y0 = x[i, 0] + dt * n0
             y1 = x[i, 1] + dt * n1
             y2 = x[i, 2] + dt * n2
-        ok = n0 * n0 + n1 * n1 + n2 * n2 <= vmax2 and abs(y0) < np.inf and abs(y1) < np.inf
-        if not (ok and abs(y2) < np.inf):
+        t = n0 * n0 + n1 * n1 + n2 * n2 + ((y0 - y0) + (y1 - y1) + (y2 - y2))
+        if not t <= vmax2:
             if nbad < 3:
                 fault[1 + nbad] = i
             nbad += 1

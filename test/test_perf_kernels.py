@@ -1,0 +1,248 @@
+"""Fast kernels (issue 6): Verlet rows over the cell grid, serial and parallel, against brute force.
+
+The reference here is the obvious one: every pair the scene's rules allow,
+summed in numpy with no spatial structure. No timing assertions.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pytest
+
+from atom_previz.engine import SimulationError, World, build_model
+from atom_previz.engine.model import RULE_EXCEPT_BONDED, RULE_NONE
+
+TOL = 1e-12
+
+
+# --------------------------------------------------------------------------- brute force
+def allowed_pairs(model) -> np.ndarray:
+    """All pairs i < k that the scene's collision rules allow (an N^2 loop in numpy)."""
+    n = model.n_atoms
+    i, k = np.triu_indices(n, 1)
+    gi, gk = model.group[i], model.group[k]
+    r = model.rule[gi, gk]
+    ok = r != RULE_NONE
+    same = gi == gk
+    gap = np.abs(model.group_index[i] - model.group_index[k])
+    ok &= ~(same & (gap < model.self_gap[gi]))
+    bonded = set(map(tuple, np.sort(model.bonds, axis=1).tolist()))
+    is_bonded = np.array([(a, b) in bonded for a, b in zip(i.tolist(), k.tolist())], dtype=bool)
+    ok &= ~((r == RULE_EXCEPT_BONDED) & is_bonded)
+    if model.pairs.size:
+        declared = set(map(tuple, np.sort(model.pairs, axis=1).tolist()))
+        ok |= np.array([(a, b) in declared for a, b in zip(i.tolist(), k.tolist())], dtype=bool)
+    return np.stack([i[ok], k[ok]], axis=1)
+
+
+def brute_impulses(model, x: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """J_i = sum of Eq. 3 over i's bonds + sum of Eq. 4 over every allowed pair."""
+    j = np.zeros_like(x)
+    b = model.bonds
+    if b.size:
+        d = x[b[:, 1]] - x[b[:, 0]]
+        d2 = (d * d).sum(axis=1)
+        r = model.bond_rest
+        c = np.where(model.bond_law == 0, 1.0 - r * r / d2, 1.0 - r / np.sqrt(d2))
+        f = c[:, None] * d
+        np.add.at(j, b[:, 0], f)
+        np.add.at(j, b[:, 1], -f)
+    if pairs.size:
+        d = x[pairs[:, 1]] - x[pairs[:, 0]]
+        d2 = (d * d).sum(axis=1)
+        c = np.minimum(1.0 - 4.0 / d2, 0.0)
+        f = c[:, None] * d
+        np.add.at(j, pairs[:, 0], f)
+        np.add.at(j, pairs[:, 1], -f)
+    return j
+
+
+def brute_run(model, steps: int):
+    """symplectic_euler (Appendix A) with brute-force impulses."""
+    pairs = allowed_pairs(model)
+    x, v = model.x0.copy(), model.v0.copy()
+    s = model.dt / model.tau
+    m = model.damping[:, None]
+    for _ in range(steps):
+        j = brute_impulses(model, x, pairs)
+        v = v + s * (j - m * v) + model.dt * model.gravity
+        x = x + model.dt * v
+    return x, v
+
+
+# --------------------------------------------------------------------------- random scenes
+def random_cloud(seed: int, n: int = 120, box: float = 9.0, speed: float = 2.0, collisions="all"):
+    """Atoms in a box, some bonded, moving fast enough to cross cells and force list rebuilds."""
+    rng = np.random.default_rng(seed)
+    # a jittered lattice keeps atoms apart (no coincident pairs) yet dense enough to collide
+    side = int(np.ceil(n ** (1 / 3)))
+    g = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)[:n]
+    x = g * (box / side) + rng.uniform(-0.3, 0.3, size=(n, 3))
+    v = rng.normal(0.0, speed, size=(n, 3))
+    near = [(a, b) for a in range(n) for b in range(a + 1, n) if np.linalg.norm(x[a] - x[b]) < 1.9]
+    pick = rng.choice(len(near), size=min(len(near), n // 3), replace=False)
+    bonds = [[int(near[p][0]), int(near[p][1]), float(rng.uniform(1.0, 2.5))] for p in pick]
+    if collisions == "pairs":
+        cand = [(a, b) for a in range(n) for b in range(a + 1, n) if np.linalg.norm(x[a] - x[b]) < 4.0]
+        sel = rng.choice(len(cand), size=len(cand) // 2, replace=False)
+        collisions = [[int(cand[p][0]), int(cand[p][1])] for p in sel]
+    return build_model({"tau": 0.01, "dt": 0.01, "atoms": {"positions": x.tolist(), "velocities": v.tolist()},
+                        "bonds": bonds, "collisions": collisions, "damping": 0.02,
+                        "bond_law": "nonlinear" if seed % 2 else "linear",
+                        "skin": float(rng.choice([0.2, 0.4, 1.0]))}, source=f"<random {seed}>")
+
+
+def two_strings(seed: int):
+    """Components form: strings with an index-gap self rule and an except-bonded block, colliding."""
+    rng = np.random.default_rng(seed)
+    return build_model({
+        "tau": 0.01,
+        "components": [
+            {"name": "a", "string": {"count": 40, "start": [-4, -5, -5], "step": [0, 0.25, 0.25]},
+             "velocity": [3, 0, 0], "bonds": {"nearest": 1}, "self_collision": {"min_gap": 8}},
+            {"name": "b", "string": {"count": 40, "start": [4, -5, 5], "step": [0, 0.25, -0.25]},
+             "velocity": [-3, 0, 0], "bonds": {"nearest": 2}, "self_collision": {"min_gap": 5}},
+            {"name": "c", "block": {"counts": [3, 3, 3], "start": [-1, 3, -1], "spacing": 1.5},
+             "velocity": [0, -float(rng.uniform(2, 4)), 0], "bonds": {"within": 1.6},
+             "self_collision": "except_bonded"},
+        ],
+        "collide": [["a", "b"], ["b", "c"], ["a", "c"]],
+    }, source=f"<strings {seed}>")
+
+
+SCENES = [lambda: random_cloud(1), lambda: random_cloud(2), lambda: random_cloud(3, collisions="pairs"),
+          lambda: two_strings(4)]
+
+
+# --------------------------------------------------------------------------- tests
+@pytest.mark.parametrize("make", SCENES, ids=["cloud-nonlinear", "cloud-linear", "cloud-pairs", "strings"])
+@pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
+def test_trajectory_matches_brute_force(make, parallel):
+    model = make()
+    steps = 60
+    w = World(model)
+    w.parallel = parallel
+    w.step(steps)
+    assert w.neighbor_builds > 1  # atoms crossed cells: the list was rebuilt during the run
+    x, v = brute_run(model, steps)
+    assert np.abs(w.state.x - x).max() < TOL
+    assert np.abs(w.state.v - v).max() < TOL
+
+
+@pytest.mark.parametrize("make", SCENES[:2] + SCENES[3:], ids=["cloud-nonlinear", "cloud-linear", "strings"])
+def test_impulses_match_brute_force_along_a_run(make):
+    """Per evaluation, at many states, including right before and after rebuilds."""
+    model = make()
+    pairs = allowed_pairs(model)
+    w = World(model)
+    from atom_previz.engine import forces
+
+    for _ in range(30):
+        w.step(3)
+        w._ensure_neighbors()
+        sy = w._system
+        j = np.zeros_like(w.state.x)
+        forces.impulses(w.state.x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], j)
+        jp = np.zeros_like(j)
+        forces.impulses_parallel(w.state.x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], jp)
+        ref = brute_impulses(model, w.state.x, pairs)
+        assert np.abs(j - ref).max() < TOL * max(1.0, np.abs(ref).max())
+        assert np.array_equal(j, jp)
+        # the list holds every allowed pair in contact
+        listed = set(map(tuple, w.neighbor_pairs().tolist()))
+        d = np.linalg.norm(w.state.x[pairs[:, 1]] - w.state.x[pairs[:, 0]], axis=1)
+        assert all(tuple(p) in listed for p in pairs[d < 2.0].tolist())
+
+
+def _run(model, parallel, threads, steps=80, integrator=None):
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        w = World(model, integrator=integrator)
+        w.parallel = parallel
+        w.step(steps)
+        return w.state.x.copy(), w.state.v.copy()
+    finally:
+        numba.set_num_threads(before)
+
+
+@pytest.mark.parametrize("integrator", ["symplectic_euler", "euler", "velocity_verlet", "rk4"])
+def test_bit_identical_across_runs_threads_and_kernels(integrator):
+    model = two_strings(5)
+    ref = _run(model, False, 1, integrator=integrator)
+    runs = [_run(model, False, 1, integrator=integrator),
+            _run(model, True, 1, integrator=integrator)]
+    if numba.config.NUMBA_NUM_THREADS >= 2:
+        runs.append(_run(model, True, 2, integrator=integrator))
+        runs.append(_run(model, True, 2, integrator=integrator))
+    for x, v in runs:
+        assert np.array_equal(x, ref[0]) and np.array_equal(v, ref[1])
+
+
+def test_results_do_not_depend_on_skin():
+    """Rows are sorted, so every sum runs in one order whatever the list's skin or build moments."""
+    base = two_strings(6)
+    runs = []
+    for skin in (0.1, 0.4, 1.5):
+        w = World(base.replace(skin=skin))
+        w.step(150)
+        runs.append((w.state.x.copy(), w.neighbor_builds))
+    assert runs[0][1] > runs[2][1]
+    for x, _ in runs[1:]:
+        assert np.array_equal(x, runs[0][0])
+
+
+def test_set_state_directly_is_seen_by_the_list():
+    """Writing state.x without set_state still leaves a valid list (checked on entry to step)."""
+    model = random_cloud(7)
+    w = World(model)
+    w.step(5)
+    w.state.x[:] = model.x0[::-1]  # a whole new configuration, written in place
+    w.state.v[:] = 0.0
+    w.step(1)
+    x1 = w.state.x.copy()
+    w2 = World(model)
+    w2.set_state(model.x0[::-1], np.zeros_like(model.v0))
+    w2.step(1)
+    assert np.array_equal(x1, w2.state.x)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_blow_up_keeps_last_good_state(parallel):
+    """The in-place loop writes the state only after every atom's step checked out."""
+    model = build_model({"tau": 0.01, "max_speed": 50.0,
+                         "atoms": {"positions": [[0, 0, 0], [0.05, 0, 0], [10, 0, 0]],
+                                   "velocities": [[0, 0, 0], [0, 0, 0], [1, 0, 0]]},
+                         "collisions": "all"})
+    w = World(model)
+    w.parallel = parallel
+    with pytest.raises(SimulationError) as e:
+        w.step(10)
+    assert e.value.step == 1 and 0 in e.value.atoms
+    assert np.array_equal(w.state.x, model.x0) and np.array_equal(w.state.v, model.v0)
+    w.state.x[2, 0] = np.inf  # a non-finite state set by hand is refused on entry
+    w.state.x[0, 0] = -5.0
+    with pytest.raises(SimulationError) as e:
+        w.step(1)
+    assert 2 in e.value.atoms
+
+
+def test_bench_chain_and_lammps_data(tmp_path):
+    """The generator's chain is one bonded path through a lattice; its LAMMPS twin has the same atoms."""
+    from atom_previz.bench.scenes import chain_model, lammps_input, write_lammps_data
+
+    model = chain_model(n=512, steps=10)
+    x = model.x0
+    steps = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    assert np.allclose(steps, 2.0) and model.n_bonds == 511
+    path = tmp_path / "chain.data"
+    write_lammps_data(model, path)
+    text = path.read_text()
+    assert "512 atoms" in text and "511 bonds" in text
+    atoms = text.split("Atoms # bond\n\n")[1].split("\n\nVelocities")[0].splitlines()
+    xs = np.array([[float(t) for t in line.split()[3:6]] for line in atoms])
+    assert np.array_equal(xs, x)
+    assert "pair_style      harmonic/cut" in lammps_input("chain.data", 10, 0.4)
+    w = World(model)
+    w.step(10)
+    assert np.isfinite(w.state.x).all()
