@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test sim scenes bench-engine clean
+.PHONY: venv test sim scenes bench-engine bench bench-deps clean clean-cache
 
 venv: $(STAMP)
 
@@ -26,5 +26,9 @@ scenes: $(STAMP)
 bench-engine: $(STAMP)
 	$(PY) scripts/bench_engine.py
 
-clean:
+# numba's on-disk cache misses changes in callees from other modules: clear it after such edits
+clean-cache:
+	find atom_previz -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean: clean-cache
 	rm -rf $(VENV) build install log .pytest_cache

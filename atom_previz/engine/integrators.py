@@ -10,7 +10,15 @@ where J is the paper's impulse per tick from bonds and collisions (Eq. 3, 4),
 m the damping of Eq. 2 and tau the paper's tick. With s = dt / tau the
 impulse-scaled updates below reduce exactly to the paper's when dt == tau.
 
-ws is a tuple of (N, 3) work arrays: (J, J_cached, xs, vs, kx, kv).
+ws is a tuple of (N, 3) work arrays: (J, J_cached, xs, vs, kx, kv); World
+allocates only those its integrator uses (the others are (0, 3)).
+
+World steps euler and symplectic_euler through its own fused in-place loop
+(world.run_inplace: same arithmetic, no second state buffer); these functions
+are the reference forms and serve velocity_verlet and rk4 through run_steps.
+Note for numba's on-disk cache: it does not notice changes in functions that a
+cached function calls from another module; after changing forces/neighbors,
+delete the *.nbi / *.nbc files (make clean-cache).
 """
 from __future__ import annotations
 

@@ -359,6 +359,47 @@ def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, b
 build, build_parallel = serial_and_parallel(_build)
 
 
+@njit(cache=True)
+def first_close_pair(x, members, radius, group, group_index, rule, self_gap, bond_start, bond_other, pair_start,
+                     pair_other, cell_start, cell_atoms, grid):
+    """The first allowed pair (i < k, by i then k) closer than radius, or (-1, -1). Memory: the grid only."""
+    n = x.shape[0]
+    m = members.shape[0]
+    if m == 0:
+        return -1, -1
+    bin_members(x, members, radius, cell_start, cell_atoms, grid)
+    lo0, lo1, lo2, cs = grid[0], grid[1], grid[2], grid[3]
+    d0 = np.int64(grid[4])
+    d1 = np.int64(grid[5])
+    d2 = np.int64(grid[6])
+    r2 = radius * radius
+    has_pairs = pair_start[n] > 0
+    for a in range(m):
+        i = members[a]
+        c0 = cell_coord(x[i, 0], lo0, cs, d0)
+        c1 = cell_coord(x[i, 1], lo1, cs, d1)
+        c2 = cell_coord(x[i, 2], lo2, cs, d2)
+        best = -1
+        for q0 in range(max(c0 - 1, 0), min(c0 + 1, d0 - 1) + 1):
+            for q1 in range(max(c1 - 1, 0), min(c1 + 1, d1 - 1) + 1):
+                base = (q0 * d1 + q1) * d2
+                for p in range(cell_start[base + max(c2 - 1, 0)], cell_start[base + min(c2 + 1, d2 - 1) + 1]):
+                    k = cell_atoms[p]
+                    if k <= i or (best >= 0 and k >= best):
+                        continue
+                    dx = x[k, 0] - x[i, 0]
+                    dy = x[k, 1] - x[i, 1]
+                    dz = x[k, 2] - x[i, 2]
+                    if dx * dx + dy * dy + dz * dz < r2:
+                        gi = group[i]
+                        if allowed(i, k, gi, group_index[i], self_gap[gi], group, group_index, rule, bond_start,
+                                   bond_other, pair_start, pair_other, has_pairs):
+                            best = k
+        if best >= 0:
+            return i, best
+    return -1, -1
+
+
 def pairs_within(x: np.ndarray, cutoff: float) -> np.ndarray:
     """All pairs (i < k) closer than cutoff, through the cell grid (no N^2 loop)."""
     x = np.ascontiguousarray(x, dtype=np.float64)

@@ -620,15 +620,23 @@ def _check_singularities(model: Model, top: _Ctx, bond_ctx: _Ctx) -> None:
             i, k = (int(a) for a in model.bonds[bad[0]])
             raise bond_ctx.error(f"atoms {i} and {k} are bonded but start at the same position "
                                  f"{x[i].tolist()} (Eq. 3 divides by their distance squared)")
-    from .world import World
+    from .world import _csr
 
-    w = World(model.replace(skin=COINCIDENT))
-    pairs = w.neighbor_pairs()
-    if pairs.size:
-        d2 = ((x[pairs[:, 1]] - x[pairs[:, 0]]) ** 2).sum(axis=1)
-        bad = np.flatnonzero(d2 < COINCIDENT ** 2)
-        if bad.size:
-            i, k = (int(a) for a in pairs[bad[0]])
-            raise top.at("collisions" if "atoms" == model.components[0].name else "components").error(
-                f"atoms {i} and {k} may collide but start at the same position {x[i].tolist()} "
-                "(Eq. 4 divides by their distance squared)")
+    # allowed pairs closer than COINCIDENT, found on the cell grid alone (no neighbour list: a
+    # 10^6-atom scene must not pay a World's memory to load)
+    n = model.n_atoms
+    b, p = model.bonds, model.pairs
+    bond_start, bond_other = _csr(n, np.concatenate([b[:, 0], b[:, 1]]).astype(np.int64),
+                                  np.concatenate([b[:, 1], b[:, 0]]).astype(np.int64))
+    pair_start, pair_other = _csr(n, np.concatenate([p[:, 0], p[:, 1]]).astype(np.int64),
+                                  np.concatenate([p[:, 1], p[:, 0]]).astype(np.int64))
+    members = np.flatnonzero(model.collidable).astype(np.int64)
+    i, k = neighbors.first_close_pair(np.ascontiguousarray(x), members, COINCIDENT, model.group, model.group_index,
+                                      model.rule, model.self_gap, bond_start, bond_other, pair_start, pair_other,
+                                      np.zeros(neighbors.cell_capacity(members.shape[0]) + 1, dtype=np.int32),
+                                      np.zeros(members.shape[0], dtype=np.int32), np.zeros(7))
+    if i >= 0:
+        i, k = int(i), int(k)
+        raise top.at("collisions" if "atoms" == model.components[0].name else "components").error(
+            f"atoms {i} and {k} may collide but start at the same position {x[i].tolist()} "
+            "(Eq. 4 divides by their distance squared)")

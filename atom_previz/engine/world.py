@@ -305,10 +305,12 @@ class World:
         """Widen the neighbour rows to what the failed build needed (plus a margin)."""
         need = int(self._meta[META_NEED])
         width = max(need + max(4, need // 4), self._nbr.shape[1] + 1)
+        par = self._system[20]
+        self._nbr = self._system = None  # free the old rows first (peak memory of big scenes)
         self._nbr = np.zeros((self.model.n_atoms, width), dtype=np.int32)
         self._meta[META_VALID] = 0
         self._meta[META_FCACHE] = 0
-        self._pack(self._system[20])
+        self._pack(par)
 
     # --- state -------------------------------------------------------------
     @property
