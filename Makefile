@@ -26,6 +26,17 @@ scenes: $(STAMP)
 bench-engine: $(STAMP)
 	$(PY) scripts/bench_engine.py
 
+# issue 6: engine and LAMMPS (if installed: make bench-deps) on the same scenes, in one run
+bench: $(STAMP)
+	$(PY) -m atom_previz bench --chart docs/perf_scaling.png
+
+BENCH_STAMP := $(VENV)/.bench-installed
+bench-deps: $(BENCH_STAMP)
+
+$(BENCH_STAMP): $(STAMP) requirements-bench.txt
+	$(PY) -m pip install -q -r requirements-bench.txt
+	touch $(BENCH_STAMP)
+
 # numba's on-disk cache misses changes in callees from other modules: clear it after such edits
 clean-cache:
 	find atom_previz -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -13,6 +13,7 @@ import sys
 COMMANDS = {
     "run": ("atom_previz.commands.run", "run a scene headless and print a summary or the final state"),
     "scenes": ("atom_previz.commands.scenes", "list the packaged scenes"),
+    "bench": ("atom_previz.commands.bench", "benchmark the engine (and LAMMPS if installed) on the same scenes"),
 }
 
 
