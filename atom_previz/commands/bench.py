@@ -46,6 +46,7 @@ def _time_engine(model, steps: int, threads: int, parallel: bool, reps: int) -> 
     w = World(model)
     w.parallel = parallel
     w.step(2)  # list sized, kernels loaded
+    parallel = w._use_parallel()
     best = float("inf")
     for _ in range(reps):
         w.reset()
@@ -128,7 +129,7 @@ def bench_sweep(args, reps: int, peer: bool, sizes) -> list[dict]:
         model = block_model(n, steps=steps)
         row = {"atoms": n, "steps": steps}
         row["ours_1"] = _time_engine(model, steps, 1, False, reps)
-        row["ours_2"] = _time_engine(model, steps, 2, True, reps)
+        row["ours_2"] = _time_engine(model, steps, 2, None, reps)  # the engine's own serial/parallel choice
         if peer:
             twin = lmp.Twin(model)
             row["lammps_1"] = _best_peer([twin.run(steps, s, 1) for s in SKINS for _ in range(reps)])

@@ -356,7 +356,178 @@ def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, b
     return True
 
 
-build, build_parallel = serial_and_parallel(_build)
+_build_gather, build_parallel = serial_and_parallel(_build)
+
+
+@njit(cache=True)
+def _face_bound(xi, lo, cs, c, dims, face):
+    """Distance from xi to the far faces of the 3-cell block around cell c along one axis (inf at the grid's edge)."""
+    if c >= 2:
+        face = min(face, xi - (lo + (c - 1) * cs))
+    if c + 2 < dims:
+        face = min(face, lo + (c + 2) * cs - xi)
+    return face
+
+
+@njit(cache=True)
+def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bond_other, pair_start, pair_other,
+          x_ref, nbr, nbr_n, meta, cell_start, cell_atoms, grid):
+    """build_parallel()'s result (same sorted rows, same margins), serially with half the distance tests.
+
+    Each pair of atoms in neighbouring cells is examined once (the own cell for
+    k > i, and 13 of the 26 neighbour cells) and written into both rows; rows
+    stay sorted by insertion. Rows are sets of partners, so the result does not
+    depend on the order the pairs were found in: it equals the gather build.
+    x_ref[:, 3] holds each atom's nearest left-out partner (squared) while building.
+    """
+    n = x.shape[0]
+    meta[META_VALID] = 0
+    for i in range(n):
+        nbr_n[i] = 0
+    m = members.shape[0]
+    if m == 0:
+        meta[META_USED] = 0
+        meta[META_VALID] = 1
+        meta[META_BUILDS] += 1
+        return True
+    meta[META_NCELLS] = bin_members(x, members, cutoff, cell_start, cell_atoms, grid)
+    has_pairs = pair_start[n] > 0
+    cutoff2 = cutoff * cutoff
+    lo0 = grid[0]
+    lo1 = grid[1]
+    lo2 = grid[2]
+    cs = grid[3]
+    d0 = np.int64(grid[4])
+    d1 = np.int64(grid[5])
+    d2 = np.int64(grid[6])
+    width = nbr.shape[1]
+    for a in range(m):
+        i = members[a]
+        face = _face_bound(x[i, 0], lo0, cs, cell_coord(x[i, 0], lo0, cs, d0), d0, np.inf)
+        face = _face_bound(x[i, 1], lo1, cs, cell_coord(x[i, 1], lo1, cs, d1), d1, face)
+        face = _face_bound(x[i, 2], lo2, cs, cell_coord(x[i, 2], lo2, cs, d2), d2, face)
+        face -= 1e-9 * cs  # cell rounding
+        x_ref[i, 3] = face * face if face < np.inf else np.inf
+    for a in range(m):
+        i = members[a]
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        c0 = cell_coord(xi0, lo0, cs, d0)
+        c1 = cell_coord(xi1, lo1, cs, d1)
+        c2 = cell_coord(xi2, lo2, cs, d2)
+        gi = group[i]
+        gxi = group_index[i]
+        gap_i = self_gap[gi]
+        own = (c0 * d1 + c1) * d2 + c2
+        own_end = cell_start[own + 1]
+        # forward half of the 27 cells as 5 column ranges: (c0, c1, c2..c2+1), (c0, c1+1, *), (c0+1, c1+q, *)
+        for col in range(5):
+            if col == 0:
+                q0 = c0
+                q1 = c1
+                z_lo = c2
+                z_hi = min(c2 + 1, d2 - 1)
+            else:
+                q0 = c0 if col == 1 else c0 + 1
+                q1 = c1 + 1 if col == 1 else c1 + col - 3
+                z_lo = max(c2 - 1, 0)
+                z_hi = min(c2 + 1, d2 - 1)
+            if q0 >= d0 or q1 < 0 or q1 >= d1:
+                continue
+            base = (q0 * d1 + q1) * d2
+            for p in range(cell_start[base + z_lo], cell_start[base + z_hi + 1]):
+                k = cell_atoms[p]
+                if col == 0 and p < own_end and k <= i:
+                    continue  # the own cell: each pair once
+                dx = x[k, 0] - xi0
+                dy = x[k, 1] - xi1
+                dz = x[k, 2] - xi2
+                dd = dx * dx + dy * dy + dz * dz
+                if dd > cutoff2 and dd >= x_ref[i, 3] and dd >= x_ref[k, 3]:
+                    continue
+                # the collision rules (pair_allowed), written out
+                gk = group[k]
+                r = rule[gi, gk]
+                ok = False
+                if r != RULE_NONE:
+                    ok = True
+                    if gi == gk:
+                        gap = group_index[k] - gxi
+                        if gap < 0:
+                            gap = -gap
+                        if gap < gap_i:
+                            ok = False
+                    if ok and r == RULE_EXCEPT_BONDED:
+                        lo = bond_start[i]
+                        hi = bond_start[i + 1]
+                        while lo < hi:
+                            mid = (lo + hi) // 2
+                            if bond_other[mid] < k:
+                                lo = mid + 1
+                            elif bond_other[mid] > k:
+                                hi = mid
+                            else:
+                                ok = False
+                                break
+                if not ok and has_pairs:
+                    lo = pair_start[i]
+                    hi = pair_start[i + 1]
+                    while lo < hi:
+                        mid = (lo + hi) // 2
+                        if pair_other[mid] < k:
+                            lo = mid + 1
+                        elif pair_other[mid] > k:
+                            hi = mid
+                        else:
+                            ok = True
+                            break
+                if not ok:
+                    continue
+                if dd > cutoff2:  # the nearest allowed partners left out set the margins
+                    if dd < x_ref[i, 3]:
+                        x_ref[i, 3] = dd
+                    if dd < x_ref[k, 3]:
+                        x_ref[k, 3] = dd
+                    continue
+                cnt = nbr_n[i]
+                if cnt < width:  # insert k into i's sorted row
+                    q = cnt
+                    while q > 0 and nbr[i, q - 1] > k:
+                        nbr[i, q] = nbr[i, q - 1]
+                        q -= 1
+                    nbr[i, q] = k
+                nbr_n[i] = cnt + 1
+                cnt = nbr_n[k]
+                if cnt < width:  # and i into k's
+                    q = cnt
+                    while q > 0 and nbr[k, q - 1] > i:
+                        nbr[k, q] = nbr[k, q - 1]
+                        q -= 1
+                    nbr[k, q] = i
+                nbr_n[k] = cnt + 1
+    most = 0
+    used = 0
+    for a in range(m):
+        i = members[a]
+        cnt = nbr_n[i]
+        if cnt > most:
+            most = cnt
+        used += cnt
+        margin = np.sqrt(x_ref[i, 3]) - COLLISION_DISTANCE
+        x_ref[i, 3] = 0.25 * margin * margin * (1.0 - 1e-12) if margin < np.inf else np.inf
+    if most > width:
+        meta[META_NEED] = most
+        return False
+    for i in range(n):
+        x_ref[i, 0] = x[i, 0]
+        x_ref[i, 1] = x[i, 1]
+        x_ref[i, 2] = x[i, 2]
+    meta[META_USED] = used
+    meta[META_VALID] = 1
+    meta[META_BUILDS] += 1
+    return True
+
 
 
 @njit(cache=True)
