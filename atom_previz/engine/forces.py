@@ -53,7 +53,7 @@ def add_bond_impulses(x, bond_start, bond_other, bond_rest, bond_law, out):
 
 
 def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, kick, euler, v, damping, gravity,
-              ext, s, dt, vmax2):
+              ext, s, dt, vmax2, x_out, collidable, x_ref):
     """out[i] = J_i, the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
 
     A gather: atom i sums its own bonds (CSR order, partners ascending) and
@@ -74,6 +74,7 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, k
     g1 = gravity[1]
     g2 = gravity[2]
     nbad = 0
+    moved = 0
     for i in prange(x.shape[0]):
         xi0 = x[i, 0]
         xi1 = x[i, 1]
@@ -124,11 +125,22 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, k
             # to the run, then each step), w is, and |x| < 1e300 (checked on entry) cannot
             # overflow in fewer than ~1e300 / (dt max_speed) steps.
             nbad += 0 if n0 * n0 + n1 * n1 + n2 * n2 <= vmax2 else 1
+            y0 = xi0 + dt * (v0 if euler else n0)
+            y1 = xi1 + dt * (v1 if euler else n1)
+            y2 = xi2 + dt * (v2 if euler else n2)
+            x_out[i, 0] = y0
+            x_out[i, 1] = y1
+            x_out[i, 2] = y2
+            if collidable[i]:
+                e0 = y0 - x_ref[i, 0]
+                e1 = y1 - x_ref[i, 1]
+                e2 = y2 - x_ref[i, 2]
+                moved += 0 if e0 * e0 + e1 * e1 + e2 * e2 <= x_ref[i, 3] else 1
         else:
             out[i, 0] = j0
             out[i, 1] = j1
             out[i, 2] = j2
-    return nbad
+    return nbad, moved
 
 
 impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses)
@@ -139,7 +151,7 @@ def impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
     """out[i] = J_i for every atom (Eq. 3 + 4), serial."""
     e2 = np.zeros((0, 3))
     impulses_kick(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, False, False, e2,
-                  np.zeros(0), np.zeros(3), e2, 0.0, 0.0, 0.0)
+                  np.zeros(0), np.zeros(3), e2, 0.0, 0.0, 0.0, e2, np.zeros(0, dtype=np.bool_), np.zeros((0, 4)))
 
 
 @njit(cache=True)
@@ -147,7 +159,8 @@ def impulses_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n
     """impulses(), in parallel over atoms (bit-identical: each atom gathers its own sum)."""
     e2 = np.zeros((0, 3))
     impulses_kick_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, False, False, e2,
-                           np.zeros(0), np.zeros(3), e2, 0.0, 0.0, 0.0)
+                           np.zeros(0), np.zeros(3), e2, 0.0, 0.0, 0.0, e2, np.zeros(0, dtype=np.bool_),
+                           np.zeros((0, 4)))
 
 
 @njit(cache=True)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import numba
-from numba import njit, prange
+from numba import njit
 
 from . import forces, integrators, neighbors
 from .forces import count_contacts
@@ -99,18 +99,18 @@ def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, ta
     return done, status
 
 
-# --- the in-place loop for euler and symplectic_euler ------------------------
-# Per step: J = impulses (a gather over atoms); then one pass turns J into
-# every atom's new velocity and checks the would-be new state; then, only if
-# every atom checked out, a pass commits x and v and flags a list rebuild when
-# a member moved more than skin/2. A blow-up so keeps the last good state with
-# no second state buffer. Same arithmetic, term for term, as
-# integrators.euler / integrators.symplectic_euler. Loop bodies are written
-# out: a helper call per atom costs more than the atom's update.
-def _run_inplace(n_steps, euler, x, v, J, system, collidable, damping, gravity, ext, tau, dt, max_speed, fault):
-    """Take up to n_steps euler (euler=True) or symplectic_euler steps in place on (x, v).
+# --- the one-pass loop for euler and symplectic_euler -------------------------
+# Per step, one pass over atoms: each atom gathers its impulse (bonds, then its
+# Verlet row), takes its euler / symplectic_euler step into the second state
+# buffer, is checked, and flags a list rebuild if it moved past its margin.
+# The buffers swap only when every atom checked out, so a blow-up keeps the
+# last good state. Same arithmetic, term for term, as integrators.euler /
+# integrators.symplectic_euler.
+def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, gravity, ext, tau, dt, max_speed,
+                 fault):
+    """Take up to n_steps euler (euler=True) or symplectic_euler steps on (x, v), (xb, vb) the second buffer.
 
-    Returns (steps_taken, status) like run_steps.
+    Returns (steps_taken, status) like run_steps; (x, v) hold the result.
     """
     meta = system[16]
     x_ref = system[13]
@@ -124,7 +124,6 @@ def _run_inplace(n_steps, euler, x, v, J, system, collidable, damping, gravity, 
     par = system[20]
     s = dt / tau
     vmax2 = max_speed * max_speed
-    n = x.shape[0]
     if neighbors.needs_rebuild(x, x_ref, system[4], skin, meta):  # the state may have been set directly
         meta[META_VALID] = 0
     done = 0
@@ -132,45 +131,40 @@ def _run_inplace(n_steps, euler, x, v, J, system, collidable, damping, gravity, 
     if not _state_sane(x, v, vmax2, fault):  # what the per-step speed check relies on
         status = STATUS_FAULT
         n_steps = 0
+    xa = x
+    va = v
+    xo = xb
+    vo = vb
     while done < n_steps:
         if meta[META_VALID] == 0:
-            if not forces.ensure_list(x, system):
+            if not forces.ensure_list(xa, system):
                 status = STATUS_GROW
                 break
-            nbr = system[14]
         if par:
-            nbad = forces.impulses_kick_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, J,
-                                                 True, euler, v, damping, gravity, ext, s, dt, vmax2)
+            nbad, moved = forces.impulses_kick_parallel(xa, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n,
+                                                        vo, True, euler, va, damping, gravity, ext, s, dt, vmax2, xo,
+                                                        collidable, x_ref)
         else:
-            nbad = forces.impulses_kick(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, J,
-                                        True, euler, v, damping, gravity, ext, s, dt, vmax2)
+            nbad, moved = forces.impulses_kick(xa, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo,
+                                               True, euler, va, damping, gravity, ext, s, dt, vmax2, xo,
+                                               collidable, x_ref)
         if nbad > 0:
-            _record_fault(euler, x, v, J, dt, vmax2, fault, done)
+            _record_fault(euler, xa, va, vo, dt, vmax2, fault, done)
             status = STATUS_FAULT
             break
-        moved = 0
-        for i in prange(n):
-            if euler:
-                x[i, 0] = x[i, 0] + dt * v[i, 0]
-                x[i, 1] = x[i, 1] + dt * v[i, 1]
-                x[i, 2] = x[i, 2] + dt * v[i, 2]
-            else:
-                x[i, 0] = x[i, 0] + dt * J[i, 0]
-                x[i, 1] = x[i, 1] + dt * J[i, 1]
-                x[i, 2] = x[i, 2] + dt * J[i, 2]
-            v[i, 0] = J[i, 0]
-            v[i, 1] = J[i, 1]
-            v[i, 2] = J[i, 2]
-            if collidable[i]:
-                dx = x[i, 0] - x_ref[i, 0]
-                dy = x[i, 1] - x_ref[i, 1]
-                dz = x[i, 2] - x_ref[i, 2]
-                if dx * dx + dy * dy + dz * dz > x_ref[i, 3]:
-                    moved += 1
         meta[META_EVALS] += 1
         if moved > 0:
             meta[META_VALID] = 0
+        tmp = xa
+        xa = xo
+        xo = tmp
+        tmp = va
+        va = vo
+        vo = tmp
         done += 1
+    if done % 2 == 1:
+        x[:, :] = xa
+        v[:, :] = va
     meta[META_FCACHE] = 0
     return done, status
 
@@ -219,7 +213,7 @@ def _record_fault(euler, x, v, J, dt, vmax2, fault, done):
     fault[0] = done
 
 
-run_inplace, run_inplace_parallel = neighbors.serial_and_parallel(_run_inplace)
+run_inplace = njit(cache=True)(_run_inplace)  # serial or parallel kernels by system[20]
 
 
 def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
@@ -274,13 +268,12 @@ class World:
         self._cell_atoms = np.zeros(m, dtype=np.int32)
         self._grid = np.zeros(7)
         code = integrators.CODES[model.integrator]
-        # work arrays by need: J (all), J_cached (velocity_verlet), xs vs kx kv (rk4); second state buffer
-        # only for the generic loop (velocity_verlet, rk4)
-        need = {integrators.VELOCITY_VERLET: (0, 1), integrators.RK4: (0, 2, 3, 4, 5)}.get(code, (0,))
+        # work arrays by need: J (velocity_verlet, rk4; euler and symplectic_euler step in one pass),
+        # J_cached (velocity_verlet), xs vs kx kv (rk4)
+        need = {integrators.VELOCITY_VERLET: (0, 1), integrators.RK4: (0, 2, 3, 4, 5)}.get(code, ())
         self._ws = tuple(np.zeros((n if w in need else 0, 3)) for w in range(6))
-        nb = 0 if code in _FUSED else n
-        self._xb = np.zeros((nb, 3))
-        self._vb = np.zeros((nb, 3))
+        self._xb = np.zeros((n, 3))  # the second state buffer (a blow-up keeps the last good state)
+        self._vb = np.zeros((n, 3))
         self._fault = np.zeros(5, dtype=np.int64)
         self._gravity = np.ascontiguousarray(model.gravity, dtype=np.float64)
         self._damping = np.ascontiguousarray(model.damping, dtype=np.float64)
@@ -344,10 +337,10 @@ class World:
         left = int(n)
         while left > 0:
             if code in _FUSED:
-                run = run_inplace_parallel if par else run_inplace
-                done, status = run(left, code == integrators.EULER, st.x, st.v, self._ws[0], self._system,
-                                   self._collidable, self._damping, self._gravity, self.control.force,
-                                   self.model.tau, self.model.dt, self.model.max_speed, self._fault)
+                done, status = run_inplace(left, code == integrators.EULER, st.x, st.v, self._xb, self._vb,
+                                           self._system, self._collidable, self._damping, self._gravity,
+                                           self.control.force, self.model.tau, self.model.dt, self.model.max_speed,
+                                           self._fault)
             else:
                 done, status = run_steps(left, code, st.x, st.v, self._xb, self._vb, self._system, self._ws,
                                          self._damping, self._gravity, self.control.force, self.model.tau,
