@@ -1,4 +1,36 @@
 """The atom engine: pure numpy + numba, no ROS. See README for the model."""
+
+
+def _drop_stale_numba_cache() -> None:
+    """numba's on-disk cache checks only each function's own file: a cached kernel that calls an
+    edited kernel in another module would keep the old code (or crash). Drop the engine's cache
+    whenever any engine source (or numba) changed, before any kernel is loaded."""
+    import hashlib
+    import os
+    from pathlib import Path
+
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    try:
+        import numba
+
+        here = Path(__file__).resolve().parent
+        digest = hashlib.sha1(numba.__version__.encode())
+        for src in sorted(here.glob("*.py")):
+            digest.update(src.name.encode() + src.read_bytes())
+        cache = here / "__pycache__"
+        stamp = cache / "numba-sources.sha1"
+        if stamp.exists() and stamp.read_text() == digest.hexdigest():
+            return
+        for f in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
+            f.unlink(missing_ok=True)
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest.hexdigest())
+    except OSError:  # a read-only install: numba falls back to its own cache rules
+        pass
+
+
+_drop_stale_numba_cache()
 from .model import BOND_LAWS, INTEGRATORS, Actuator, Component, Model
 from .scene import SceneError, build_model, load_scene, load_scene_text, packaged_scenes, resolve_scene
 from .state import Control, State
