@@ -16,7 +16,7 @@ from numba import njit
 from . import forces, integrators, neighbors
 from .forces import count_contacts
 from .model import Model
-from .neighbors import META_BUILDS, META_EVALS, META_FCACHE, META_NEED, META_SIZE, META_USED, META_VALID
+from .neighbors import META_BUILDS, META_EVALS, META_FCACHE, META_NEED, META_SIZE, META_VALID
 from .state import Control, State
 
 STATUS_OK = 0
