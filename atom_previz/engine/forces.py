@@ -149,18 +149,16 @@ impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses)
 @njit(cache=True)
 def impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
     """out[i] = J_i for every atom (Eq. 3 + 4), serial."""
-    e2 = np.zeros((0, 3))
-    impulses_kick(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, False, False, e2,
-                  np.zeros(0), np.zeros(3), e2, 0.0, 0.0, 0.0, e2, np.zeros(0, dtype=np.bool_), np.zeros((0, 4)))
+    # kick=False reads none of v .. x_ref: pass arrays at hand (no allocation per evaluation)
+    impulses_kick(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, False, False, out,
+                  bond_rest, bond_rest, out, 0.0, 0.0, 0.0, out, nbr_n, out)
 
 
 @njit(cache=True)
 def impulses_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
     """impulses(), in parallel over atoms (bit-identical: each atom gathers its own sum)."""
-    e2 = np.zeros((0, 3))
-    impulses_kick_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, False, False, e2,
-                           np.zeros(0), np.zeros(3), e2, 0.0, 0.0, 0.0, e2, np.zeros(0, dtype=np.bool_),
-                           np.zeros((0, 4)))
+    impulses_kick_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, False, False, out,
+                           bond_rest, bond_rest, out, 0.0, 0.0, 0.0, out, nbr_n, out)
 
 
 @njit(cache=True)
