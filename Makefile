@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test sim scenes bench-engine bench-node study study-quick clean
+.PHONY: venv test sim scenes bench-node study study-quick bench bench-deps clean clean-cache
 
 venv: $(STAMP)
 
@@ -23,10 +23,6 @@ sim: $(STAMP)
 scenes: $(STAMP)
 	$(PY) -m atom_previz scenes
 
-# engine figures for the paper's scenes (issue 2); heavier benchmarks live in bench targets
-bench-engine: $(STAMP)
-	$(PY) scripts/bench_engine.py
-
 # node figures (issue 3): achieved real-time factor at 1k/10k/100k atoms, message build times
 bench-node: $(STAMP)
 	$(PY) scripts/bench_node.py
@@ -37,7 +33,22 @@ study: $(STAMP)
 study-quick: $(STAMP)
 	$(PY) -m atom_previz study --quick --out build/study-quick
 
-clean:
+# issue 6: engine and LAMMPS (if installed: make bench-deps) on the same scenes, in one run
+bench: $(STAMP)
+	$(PY) -m atom_previz bench --chart docs/perf_scaling.png
+
+BENCH_STAMP := $(VENV)/.bench-installed
+bench-deps: $(BENCH_STAMP)
+
+$(BENCH_STAMP): $(STAMP) requirements-bench.txt
+	$(PY) -m pip install -q -r requirements-bench.txt
+	touch $(BENCH_STAMP)
+
+# numba's on-disk cache misses changes in callees from other modules: clear it after such edits
+clean-cache:
+	find atom_previz -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean: clean-cache
 	rm -rf $(VENV) build install log .pytest_cache
 
 # controllers (issue 7): train the pusher MLP (CMA-ES), measure it, run the demo over DDS

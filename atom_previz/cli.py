@@ -22,6 +22,7 @@ COMMANDS = {
     "sim": ("atom_previz.commands.sim", "the ROS 2 node: run a scene live, take force commands, publish atoms"),
     "study": ("atom_previz.commands.study", "speed against accuracy: sweep integrators x dt, write charts and tables"),
     "advise": ("atom_previz.commands.advise", "the cheapest integrator and dt for a scene under an error tolerance"),
+    "bench": ("atom_previz.commands.bench", "benchmark the engine (and LAMMPS if installed) on the same scenes"),
 }
 
 
