@@ -380,14 +380,10 @@ class World:
 
     def impulses(self, x: np.ndarray | None = None) -> np.ndarray:
         """Total impulse per tick from bonds and collisions (Eq. 3 + 4) at x (default: the state)."""
-        from .forces import evaluate
-
         x = self.state.x if x is None else np.ascontiguousarray(x, dtype=np.float64)
         out = np.zeros_like(x)
-        while not evaluate(x, self._system, out):
-            self._nbr_idx = np.zeros(2 * int(self._meta[META_NEED]), dtype=np.int64)
-            self._meta[META_VALID] = 0
-            self._pack()
+        while not forces.evaluate(x, self._system, out):
+            self._grow_list()
         self._meta[META_FCACHE] = 0
         return out
 
