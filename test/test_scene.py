@@ -141,3 +141,15 @@ def test_cli_reports_a_bad_scene_in_one_line_without_traceback(tmp_path):
 def test_unknown_scene_name_lists_the_packaged_ones():
     with pytest.raises(SceneError, match="paper_4_6_nonrigid_strings"):
         load_scene("no_such_scene")
+
+
+def test_astronomical_coordinates_are_refused_and_the_grid_survives_them():
+    with pytest.raises(SceneError, match=r"atoms.positions\[1\]: atom 1 starts at .* within \+-1e\+09"):
+        load_scene_text("atoms: {positions: [[0,0,0], [1e308, 0, 0]]}\ncollisions: all\n", "far.yaml")
+    # the cell grid itself copes with any spread (a state set directly, not through a scene)
+    m = build_model({"atoms": {"positions": [[0, 0, 0], [3, 0, 0]]}, "collisions": "all"})
+    w = World(m)
+    w.set_state(np.array([[-1e300, 0, 0], [1e300, 0, 0]]), np.zeros((2, 3)))
+    assert w.contacts() == 0
+    w.set_state(np.array([[-1e308, 0, 0], [1e308, 5, 0]]), np.zeros((2, 3)))
+    assert w.contacts() == 0

@@ -1,6 +1,7 @@
 """Fuzzing scene files: any mutation of a packaged scene loads, or fails with one line naming file and key."""
 import copy
 import math
+import os
 import re
 
 import yaml
@@ -60,7 +61,10 @@ def mutated(draw):
     return name, text
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# CI replays a fixed set of examples (derandomize); elsewhere every run explores new ones.
+# ATOM_PREVIZ_FUZZ_EXAMPLES raises the count for a longer hunt.
+@settings(max_examples=int(os.environ.get("ATOM_PREVIZ_FUZZ_EXAMPLES", 400)), deadline=None,
+          derandomize=os.environ.get("CI") == "true", suppress_health_check=[HealthCheck.too_slow])
 @given(mutated())
 def test_mutated_scenes_load_or_fail_in_one_line(case):
     name, text = case

@@ -134,13 +134,25 @@ def bin_members(x, members, cutoff, cell_start, cell_atoms, grid):
         hi2 = max(hi2, x[i, 2])
     cap = cell_start.shape[0] - 1
     cs = cutoff
-    while True:  # grow the cells of sparse scenes until the grid fits the capacity
-        d0 = np.int64((hi0 - lo0) / cs) + 1
-        d1 = np.int64((hi1 - lo1) / cs) + 1
-        d2 = np.int64((hi2 - lo2) / cs) + 1
-        if float(d0) * float(d1) * float(d2) <= cap:
-            break
-        cs *= 1.2599210498948732  # 2 ** (1/3): at most twice fewer cells per round
+    e0 = hi0 - lo0
+    e1 = hi1 - lo1
+    e2 = hi2 - lo2
+    if e0 < 1e300 and e1 < 1e300 and e2 < 1e300:
+        while True:  # grow the cells of sparse scenes until the grid fits the capacity (in floats: no overflow)
+            f0 = np.floor(e0 / cs) + 1.0
+            f1 = np.floor(e1 / cs) + 1.0
+            f2 = np.floor(e2 / cs) + 1.0
+            if f0 * f1 * f2 <= cap:
+                break
+            cs *= 1.2599210498948732  # 2 ** (1/3): at most twice fewer cells per round
+        d0 = np.int64(f0)
+        d1 = np.int64(f1)
+        d2 = np.int64(f2)
+    else:  # non-finite or astronomically spread positions: one cell, still correct (the run's checks catch them)
+        cs = np.inf
+        d0 = np.int64(1)
+        d1 = np.int64(1)
+        d2 = np.int64(1)
     ncells = d0 * d1 * d2
     grid[0] = lo0
     grid[1] = lo1

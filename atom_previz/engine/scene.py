@@ -23,6 +23,7 @@ from .model import (BOND_LAWS, INTEGRATORS, RULE_ALL, RULE_EXCEPT_BONDED, RULE_N
 
 MAX_ATOMS = 20_000_000
 MAX_BONDS = 50_000_000
+MAX_COORD = 1e9  # |coordinate| limit at load: keeps cell grids and distances far from overflow
 COINCIDENT = 1e-9  # atoms closer than this that bond or collide are refused (Eq. 3/4 divide by |d|^2)
 
 COMMON_KEYS = {"name", "description", "tau", "dt", "integrator", "steps", "bond_law", "gravity",
@@ -293,6 +294,11 @@ def build_model(data, source: str = "<scene>") -> Model:
     description = _string(top.at("description"), data.get("description", ""))
 
     x0 = parts["x0"]
+    far = np.flatnonzero(np.abs(x0).max(axis=1) > MAX_COORD)
+    if far.size:
+        where = top.at("atoms").at("positions").at(int(far[0])) if "atoms" in data else top.at("components")
+        raise where.error(f"atom {int(far[0])} starts at {x0[far[0]].tolist()}: coordinates must lie within "
+                          f"+-{MAX_COORD:g}")
     for arr in (x0, parts["v0"], parts["bond_rest"], parts["damping"]):
         arr.setflags(write=False)
     model = Model(tau=tau, dt=dt, integrator=integrator, steps=steps, x0=x0, v0=parts["v0"],
