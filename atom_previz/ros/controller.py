@@ -16,7 +16,6 @@ import sys
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
@@ -96,28 +95,9 @@ class ControllerNode(Node):
 
 
 def run(args, ros_argv) -> int:
-    from atom_previz.cli import fail
+    from atom_previz.ros.spin import spin
 
-    try:
-        rclpy.init(args=ros_argv)
-    except Exception as e:  # noqa: BLE001
-        return fail(f"--ros-args: {' '.join(str(e).split())}")
-    node = None
-    try:
-        try:
-            node = ControllerNode(args.weights, args.rate, args.sim)
-        except StartupError as e:
-            return fail(str(e))
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        ex.spin()
-        return 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return spin(lambda: ControllerNode(args.weights, args.rate, args.sim), ros_argv, (StartupError,))
 
 
 def main(argv=None) -> int:
