@@ -15,6 +15,9 @@ COMMANDS = {
     "scenes": ("atom_previz.commands.scenes", "list the packaged scenes"),
     "controller": ("atom_previz.commands.controller", "the ROS 2 controller node: an MLP pushes the pusher's hand"),
     "demo": ("atom_previz.commands.demo", "sim + controller on one ROS graph: the pusher task end to end"),
+    "render": ("atom_previz.commands.render", "draw a bag or a scene: filmstrip, coordinate plot (--plot) or GIF"),
+    "play": ("atom_previz.commands.play", "republish a bag's topics with /clock at recorded speed (needs rclpy)"),
+    "recover": ("atom_previz.commands.recover", "make a killed recording readable again (keeps complete chunks)"),
     "train": ("atom_previz.commands.train", "train the packaged pusher controller (MLP, CMA-ES), headless"),
     "sim": ("atom_previz.commands.sim", "the ROS 2 node: run a scene live, take force commands, publish atoms"),
 }
