@@ -18,6 +18,7 @@ COMMANDS = {
     "render": ("atom_previz.commands.render", "draw a bag or a scene: filmstrip, coordinate plot (--plot) or GIF"),
     "play": ("atom_previz.commands.play", "republish a bag's topics with /clock at recorded speed (needs rclpy)"),
     "recover": ("atom_previz.commands.recover", "make a killed recording readable again (keeps complete chunks)"),
+    "verify": ("atom_previz.commands.verify", "replay a bag's commands headless; check the recorded states repeat"),
     "train": ("atom_previz.commands.train", "train the packaged pusher controller (MLP, CMA-ES), headless"),
     "sim": ("atom_previz.commands.sim", "the ROS 2 node: run a scene live, take force commands, publish atoms"),
 }

@@ -159,5 +159,9 @@ class WorldRecorder:
     def flush(self) -> bool:
         return self.recorder.flush()
 
+    def add_info(self, extra: dict) -> bool:
+        """Add keys (e.g. `fault`) to the bag's `atom_previz` metadata."""
+        return self.recorder.add_info(extra)
+
     def close(self) -> dict | None:
         return self.recorder.close()

@@ -198,6 +198,13 @@ class BagWriter:
         self._chunk_first_ns = None
         self._last_flush_wall = time.monotonic()
 
+    def add_info(self, extra: dict) -> None:
+        """Add keys to the `atom_previz` metadata (e.g. a fault): written now as a later record of that
+        name (readers and `recover` take the last) and into metadata.yaml's custom_data at close."""
+        self.info.update({str(k): str(v) for k, v in extra.items()})
+        self._writer.add_metadata("atom_previz", self.info)
+        self._stream.flush()
+
     def _custom(self) -> dict:
         return {k: v for k, v in self.info.items() if k != "scene_text"}
 
@@ -273,6 +280,17 @@ class Recorder:
                 self._bag.write(topic, msg, log_time_ns)
                 return True
             except (OSError, RecordError, ValueError, TypeError) as e:
+                self._fail(e)
+                return False
+
+    def add_info(self, extra: dict) -> bool:
+        with self._lock:
+            if self._bag is None:
+                return False
+            try:
+                self._bag.add_info(extra)
+                return True
+            except OSError as e:
                 self._fail(e)
                 return False
 

@@ -25,6 +25,12 @@ import math
 import numpy as np
 
 
+# Axes about which the target's inertia is below this fraction of its largest are dropped: a torque about a
+# nearly straight string's own axis would otherwise need unbounded per-atom forces (found by fuzzing:
+# 25 about a slightly bent 5-atom string gave 22,000 per atom, max_force notwithstanding, and a blow-up).
+TORQUE_RCOND = 1e-3
+
+
 class CommandError(ValueError):
     """A rejected command; the message is one line naming topic and field (also in .topic, .field)."""
 
@@ -60,11 +66,16 @@ def _check_vec(topic: str, field: str, vec) -> np.ndarray:
 
 
 def _clamp(v: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
+    """Clamp |v| to limit, direction kept (scaled first, so 1e308 components do not overflow to 0)."""
     if limit <= 0:
         return v, False
-    n = float(np.sqrt(v @ v))
-    if n > limit:
-        return v * (limit / n), True
+    s = float(np.abs(v).max())
+    if s == 0.0:
+        return v, False
+    u = v / s
+    m = float(np.sqrt(u @ u))  # |v| = s * m, 1 <= m <= sqrt(3)
+    if s > limit / m:
+        return u * (limit / m), True
     return v, False
 
 
@@ -132,11 +143,9 @@ class Commands:
         forces = v.reshape(a, 3).copy()
         clamped = False
         if self.max_force > 0:
-            norms = np.sqrt((forces * forces).sum(axis=1))
-            over = norms > self.max_force
-            if over.any():
-                forces[over] *= (self.max_force / norms[over])[:, None]
-                clamped = True
+            for i in range(a):  # a few actuators: per-row scaled clamp, as for a wrench
+                forces[i], c = _clamp(forces[i], self.max_force)
+                clamped |= c
         self.actuator_forces = None if not forces.any() else (forces, float(now))
         self._dirty = True
         return clamped
@@ -202,7 +211,7 @@ class Commands:
             if tq.any():
                 r = x[idx] - x[idx].mean(axis=0)
                 inertia = np.eye(3) * np.einsum("ij,ij->", r, r) - r.T @ r
-                w = np.linalg.pinv(inertia, rcond=1e-9, hermitian=True) @ tq
+                w = np.linalg.pinv(inertia, rcond=TORQUE_RCOND, hermitian=True) @ tq
                 fi = np.cross(w, r)
                 if target.sl is not None:
                     out[idx] += fi

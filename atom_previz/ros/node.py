@@ -214,6 +214,7 @@ class SimNode(Node):
         self._next_diag = now
         self._timer = None
         self.recorder = None
+        self._recording_faulted = False  # a fault finished the bag; ~/reset starts the next episode's
         self._episode = 0
         self._open_recorder()
         self._make_timer()
@@ -298,9 +299,16 @@ class SimNode(Node):
         return self.meter.value()
 
     def _on_fault(self, e: SimulationError) -> None:
+        """Faulted: stopped at the last good state (still published), reason in /diagnostics, any
+        recording finished with the fault in its metadata; ~/reset recovers."""
         self.fault = str(e)
         self.get_logger().error(f"{e}; the simulation is stopped at the last good state; call ~/reset")
         self._publish_all()
+        if self.recorder is not None:
+            self.recorder.add_info({"fault": self.fault, "fault_step": getattr(e, "step", ""),
+                                    "fault_sim_time": repr(float(self.world.state.time))})
+            self._close_recorder()
+            self._recording_faulted = True
 
     # --- publishing ------------------------------------------------------------------------------
     def _stamp(self):
@@ -323,11 +331,12 @@ class SimNode(Node):
         self._publish_cost = 0.8 * self._publish_cost + 0.2 * (time.perf_counter() - t0)
 
     def _publish_diagnostics(self, now: float) -> None:
-        extra = {"commands_clamped": self.clamped, "commands_active": self.commands.active,
+        extra = {"faulted": bool(self.fault), "commands_clamped": self.clamped, "commands_active": self.commands.active,
                  "step_time_ms": (self._step_cost or 0.0) * 1e3, "publish_time_ms": self._publish_cost * 1e3}
         msg = messages.diagnostics(self.world, self._stamp(), real_time_factor=self.achieved_rtf(),
                                    target_real_time_factor=self.p["real_time_factor"], accepted=self.accepted,
-                                   rejected=self.rejected, paused=self.p["paused"], name=self.get_name(),
+                                   rejected=self.rejected, paused=self.p["paused"] or bool(self.fault),
+                                   name=self.get_name(),
                                    extra=extra)
         if self.fault:
             msg.status[0].level = msg.status[0].ERROR
@@ -386,8 +395,9 @@ class SimNode(Node):
 
     # --- services ---------------------------------------------------------------------------------
     def _on_reset(self, request, response):
-        if self.recorder is not None:  # time restarts at 0: the next episode goes to a new bag
+        if self.recorder is not None or self._recording_faulted:  # time restarts at 0: a new bag
             self._close_recorder()
+            self._recording_faulted = False
             self._episode += 1
         self.world.reset()
         self.commands.clear()
@@ -446,7 +456,9 @@ class SimNode(Node):
         rec = WorldRecorder(self.world, directory, rate=self.p["record_rate"], namespace=self.get_fully_qualified_name(),
                             frame_id=self.p["frame_id"], bonds=self.p["bonds"],
                             on_error=lambda text: self.get_logger().error(f"recording: {text}"),
-                            info={"node": self.get_fully_qualified_name()})
+                            info={"node": self.get_fully_qualified_name(),
+                                  "command_timeout": repr(self.p["command_timeout"]),
+                                  "max_force": repr(self.p["max_force"])})
         if rec.ok:
             self.recorder = rec
             self.get_logger().info(f"recording into {directory} at {self.p['record_rate']:g} Hz of simulation time")

@@ -1,0 +1,183 @@
+"""Replay a bag's force commands into a fresh headless World and compare with the recorded states.
+
+    python -m atom_previz verify BAG        # exit 0 when every recorded state is reproduced
+
+The node records every command it receives (accepted or not) at the simulation time it arrived,
+and the state at its record rate. `replay_commands` re-applies them through the same `Commands`
+object the node uses (same timeout, clamp; rejected ones are rejected again) one step at a time,
+which gives the node's force field at every step: the node only re-evaluates it at chunk
+boundaries, and it caps its chunks at command arrivals and expiries. Exception: a wrench with a
+torque is re-spread from the current positions at each of the node's chunk boundaries, which
+depend on wall-clock timing, so such replays agree only approximately (reported, not failed).
+
+States are compared as the cloud stores them (float32): exact equality of float32(replayed
+float64) with the recorded float32 is the check.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Command:
+    step: int
+    kind: str  # "wrench" | "actuators"
+    frame_id: str = ""
+    force: tuple = (0.0, 0.0, 0.0)
+    torque: tuple = (0.0, 0.0, 0.0)
+    data: tuple = ()
+
+    @property
+    def has_torque(self) -> bool:
+        return self.kind == "wrench" and any(self.torque)
+
+
+@dataclass
+class ReplayReport:
+    states_compared: int = 0
+    states_equal: int = 0
+    max_abs_diff: float = 0.0
+    commands: int = 0
+    rejected: int = 0
+    last_step: int = 0
+    torque_commands: int = 0
+    fault: str = ""
+    recorded_fault: str = ""
+    first_mismatch_step: int | None = None
+    notes: list = field(default_factory=list)
+
+    @property
+    def exact(self) -> bool:
+        return self.states_compared > 0 and self.states_equal == self.states_compared
+
+
+def _step_of(t_ns: int, dt: float) -> int:
+    return int(round(t_ns * 1e-9 / dt))
+
+
+def bag_commands_and_states(bag_path, dt: float):
+    """-> (commands in arrival order, {step: cloud structured array}) from a bag."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import PointCloud2
+    from std_msgs.msg import Float64MultiArray
+
+    from atom_previz.record.reader import find_mcap
+    from atom_previz.ros.messages import cloud_array
+
+    commands, states = [], {}
+    with open(find_mcap(bag_path), "rb") as f:
+        # file order = the order the node received them (log_time_order could reorder equal times)
+        for sch, ch, msg in make_reader(f).iter_messages(log_time_order=False):
+            step = _step_of(msg.log_time, dt)
+            if ch.topic.endswith("/wrench"):
+                m = deserialize_message(msg.data, WrenchStamped)
+                fo, tq = m.wrench.force, m.wrench.torque
+                commands.append(Command(step, "wrench", m.header.frame_id, (fo.x, fo.y, fo.z), (tq.x, tq.y, tq.z)))
+            elif ch.topic.endswith("/actuators"):
+                commands.append(Command(step, "actuators", data=tuple(deserialize_message(msg.data,
+                                                                                          Float64MultiArray).data)))
+            elif ch.topic.endswith("/cloud"):
+                states[step] = cloud_array(deserialize_message(msg.data, PointCloud2)).copy()
+    commands.sort(key=lambda c: c.step)  # stable: arrival order within a step is kept
+    return commands, states
+
+
+def run_commands(world, commands, last_step: int, timeout: float, max_force: float, on_step=None):
+    """Drive `world` from its current state to `last_step`, applying `commands` (sorted by step) as the
+    node does. on_step(world) is called at every step (before stepping on). -> (applied, rejected, fault)."""
+    from atom_previz.engine import SimulationError
+    from atom_previz.ros.commands import CommandError, Commands
+
+    cmds = Commands(world.model, timeout, max_force)
+    st, force = world.state, world.control.force
+    i, rejected = 0, 0
+    while True:
+        while i < len(commands) and commands[i].step <= st.step:
+            c = commands[i]
+            i += 1
+            try:
+                if c.kind == "wrench":
+                    cmds.set_wrench(c.frame_id, c.force, c.torque, st.time)
+                else:
+                    cmds.set_actuators(np.asarray(c.data, dtype=np.float64), st.time)
+            except CommandError:
+                rejected += 1
+        if on_step is not None:
+            on_step(world)
+        if st.step >= last_step:
+            return i, rejected, ""
+        cmds.apply(st.x, st.time, force)
+        try:
+            world.step(1)
+        except SimulationError as e:
+            return i, rejected, str(e)
+
+
+def _model_of(info: dict):
+    from atom_previz.engine import load_scene
+    from atom_previz.engine.scene import load_scene_text
+
+    src = info.get("scene_source", "")
+    if info.get("scene_text"):
+        model = load_scene_text(info["scene_text"], src or "<bag>")
+    else:
+        model = load_scene(src)
+    return model
+
+
+def replay_bag(bag_path) -> ReplayReport:
+    """Replay the bag's commands headless from the scene's initial state; compare every recorded state."""
+    from atom_previz.engine import World
+    from atom_previz.record.reader import Bag
+
+    bag = Bag(bag_path)
+    info = bag.info
+    dt = float(info["dt"])
+    world = World(_model_of(info), integrator=info.get("integrator") or None, dt=dt)
+    timeout = float(info.get("command_timeout", "0.5"))
+    max_force = float(info.get("max_force", "100.0"))
+    commands, states = bag_commands_and_states(bag_path, world.dt)
+    rep = ReplayReport(commands=len(commands), recorded_fault=info.get("fault", ""))
+    rep.torque_commands = sum(c.has_torque for c in commands)
+    if "command_timeout" not in info:
+        rep.notes.append("the bag does not name command_timeout/max_force; assumed 0.5 and 100")
+    if not states:
+        rep.notes.append("no recorded states")
+        return rep
+    last = max(states) + (1 if rep.recorded_fault else 0)  # a recorded fault: the next step must blow up too
+
+    def compare(w):
+        rec = states.get(w.state.step)
+        if rec is None:
+            return
+        got = np.concatenate([w.state.x, w.state.v], axis=1).astype(np.float32)
+        want = np.stack([rec[k] for k in ("x", "y", "z", "vx", "vy", "vz")], axis=1)
+        rep.states_compared += 1
+        if np.array_equal(got, want):
+            rep.states_equal += 1
+        else:
+            d = float(np.max(np.abs(got.astype(np.float64) - want)))
+            rep.max_abs_diff = max(rep.max_abs_diff, d if math.isfinite(d) else math.inf)
+            if rep.first_mismatch_step is None:
+                rep.first_mismatch_step = w.state.step
+
+    _, rep.rejected, rep.fault = run_commands(world, commands, last, timeout, max_force, on_step=compare)
+    rep.last_step = world.state.step
+    return rep
+
+
+def state_digest(world) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(world.state.x).tobytes())
+    h.update(np.ascontiguousarray(world.state.v).tobytes())
+    h.update(str(world.state.step).encode())
+    return h.hexdigest()
+
+

@@ -1,0 +1,311 @@
+"""Reliability (issue 8): fuzzed commands, the faulted state, replay and determinism. Short; the heavy
+load and memory checks are `make reliability` (test/reliability/), the soak is `make soak`."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from atom_previz.engine import World, load_scene_text
+from atom_previz.ros.commands import CommandError, Commands
+
+from ros_helpers import ROOT
+
+SCENE = textwrap.dedent("""\
+    name: two_strings
+    description: two strings at rest, far apart, no collisions (reliability tests)
+    tau: 0.01
+    components:
+      - name: a
+        string: {count: 5, start: [-10, 0, 0], step: [1, 0, 0]}
+        bonds: {nearest: 1}
+        actuators: {tip: [4], whole: all}
+      - name: b
+        string: {count: 3, start: [10, 0, 0], step: [0, 1, 0]}
+        bonds: {nearest: 1}
+    collide: none
+    """)
+NAMES = ["a", "b", "a/tip", "a/whole", "tip", "whole"]
+FLOATS = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, 1.0, -1.0, 1e308, -1e308,
+                                                                                     5e-324, 1e30, 99.9, 100.1]))
+VEC = st.tuples(FLOATS, FLOATS, FLOATS)
+FRAME = st.one_of(st.sampled_from(NAMES + ["", " a", "A", "a/", "/a", "a/tip/x", "b/tip"]), st.text(max_size=40))
+DATA = st.one_of(st.lists(FLOATS, max_size=12), st.lists(st.sampled_from([0.0, 1.0, 1e9]), min_size=6, max_size=6),
+                 st.integers(0, 200_000).map(lambda n: [1.0] * n))
+COMMAND = st.one_of(st.tuples(st.just("wrench"), FRAME, VEC, VEC), st.tuples(st.just("actuators"), DATA))
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_scene_text(SCENE, "two_strings.yaml")
+
+
+def one_line(text: str, topic: str) -> None:
+    assert "\n" not in text and text.startswith(topic + ": "), text
+    assert "Traceback" not in text
+
+
+# --- commands, pure (no ROS) ------------------------------------------------------------------------
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(cmds=st.lists(COMMAND, min_size=1, max_size=8))
+def test_fuzzed_commands_are_accepted_clamped_or_rejected_in_one_line(model, cmds):
+    c = Commands(model, timeout=0.5, max_force=100.0, wrench_topic="/w", actuators_topic="/act")
+    world = World(model)
+    for cmd in cmds:
+        before = (dict(c.wrenches), c.actuator_forces)
+        try:
+            if cmd[0] == "wrench":
+                c.set_wrench(cmd[1], cmd[2], cmd[3], world.state.time)
+            else:
+                c.set_actuators(cmd[1], world.state.time)
+        except CommandError as e:
+            one_line(str(e), "/w" if cmd[0] == "wrench" else "/act")
+            assert e.field
+            assert (dict(c.wrenches), c.actuator_forces) == before  # nothing changed
+        c.apply(world.state.x, world.state.time, world.control.force)
+        assert np.isfinite(world.control.force).all()
+        for f, tq, _ in c.wrenches.values():
+            assert np.linalg.norm(f) <= 100.0 * (1 + 1e-12) and np.linalg.norm(tq) <= 100.0 * (1 + 1e-12)
+        world.step(5)  # clamped commands never blow the scene up
+        assert np.isfinite(world.state.x).all() and np.isfinite(world.state.v).all()
+
+
+# --- the node's handlers, in process (no DDS traffic needed) ---------------------------------------
+@pytest.fixture(scope="module")
+def node(tmp_path_factory):
+    rclpy = pytest.importorskip("rclpy")
+    from ros_helpers import domain_id
+
+    from atom_previz.ros.node import SimNode
+
+    path = tmp_path_factory.mktemp("scene") / "two_strings.yaml"
+    path.write_text(SCENE)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id(150))
+    n = SimNode({"scene": str(path), "publish_rate": 20.0}, context=ctx)
+    n.scene_path = path
+    yield n
+    n.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+def wrench_msg(frame, force, torque):
+    from geometry_msgs.msg import WrenchStamped
+
+    m = WrenchStamped()
+    m.header.frame_id = frame
+    m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = force
+    m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = torque
+    return m
+
+
+def actuators_msg(data):
+    from std_msgs.msg import Float64MultiArray
+
+    return Float64MultiArray(data=[float(v) for v in data])
+
+
+def diag(node) -> dict:
+    from atom_previz.ros import messages
+
+    msg = messages.diagnostics(node.world, node._stamp(), accepted=node.accepted, rejected=node.rejected)
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(cmds=st.lists(COMMAND, min_size=1, max_size=6))
+def test_fuzzed_payloads_into_the_node_handlers_keep_it_running_and_counted(node, cmds):
+    ref = Commands(node.model, node.p["command_timeout"], node.p["max_force"])
+    a0, r0 = node.accepted, node.rejected
+    bad = 0
+    for cmd in cmds:
+        try:
+            if cmd[0] == "wrench":
+                ref.set_wrench(cmd[1], cmd[2], cmd[3], 0.0)
+                node._on_wrench(wrench_msg(*cmd[1:]))
+            else:
+                ref.set_actuators(cmd[1], 0.0)
+                node._on_actuators(actuators_msg(cmd[1]))
+        except CommandError:
+            bad += 1
+            (node._on_wrench(wrench_msg(*cmd[1:])) if cmd[0] == "wrench" else node._on_actuators(actuators_msg(cmd[1])))
+        node._tick()
+    assert node.rejected - r0 == bad and node.accepted - a0 == len(cmds) - bad
+    assert not node.fault
+    st_ = node.world.state
+    assert np.isfinite(st_.x).all() and np.isfinite(st_.v).all() and np.isfinite(node.world.control.force).all()
+    d = diag(node)
+    assert int(d["commands_rejected"]) == node.rejected
+
+
+def test_the_node_kept_stepping_through_the_fuzz(node):
+    s0 = node.world.state.step
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        node._tick()
+        time.sleep(0.005)
+    assert node.world.state.step > s0 and node.rejected > 0 and node.accepted > 0
+
+
+# --- the faulted state ------------------------------------------------------------------------------
+def make_node(scene_path, domain_offset, **params):
+    import rclpy
+    from ros_helpers import domain_id
+
+    from atom_previz.ros.node import SimNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id(domain_offset))
+    n = SimNode({"scene": str(scene_path), **params}, context=ctx)
+    n.ctx = ctx
+    return n
+
+
+def close_node(n):
+    import rclpy
+
+    n.destroy_node()
+    rclpy.try_shutdown(context=n.ctx)
+
+
+def run_for(n, seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        n._tick()
+        time.sleep(0.002)
+
+
+def test_a_blow_up_faults_finishes_the_recording_and_reset_recovers(node, tmp_path):
+    from std_srvs.srv import Trigger
+
+    from atom_previz.record.reader import Bag
+    from atom_previz.record.replay import replay_bag
+    from atom_previz.ros.messages import cloud_array
+
+    bag_dir = tmp_path / "bag"
+    n = make_node(node.scene_path, 151, record=str(bag_dir), max_force=0.0, real_time_factor=4.0)
+    published = []
+    orig = n.pub_cloud.publish
+    n.pub_cloud.publish = lambda m: (published.append(m), orig(m))
+    try:
+        run_for(n, 0.3)
+        n._on_wrench(wrench_msg("b", (3e9, 0.0, 0.0), (0.0, 0.0, 0.0)))
+        run_for(n, 0.5)
+        assert n.fault and "blew up" in n.fault
+        step = n.world.state.step
+        assert np.isfinite(n.world.state.x).all()
+        n._publish_state(force=True)  # the faulted node keeps publishing the last good state
+        a = cloud_array(published[-1])
+        assert np.isfinite(np.stack([a["x"], a["vx"]])).all()
+        run_for(n, 0.2)
+        assert n.world.state.step == step  # stopped
+        from atom_previz.ros import messages
+
+        msgs = []
+        n.pub_diag.publish = msgs.append
+        n._publish_diagnostics(time.monotonic())
+        status = msgs[-1].status[0]
+        values = {kv.key: kv.value for kv in status.values}
+        assert status.level == status.ERROR and "blew up" in status.message
+        assert values["faulted"] == "true" and values["paused"] == "true" and values["real_time_factor"] == "0"
+        del messages
+        # the bag is finished (no recover needed), ends at the last good state, names the fault
+        assert n.recorder is None
+        bag = Bag(bag_dir)
+        assert "blew up" in bag.info["fault"] and int(bag.info["fault_step"]) == step + 1
+        assert "blew up" in bag.metadata["custom_data"]["fault"]
+        rep = replay_bag(bag_dir)  # and replays to the same state and the same blow-up
+        assert rep.exact and rep.fault and rep.last_step == step, rep
+        # ~/reset recovers: running again, a new bag for the new episode
+        r = n._on_reset(Trigger.Request(), Trigger.Response())
+        assert r.success and not n.fault
+        run_for(n, 0.3)
+        assert n.world.state.step > 0 and n.recorder is not None
+        assert n.recorder.recorder.directory.name == "bag.reset1"
+    finally:
+        close_node(n)
+    assert "fault" not in Bag(tmp_path / "bag.reset1").info
+
+
+# --- replay and determinism ----------------------------------------------------------------------------
+def test_replaying_a_bags_commands_reproduces_every_recorded_state(node, tmp_path):
+    from atom_previz.record.replay import replay_bag
+
+    bag_dir = tmp_path / "bag"
+    n = make_node(node.scene_path, 152, record=str(bag_dir), real_time_factor=3.0, record_rate=50.0,
+                  command_timeout=0.2)
+    rng = random.Random(0)
+    try:
+        end = time.monotonic() + 1.2
+        while time.monotonic() < end:
+            r = rng.random()
+            if r < 0.15:
+                n._on_wrench(wrench_msg(rng.choice(NAMES[:4] + ["nope"]),
+                                        tuple(rng.uniform(-300, 300) for _ in range(3)), (0.0, 0.0, 0.0)))
+            elif r < 0.3:
+                n._on_actuators(actuators_msg([rng.uniform(-50, 50) for _ in range(rng.choice([6, 6, 6, 5]))]))
+            n._tick()
+            time.sleep(rng.choice([0.0, 0.001, 0.004]))
+    finally:
+        close_node(n)
+    rep = replay_bag(bag_dir)
+    assert rep.commands > 20 and rep.rejected > 0 and rep.states_compared > 100, rep
+    assert rep.exact, rep
+
+
+DIGEST = textwrap.dedent("""\
+    import json, sys
+    from atom_previz.engine import World, load_scene
+    from atom_previz.record.replay import Command, run_commands, state_digest
+    log = json.load(open(sys.argv[2]))
+    w = World(load_scene(sys.argv[1]))
+    cmds = [Command(c["step"], c["kind"], c.get("frame_id", ""), tuple(c.get("force", (0, 0, 0))),
+                    tuple(c.get("torque", (0, 0, 0))), tuple(c.get("data", ()))) for c in log]
+    run_commands(w, cmds, 600, 0.3, 100.0)
+    print(state_digest(w))
+    """)
+
+
+def test_same_scene_and_command_log_give_bit_identical_states_across_processes(tmp_path):
+    rng = random.Random(1)
+    log = []
+    for step in sorted(rng.sample(range(500), 40)):
+        if rng.random() < 0.5:
+            log.append({"step": step, "kind": "wrench", "frame_id": rng.choice(["left", "right", "x"]),
+                        "force": [rng.uniform(-80, 80) for _ in range(3)],
+                        "torque": [rng.uniform(-5, 5) for _ in range(3)]})
+        else:  # no actuators in this scene: rejected, and that must not change anything either
+            log.append({"step": step, "kind": "actuators", "data": [1.0, 2.0, 3.0]})
+    (tmp_path / "log.json").write_text(json.dumps(log))
+    (tmp_path / "d.py").write_text(DIGEST)
+    digests = {subprocess.run([sys.executable, str(tmp_path / "d.py"), "paper_4_6_nonrigid_strings",
+                               str(tmp_path / "log.json")], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                              env={**os.environ, "PYTHONPATH": str(ROOT)}).stdout.strip()
+               for _ in range(2)}
+    assert len(digests) == 1 and len(next(iter(digests))) == 64, digests
+
+
+def test_verify_command_one_line_errors(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "atom_previz", "verify", str(tmp_path / "missing")],
+                       capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.returncode != 0 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert math.isfinite(1.0)
+
+
+def test_huge_forces_are_clamped_keeping_their_direction(model):
+    c = Commands(model, timeout=0.0, max_force=100.0)
+    assert c.set_wrench("a", (1e308, 1e308, 0.0), (0.0, 0.0, 0.0), 0.0)
+    f = c.wrenches["a"][0]
+    np.testing.assert_allclose(f, [100 / math.sqrt(2), 100 / math.sqrt(2), 0.0])
+    assert c.set_actuators([0.0, -1e308, 0.0, 3.0, 4.0, 0.0], 0.0)
+    np.testing.assert_allclose(c.actuator_forces[0], [[0.0, -100.0, 0.0], [3.0, 4.0, 0.0]])
