@@ -309,3 +309,86 @@ def test_huge_forces_are_clamped_keeping_their_direction(model):
     np.testing.assert_allclose(f, [100 / math.sqrt(2), 100 / math.sqrt(2), 0.0])
     assert c.set_actuators([0.0, -1e308, 0.0, 3.0, 4.0, 0.0], 0.0)
     np.testing.assert_allclose(c.actuator_forces[0], [[0.0, -100.0, 0.0], [3.0, 4.0, 0.0]])
+
+
+# --- over DDS: garbage from another process ---------------------------------------------------------------
+def random_payloads(rng: random.Random, n: int):
+    weird = [float("nan"), float("inf"), -float("inf"), 1e308, -1e308, 5e-324, 0.0, 1.0, -3.5, 150.0]
+    def num():
+        return rng.choice(weird) if rng.random() < 0.3 else rng.uniform(-200, 200)
+    out = []
+    for _ in range(n):
+        if rng.random() < 0.5:
+            frame = rng.choice(NAMES + ["", "nope", "a/", "ä/☃", "x" * 300])
+            out.append(("wrench", frame, tuple(num() for _ in range(3)),
+                        tuple(num() if rng.random() < 0.3 else 0.0 for _ in range(3))))
+        else:
+            size = rng.choice([0, 1, 3, 5, 6, 6, 6, 7, 12, 5000])
+            out.append(("actuators", [num() for _ in range(size)]))
+    return out
+
+
+def test_garbage_over_dds_is_counted_and_the_node_stays_up(tmp_path):
+    pytest.importorskip("rclpy")
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray, String
+
+    from ros_helpers import Client, domain_id, start_sim, stop
+
+    path = tmp_path / "two_strings.yaml"
+    path.write_text(SCENE)
+    dom = domain_id(153)
+    proc = start_sim([str(path)], dom)
+    client = Client(dom)
+    other = Client(dom, "wrong_type")  # one participant cannot hold two types on one topic
+    try:
+        client.subscribe(DiagnosticArray, "/diagnostics")
+        client.subscribe(Clock, "/clock")
+        wrench = client.node.create_publisher(WrenchStamped, "/atom_previz/wrench", 10)
+        act = client.node.create_publisher(Float64MultiArray, "/atom_previz/actuators", 10)
+        wrong_type = other.node.create_publisher(String, "/atom_previz/wrench", 10)  # never matches: ignored
+        client.spin_until(lambda: proc.poll() is not None or (wrench.get_subscription_count()
+                                                               and act.get_subscription_count()), 120, "the sim")
+        assert proc.poll() is None, stop(proc)
+        client.spin_until(lambda: "/diagnostics" in client.last, 60, "the first /diagnostics")
+        client.spin_for(1.0)  # discovery settles both ways (a reader may drop samples of a writer it has not seen)
+        ref = Commands(load_scene_text(SCENE, str(path)), 0.5, 100.0)
+        payloads = random_payloads(random.Random(8), 400)
+        bad = 0
+        for i, p in enumerate(payloads):
+            try:
+                if p[0] == "wrench":
+                    ref.set_wrench(p[1], p[2], p[3], 0.0)
+                else:
+                    ref.set_actuators(p[1], 0.0)
+            except CommandError:
+                bad += 1
+            (wrench.publish(wrench_msg(*p[1:])) if p[0] == "wrench" else act.publish(actuators_msg(p[1])))
+            wrong_type.publish(String(data="garbage"))
+            if i % 2 == 1:
+                client.spin_for(0.01)  # paced: KEEP_LAST 10 may drop a burst (by design: latest wins)
+
+        def counted():
+            d = client.last.get("/diagnostics")
+            v = {kv.key: kv.value for kv in d.status[0].values} if d else {}
+            return v and int(v["commands_rejected"]) + int(v["commands_accepted"]) >= len(payloads) and v
+
+        try:
+            v = client.spin_until(counted, 20, "all commands counted in /diagnostics")
+        except AssertionError:
+            d = client.last.get("/diagnostics")
+            raise AssertionError(f"{bad} bad of {len(payloads)}: {[(kv.key, kv.value) for kv in d.status[0].values]}")
+        assert (int(v["commands_rejected"]), int(v["commands_accepted"])) == (bad, len(payloads) - bad)
+        assert 50 < bad < 350
+        t0 = client.fresh("/clock").clock
+        client.spin_for(0.3)
+        assert client.fresh("/clock").clock.sec * 1e9 + client.fresh("/clock").clock.nanosec > t0.sec * 1e9 + t0.nanosec
+        assert proc.poll() is None
+    finally:
+        client.close()
+        other.close()
+        code, out, err = stop(proc)
+    assert code == 0 and "Traceback" not in err + out, err
+    assert "rejected: /atom_previz/wrench:" in err and "rejected: /atom_previz/actuators:" in err
