@@ -62,3 +62,11 @@ pictures: $(STAMP)
 	$(PY) -m atom_previz render paper_4_5_strings_rigid --plot x -o docs/figure15_rigid_strings_x.png
 	$(PY) -m atom_previz render paper_4_2_string_2bonds --view iso --at 0,100,200,300,400,500,700,870 \
 		-o docs/figure5_string_2bonds.png
+
+# reliability (issue 8): heavy checks (command flood, stalled subscriber) and the 10-minute soak
+.PHONY: reliability soak
+reliability: $(STAMP)
+	$(PY) -m pytest -s test/reliability/heavy_load.py
+
+soak: $(STAMP)
+	$(PY) scripts/soak.py --duration 600
