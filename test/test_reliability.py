@@ -392,3 +392,65 @@ def test_garbage_over_dds_is_counted_and_the_node_stays_up(tmp_path):
         code, out, err = stop(proc)
     assert code == 0 and "Traceback" not in err + out, err
     assert "rejected: /atom_previz/wrench:" in err and "rejected: /atom_previz/actuators:" in err
+
+
+# --- recording faults in the node (the recorder's own tests: test_record.py) -----------------------------
+@pytest.mark.parametrize("case", ["disk_full", "unwritable"])
+def test_a_recording_fault_in_the_node_is_one_line_and_the_simulation_goes_on(tmp_path, case):
+    pytest.importorskip("rclpy")
+    import resource
+    import subprocess as sp
+
+    from rosgraph_msgs.msg import Clock
+
+    from atom_previz.record.reader import Bag, recover
+    from atom_previz.record.replay import replay_bag
+    from ros_helpers import Client, domain_id, stop
+
+    # unwritable: the parent is a regular file (chmod would not stop root, who runs CI here)
+    bag = tmp_path / "bag" if case == "disk_full" else tmp_path / "a_file" / "bag"
+    (tmp_path / "a_file").write_text("")
+    dom = domain_id(154 if case == "disk_full" else 155)
+
+    def limit():  # the kernel refuses writes past 400 kB (EFBIG), like a full disk
+        resource.setrlimit(resource.RLIMIT_FSIZE, (400_000, 400_000))
+
+    from ros_helpers import ros_env
+
+    err_f = open(tmp_path / "err", "w+")
+    proc = sp.Popen([sys.executable, "-m", "atom_previz", "sim", "paper_4_6_nonrigid_strings", "--record", str(bag),
+                     "--rtf", "3"], cwd=ROOT, env=ros_env(dom, {"PYTHONPATH": str(ROOT)}), stdout=sp.DEVNULL,
+                    stderr=err_f, text=True, preexec_fn=limit if case == "disk_full" else None)
+    proc.out_file, proc.err_file = tempfile_for(tmp_path), err_f
+    client = Client(dom)
+    try:
+        client.subscribe(Clock, "/clock")
+        client.spin_until(lambda: proc.poll() is not None or "recording:" in read(err_f)
+                          and "/clock" in client.last, 60, "the recording error")
+        t0 = client.fresh("/clock").clock.sec
+        client.spin_for(1.5)
+        assert client.fresh("/clock").clock.sec > t0 and proc.poll() is None  # the simulation goes on
+    finally:
+        client.close()
+        code, _, err = stop(proc)
+    assert code == 0 and "Traceback" not in err, err
+    lines = [ln for ln in err.splitlines() if "recording:" in ln]
+    assert len(lines) == 1, err
+    if case == "unwritable":
+        assert "cannot record to" in lines[0] and "Not a directory" in lines[0], lines
+        return
+    assert "File too large" in lines[0] and "recover" in lines[0]
+    r = recover(bag)
+    assert r["messages"] > 0 and Bag(bag).counts()["/clock"] > 10
+    rep = replay_bag(bag)  # the part kept replays exactly
+    assert rep.exact, rep
+
+
+def tempfile_for(tmp_path):
+    return open(tmp_path / "out", "w+")
+
+
+def read(f) -> str:
+    f.flush()
+    f.seek(0)
+    return f.read()
