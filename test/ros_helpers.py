@@ -41,6 +41,9 @@ def start_sim(args: list[str], domain: int, cmd: list[str] | None = None, env: d
 
 
 def output(proc: subprocess.Popen) -> tuple[str, str]:
+    if not hasattr(proc, "out_file"):  # a process started with pipes (e.g. test_controller_node)
+        out, err = proc.communicate(timeout=15)
+        return out or "", err or ""
     texts = []
     for f in (proc.out_file, proc.err_file):
         f.flush()
