@@ -92,7 +92,8 @@ def main() -> int:
         levels = {}
         for _, m in arrivals[n_start:]:
             levels[m.status[0].level] = levels.get(m.status[0].level, 0) + 1
-        rtf = [float({kv.key: kv.value for kv in m.status[0].values}["real_time_factor"]) for _, m in arrivals[n_start:]]
+        rtf = [float({kv.key: kv.value for kv in m.status[0].values}["real_time_factor"])
+               for _, m in arrivals[n_start:]]
         rtf = [r for r in rtf if r == r and r > 0]  # nan/0 right after a reset (no window yet)
         result.update({
             "sim_rss_kib": {"start": rss0[0], "end": rss1[0], "max": max(s[1] for s in samples)},

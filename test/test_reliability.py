@@ -209,8 +209,6 @@ def test_a_blow_up_faults_finishes_the_recording_and_reset_recovers(node, tmp_pa
         assert np.isfinite(np.stack([a["x"], a["vx"]])).all()
         run_for(n, 0.2)
         assert n.world.state.step == step  # stopped
-        from atom_previz.ros import messages
-
         msgs = []
         n.pub_diag.publish = msgs.append
         n._publish_diagnostics(time.monotonic())
@@ -218,7 +216,6 @@ def test_a_blow_up_faults_finishes_the_recording_and_reset_recovers(node, tmp_pa
         values = {kv.key: kv.value for kv in status.values}
         assert status.level == status.ERROR and "blew up" in status.message
         assert values["faulted"] == "true" and values["paused"] == "true" and values["real_time_factor"] == "0"
-        del messages
         # the bag is finished (no recover needed), ends at the last good state, names the fault
         assert n.recorder is None
         bag = Bag(bag_dir)
@@ -299,7 +296,15 @@ def test_verify_command_one_line_errors(tmp_path):
     r = subprocess.run([sys.executable, "-m", "atom_previz", "verify", str(tmp_path / "missing")],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode != 0 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert math.isfinite(1.0)
+
+
+def test_verify_a_headless_bag_without_commands(tmp_path):
+    d = tmp_path / "bag"
+    run = [sys.executable, "-m", "atom_previz"]
+    assert subprocess.run(run + ["run", "paper_4_2_string_2bonds", "--steps", "300", "--record", str(d)], cwd=ROOT,
+                          capture_output=True, timeout=120).returncode == 0
+    r = subprocess.run(run + ["verify", str(d)], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert r.returncode == 0 and "0 commands" in r.stdout and "reproduced exactly" in r.stdout, r.stdout + r.stderr
 
 
 def test_huge_forces_are_clamped_keeping_their_direction(model):

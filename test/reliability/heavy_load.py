@@ -120,7 +120,8 @@ def test_a_10k_per_second_command_flood_keeps_the_real_time_factor(tmp_path):
         figures = {"atoms": 1000, "flood": result, "rtf_before": base["rtf"], "rtf_during": during["rtf"],
                    "node_rtf_min_during": during["node_rtf_min"], "rtf_after": after["rtf"],
                    "commands_handled": received, "handled_fraction": round(received / result["sent"], 3),
-                   "release_seen_within_s": round(release_s, 2), "max_active_during": during["max_active"], "rss_kib_before": base["rss_kib"][0],
+                   "release_seen_within_s": round(release_s, 2), "max_active_during": during["max_active"],
+                   "rss_kib_before": base["rss_kib"][0],
                    "rss_kib_end_of_flood": during["rss_kib"][1], "rss_kib_after": after["rss_kib"][1]}
         print("FIGURES", json.dumps(figures))
         assert result["rate"] > 9000  # the flooder kept up
