@@ -459,3 +459,33 @@ def read(f) -> str:
     f.flush()
     f.seek(0)
     return f.read()
+
+
+TOO_LARGE_DT = textwrap.dedent("""\
+    name: too_large_dt
+    description: a stretched string with dt twenty times tau (reliability tests)
+    tau: 0.01
+    dt: 0.2
+    components:
+      - name: s
+        string: {count: 5, start: [0, 0, 0], step: [1.5, 0, 0]}
+        bonds: {nearest: 1, rest: 1.0}
+    collide: none
+    """)
+
+
+def test_a_scene_that_blows_up_by_itself_faults_at_startup_with_its_bag_finished(tmp_path):
+    from atom_previz.record.reader import Bag
+    from atom_previz.record.replay import replay_bag
+
+    path = tmp_path / "too_large_dt.yaml"
+    path.write_text(TOO_LARGE_DT)
+    n = make_node(path, 156, record=str(tmp_path / "bag"))
+    try:
+        run_for(n, 2.0)
+        assert "blew up at step 4" in n.fault and n.world.state.step == 3 and n.recorder is None
+    finally:
+        close_node(n)
+    assert "blew up at step 4" in Bag(tmp_path / "bag").info["fault"]
+    rep = replay_bag(tmp_path / "bag")
+    assert rep.exact and "blew up at step 4" in rep.fault, rep
