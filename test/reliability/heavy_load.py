@@ -96,8 +96,10 @@ class Sim:
         return err
 
 
-def test_a_10k_per_second_command_flood_keeps_the_real_time_factor(tmp_path):
-    sim = Sim(tmp_path, 1000, 160)
+@pytest.mark.parametrize("record", [False, True], ids=["plain", "recording"])
+def test_a_10k_per_second_command_flood_keeps_the_real_time_factor(tmp_path, record):
+    bag = tmp_path / "bag"
+    sim = Sim(tmp_path, 1000, 160 + 2 * record, ["--record", str(bag)] if record else [])
     flood = None
     try:
         sim.client.spin_for(3.0)
@@ -117,7 +119,7 @@ def test_a_10k_per_second_command_flood_keeps_the_real_time_factor(tmp_path):
         received = int(v["commands_accepted"]) + int(v["commands_rejected"]) - (
             int(d0["commands_accepted"]) + int(d0["commands_rejected"]))
         after = sim.measure(3.0)
-        figures = {"atoms": 1000, "flood": result, "rtf_before": base["rtf"], "rtf_during": during["rtf"],
+        figures = {"atoms": 1000, "recording": record, "flood": result, "rtf_before": base["rtf"], "rtf_during": during["rtf"],
                    "node_rtf_min_during": during["node_rtf_min"], "rtf_after": after["rtf"],
                    "commands_handled": received, "handled_fraction": round(received / result["sent"], 3),
                    "release_seen_within_s": round(release_s, 2), "max_active_during": during["max_active"],
@@ -133,6 +135,13 @@ def test_a_10k_per_second_command_flood_keeps_the_real_time_factor(tmp_path):
         if flood is not None and flood.poll() is None:
             flood.kill()
         sim.close()
+    if record:  # every command the node took is in the bag, and replaying them gives the recorded states
+        from atom_previz.record.replay import replay_bag
+
+        rep = replay_bag(bag)
+        print("FIGURES", json.dumps({"replay_commands": rep.commands, "states_compared": rep.states_compared,
+                                     "states_equal": rep.states_equal, "max_abs_diff": rep.max_abs_diff}))
+        assert rep.commands >= received and rep.exact, rep
 
 
 def test_a_subscriber_that_stops_reading_does_not_grow_the_node(tmp_path):
