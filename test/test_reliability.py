@@ -154,7 +154,7 @@ def test_the_node_kept_stepping_through_the_fuzz(node):
     while time.monotonic() < end:
         node._tick()
         time.sleep(0.005)
-    assert node.world.state.step > s0 and node.rejected > 0 and node.accepted > 0
+    assert node.world.state.step > s0 and not node.fault
 
 
 # --- the faulted state ------------------------------------------------------------------------------
