@@ -489,3 +489,24 @@ def test_a_scene_that_blows_up_by_itself_faults_at_startup_with_its_bag_finished
     assert "blew up at step 4" in Bag(tmp_path / "bag").info["fault"]
     rep = replay_bag(tmp_path / "bag")
     assert rep.exact and "blew up at step 4" in rep.fault, rep
+
+
+def test_added_info_survives_close_and_recover(tmp_path):
+    pytest.importorskip("rclpy")
+    from atom_previz.engine import load_scene
+    from atom_previz.record.reader import Bag, recover
+    from atom_previz.record.session import WorldRecorder
+
+    w = World(load_scene("paper_4_1_bond"))
+    rec = WorldRecorder(w, tmp_path / "closed")
+    rec.record_state()
+    assert rec.add_info({"fault": "test fault"})
+    rec.close()
+    assert Bag(tmp_path / "closed").info["fault"] == "test fault"
+    assert Bag(tmp_path / "closed").metadata["custom_data"]["fault"] == "test fault"
+    rec = WorldRecorder(w, tmp_path / "killed")  # never closed: as after SIGKILL
+    rec.record_state()
+    rec.add_info({"fault": "killed fault"})
+    rec.flush()
+    recover(tmp_path / "killed")
+    assert Bag(tmp_path / "killed").info["fault"] == "killed fault"
