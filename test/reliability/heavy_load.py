@@ -10,6 +10,7 @@ Each prints one `FIGURES {json}` line (run with -s) that docs/reliability.md quo
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -27,6 +28,7 @@ from sensor_msgs.msg import PointCloud2  # noqa: E402
 from ros_helpers import ROOT, Client, domain_id, ros_env, start_sim, stop  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
+FLOOD_ATOMS = int(os.environ.get("FLOOD_ATOMS", 1000))  # e.g. FLOOD_ATOMS=10000 make reliability
 
 
 def blocks(n_atoms: int, actuated: bool = True) -> dict:
@@ -99,7 +101,7 @@ class Sim:
 @pytest.mark.parametrize("record", [False, True], ids=["plain", "recording"])
 def test_a_10k_per_second_command_flood_keeps_the_real_time_factor(tmp_path, record):
     bag = tmp_path / "bag"
-    sim = Sim(tmp_path, 1000, 160 + 2 * record, ["--record", str(bag)] if record else [])
+    sim = Sim(tmp_path, FLOOD_ATOMS, 160 + 2 * record, ["--record", str(bag)] if record else [])
     flood = None
     try:
         sim.client.spin_for(3.0)
@@ -119,7 +121,7 @@ def test_a_10k_per_second_command_flood_keeps_the_real_time_factor(tmp_path, rec
         received = int(v["commands_accepted"]) + int(v["commands_rejected"]) - (
             int(d0["commands_accepted"]) + int(d0["commands_rejected"]))
         after = sim.measure(3.0)
-        figures = {"atoms": 1000, "recording": record, "flood": result, "rtf_before": base["rtf"], "rtf_during": during["rtf"],
+        figures = {"atoms": FLOOD_ATOMS, "recording": record, "flood": result, "rtf_before": base["rtf"], "rtf_during": during["rtf"],
                    "node_rtf_min_during": during["node_rtf_min"], "rtf_after": after["rtf"],
                    "commands_handled": received, "handled_fraction": round(received / result["sent"], 3),
                    "release_seen_within_s": round(release_s, 2), "max_active_during": during["max_active"],
