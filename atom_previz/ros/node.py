@@ -12,14 +12,11 @@ dropping any backlog instead of queueing it), then publishes what is due.
 from __future__ import annotations
 
 import math
-import os
-import re
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from rclpy.exceptions import ParameterException
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
@@ -27,7 +24,6 @@ from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -88,16 +84,9 @@ class StartupError(RuntimeError):
 # --- parameters ---------------------------------------------------------------------------------
 def find_sim_yaml() -> Path | None:
     """config/sim.yaml in the source tree, else share/atom_previz/config/sim.yaml of an install."""
-    here = Path(__file__).resolve().parent.parent  # .../atom_previz
-    cands = [here.parent / "config" / "sim.yaml"]
-    cands += [p / "share" / "atom_previz" / "config" / "sim.yaml" for p in here.parents]
-    cands += [Path(p) / "share" / "atom_previz" / "config" / "sim.yaml"
-              for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    cands.append(Path(sys.prefix) / "share" / "atom_previz" / "config" / "sim.yaml")
-    for c in cands:
-        if c.is_file():
-            return c
-    return None
+    from atom_previz.engine.scene import packaged_file
+
+    return packaged_file("sim.yaml")
 
 
 def load_defaults() -> dict:
@@ -538,18 +527,17 @@ def _overrides(args) -> dict:
     return {k: getattr(args, k) for k in FLAG_PARAMS if getattr(args, k, None) is not None}
 
 
-def _ros_error(e: Exception) -> str:
-    """rcl's error text without the C source locations."""
-    if type(e).__name__ == "UnknownROSArgsError":
-        return "unknown ROS argument(s): " + str(e).strip("[]").replace("'", "").replace(",", "")
-    text = " ".join(str(e).split())
-    text = re.split(r", at /\S+:\d+", text)[0]
-    return text.replace("failed to initialize rcl: ", "")
+def _make_node(overrides: dict) -> "SimNode":
+    try:
+        return SimNode(overrides)
+    except ParameterException as e:
+        raise ParamError(f"parameter: {' '.join(str(e).split())}") from None
 
 
 def run(args, ros_argv: list[str]) -> int:
     """Start the node with CLI flags `args` (override parameters) and ROS arguments; spin until stopped."""
     from atom_previz.cli import fail
+    from atom_previz.ros.spin import spin
 
     overrides = _overrides(args)
     for name, value in overrides.items():
@@ -557,32 +545,7 @@ def run(args, ros_argv: list[str]) -> int:
             validate(name, value)
         except ParamError as e:
             return fail(str(e))
-    try:
-        rclpy.init(args=ros_argv)
-    except Exception as e:  # noqa: BLE001 - bad --ros-args: one line
-        return fail(f"--ros-args: {_ros_error(e)}")
-    node = None
-    try:
-        try:
-            node = SimNode(overrides)
-        except (ParamError, StartupError) as e:
-            return fail(str(e))
-        except ParameterException as e:
-            return fail(f"parameter: {' '.join(str(e).split())}")
-        except Exception:
-            if not rclpy.ok():  # SIGTERM while starting up: the context is gone, just stop
-                return 0
-            raise
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-        return 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return spin(lambda: _make_node(overrides), ros_argv, (ParamError, StartupError))
 
 
 def main(argv: list[str] | None = None) -> int:
