@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import textwrap
 import signal
 import subprocess
 import sys
@@ -128,3 +129,20 @@ class Client:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+# the small scene the node and reliability tests share
+TWO_STRINGS_SCENE = textwrap.dedent("""\
+    name: two_strings
+    description: two strings at rest, far apart, no collisions (node and reliability tests)
+    tau: 0.01
+    components:
+      - name: a
+        string: {count: 5, start: [-10, 0, 0], step: [1, 0, 0]}
+        bonds: {nearest: 1}
+        actuators: {tip: [4], whole: all}
+      - name: b
+        string: {count: 3, start: [10, 0, 0], step: [0, 1, 0]}
+        bonds: {nearest: 1}
+    collide: none
+    """)

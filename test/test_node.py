@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import math
 import signal
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -22,22 +21,9 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from atom_previz.engine import load_scene  # noqa: E402
 from atom_previz.ros.messages import cloud_array, to_seconds  # noqa: E402
 
-from ros_helpers import Client, domain_id, output, start_sim, stop  # noqa: E402
+from ros_helpers import TWO_STRINGS_SCENE, Client, domain_id, output, start_sim, stop  # noqa: E402
 
-SCENE = textwrap.dedent("""\
-    name: two_strings
-    description: two strings at rest, far apart, no collisions (node tests)
-    tau: 0.01
-    components:
-      - name: a
-        string: {count: 5, start: [-10, 0, 0], step: [1, 0, 0]}
-        bonds: {nearest: 1}
-        actuators: {tip: [4], whole: all}
-      - name: b
-        string: {count: 3, start: [10, 0, 0], step: [0, 1, 0]}
-        bonds: {nearest: 1}
-    collide: none
-    """)
+SCENE = TWO_STRINGS_SCENE
 
 
 def diag_values(msg: DiagnosticArray) -> dict:

@@ -19,22 +19,9 @@ from hypothesis import strategies as st
 from atom_previz.engine import World, load_scene_text
 from atom_previz.ros.commands import CommandError, Commands
 
-from ros_helpers import ROOT
+from ros_helpers import ROOT, TWO_STRINGS_SCENE
 
-SCENE = textwrap.dedent("""\
-    name: two_strings
-    description: two strings at rest, far apart, no collisions (reliability tests)
-    tau: 0.01
-    components:
-      - name: a
-        string: {count: 5, start: [-10, 0, 0], step: [1, 0, 0]}
-        bonds: {nearest: 1}
-        actuators: {tip: [4], whole: all}
-      - name: b
-        string: {count: 3, start: [10, 0, 0], step: [0, 1, 0]}
-        bonds: {nearest: 1}
-    collide: none
-    """)
+SCENE = TWO_STRINGS_SCENE
 NAMES = ["a", "b", "a/tip", "a/whole", "tip", "whole"]
 FLOATS = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, 1.0, -1.0, 1e308, -1e308,
                                                                                      5e-324, 1e30, 99.9, 100.1]))
