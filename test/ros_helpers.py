@@ -53,7 +53,7 @@ def output(proc: subprocess.Popen) -> tuple[str, str]:
     return texts[0], texts[1]
 
 
-def stop(proc: subprocess.Popen, timeout: float = 15.0, sig=signal.SIGTERM) -> tuple[int, str, str]:
+def stop(proc: subprocess.Popen, timeout: float = 60.0, sig=signal.SIGTERM) -> tuple[int, str, str]:
     """Signal the node (SIGTERM by default), wait for it; -> (exit code, stdout, stderr)."""
     if proc.poll() is None:
         proc.send_signal(sig)

@@ -263,7 +263,7 @@ def test_blow_up_stops_the_simulation_and_reset_recovers(sim):
 
 def test_zz_sigterm_stops_cleanly(sim):
     code, out, err = stop(sim.proc)
-    assert code == 0, err
+    assert code == 0, f"exit code {code}: {err}"
     assert "Traceback" not in err and "Traceback" not in out
     # the rejections were warned about, naming topic and field, each on one line
     assert "rejected: /atom_previz/wrench: wrench.force.x is nan" in err, err
