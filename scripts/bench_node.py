@@ -8,7 +8,8 @@ each other, collisions between them; dt 0.01. For each size the `sim` node runs
 as a separate process (real DDS, this process subscribes to ~/cloud,
 ~/markers, /clock and /diagnostics like RViz would) at publish_rate 30 Hz,
 once at real_time_factor 1 and once at 0 (as fast as possible). The achieved
-real-time factor is simulated time over wall time as heard on /clock here.
+real-time factor is simulated time over wall time as heard on /clock here; "node says" and
+"node cloud Hz" are the node's own /diagnostics (real_time_factor, cloud_rate_hz).
 Timing figures depend on the machine's load: run it on a quiet machine.
 """
 from __future__ import annotations
@@ -83,7 +84,7 @@ def bench_node(sizes, seconds: float) -> None:
 
     print(f"\nnode: dt 0.01, publish_rate 30 Hz, {seconds:g} s measured after warm-up; RTF = sim time / wall time")
     print(f"{'atoms':>8} {'bonds':>7} {'target':>6} {'achieved RTF':>12} {'node says':>9} {'cloud Hz':>8} "
-          f"{'step ms':>8} {'publish ms':>10}")
+          f"{'node cloud Hz':>13} {'step ms':>8} {'publish ms':>10}")
     domain = 150 + os.getpid() % 50
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
@@ -113,7 +114,8 @@ def bench_node(sizes, seconds: float) -> None:
                     rtf = (t1 - t0) / (w1 - w0)
                     said = float(d["real_time_factor"])
                     print(f"{m.n_atoms:>8} {m.n_bonds:>7} {target:>6g} {rtf:>12.3f} {said:>9.3f} "
-                          f"{(c1 - c0) / (w1 - w0):>8.1f} {float(d['step_time_ms']):>8.2f} "
+                          f"{(c1 - c0) / (w1 - w0):>8.1f} {float(d['cloud_rate_hz']):>13.1f} "
+                          f"{float(d['step_time_ms']):>8.2f} "
                           f"{float(d['publish_time_ms']):>10.2f}", flush=True)
                 finally:
                     client.close()

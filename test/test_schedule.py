@@ -39,6 +39,31 @@ def test_falling_behind_drops_the_backlog():
     assert step == 100
 
 
+def test_a_late_tick_is_caught_up_not_dropped():
+    """The node's slack (MAX_LAG of wall time): one tick 60 ms late (a big publication) costs no
+    simulated time when the simulation is fast enough to catch up (here 3 steps per 10 ms tick)."""
+    from atom_previz.ros.node import MAX_LAG
+
+    dt = 0.01
+    s = Schedule(dt=dt, real_time_factor=1.0, now=0.0)
+    slack = max(1, int(1.0 * MAX_LAG / dt))
+    step, now, dropped = 0, 0.0, 0
+    for i in range(1, 201):
+        now += 0.07 if i == 50 else 0.01
+        step = min(s.target(now), step + 3)  # at most 3 steps per tick
+        dropped += s.settle(now, step, slack_steps=slack)
+    assert dropped == 0
+    assert step == s.target(now) == math.floor(now / dt + 1e-9)  # caught up: no simulated time lost
+    # with a one-step slack the same hiccup would have dropped steps for good
+    s = Schedule(dt=dt, real_time_factor=1.0, now=0.0)
+    step, now = 0, 0.0
+    for i in range(1, 201):
+        now += 0.07 if i == 50 else 0.01
+        step = min(s.target(now), step + 3)
+        s.settle(now, step, slack_steps=1)
+    assert step < math.floor(now / dt + 1e-9) - 3
+
+
 def test_rate_meter():
     m = RateMeter(window=2.0)
     m.reset(0.0, 0.0)

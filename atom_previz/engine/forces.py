@@ -147,6 +147,111 @@ impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses)
 
 
 @njit(cache=True)
+def impulses_kick_half(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo, euler, v, damping, gravity,
+                       ext, s, dt, vmax2, x_out, collidable, x_ref):
+    """impulses_kick(kick=True)'s result, bit for bit, with each pair computed once (Newton's third law).
+
+    Serial only. Atoms are visited in ascending order; atom i computes its
+    pairs with partners k > i (the upper part of its sorted bond and Verlet
+    rows) and adds the opposite impulse to k's running sum. Partner k therefore
+    receives its terms in ascending partner order -- first from every i < k
+    (earlier visits), then its own upper ones -- which is exactly the gather's
+    order, and each term is exactly the gather's: fb(k, r, i) = -fb(i, r, k) in
+    IEEE arithmetic and a + (-b) == a - b. When i's visit ends its sums are
+    complete, so it takes its step at once: still one pass. The running sums of
+    atoms not yet visited live in the output buffers (x_out: bonds, vo:
+    contacts), which are written with i's new state only at its visit.
+    """
+    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
+    g0 = gravity[0]
+    g1 = gravity[1]
+    g2 = gravity[2]
+    n = x.shape[0]
+    for i in range(n):
+        x_out[i, 0] = 0.0
+        x_out[i, 1] = 0.0
+        x_out[i, 2] = 0.0
+        vo[i, 0] = 0.0
+        vo[i, 1] = 0.0
+        vo[i, 2] = 0.0
+    nbad = 0
+    moved = 0
+    for i in range(n):
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        bx = x_out[i, 0]
+        by = x_out[i, 1]
+        bz = x_out[i, 2]
+        for e in range(bond_start[i], bond_start[i + 1]):
+            k = bond_other[e]
+            if k < i:
+                continue
+            dx = x[k, 0] - xi0
+            dy = x[k, 1] - xi1
+            dz = x[k, 2] - xi2
+            d2 = dx * dx + dy * dy + dz * dz
+            c = bond_coefficient(d2, bond_rest[e], bond_law[e])
+            fx = c * dx
+            fy = c * dy
+            fz = c * dz
+            bx += fx
+            by += fy
+            bz += fz
+            x_out[k, 0] -= fx
+            x_out[k, 1] -= fy
+            x_out[k, 2] -= fz
+        cx = vo[i, 0]
+        cy = vo[i, 1]
+        cz = vo[i, 2]
+        cnt = nbr_n[i]
+        lo = 0
+        for p in range(cnt):  # the row is sorted: partners below i come first
+            lo += 1 if nbr[i, p] < i else 0
+        for p in range(lo, cnt):
+            k = nbr[i, p]
+            dx = x[k, 0] - xi0
+            dy = x[k, 1] - xi1
+            dz = x[k, 2] - xi2
+            c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
+            fx = c * dx
+            fy = c * dy
+            fz = c * dz
+            cx += fx
+            cy += fy
+            cz += fz
+            vo[k, 0] -= fx
+            vo[k, 1] -= fy
+            vo[k, 2] -= fz
+        j0 = bx + cx
+        j1 = by + cy
+        j2 = bz + cz
+        m = damping[i]
+        v0 = v[i, 0]
+        v1 = v[i, 1]
+        v2 = v[i, 2]
+        n0 = v0 + s * (j0 - m * v0) + dt * (g0 + ext[i, 0])
+        n1 = v1 + s * (j1 - m * v1) + dt * (g1 + ext[i, 1])
+        n2 = v2 + s * (j2 - m * v2) + dt * (g2 + ext[i, 2])
+        vo[i, 0] = n0
+        vo[i, 1] = n1
+        vo[i, 2] = n2
+        nbad += 0 if n0 * n0 + n1 * n1 + n2 * n2 <= vmax2 else 1
+        y0 = xi0 + dt * (v0 if euler else n0)
+        y1 = xi1 + dt * (v1 if euler else n1)
+        y2 = xi2 + dt * (v2 if euler else n2)
+        x_out[i, 0] = y0
+        x_out[i, 1] = y1
+        x_out[i, 2] = y2
+        if collidable[i]:
+            e0 = y0 - x_ref[i, 0]
+            e1 = y1 - x_ref[i, 1]
+            e2 = y2 - x_ref[i, 2]
+            moved += 0 if e0 * e0 + e1 * e1 + e2 * e2 <= x_ref[i, 3] else 1
+    return nbad, moved
+
+
+@njit(cache=True)
 def impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
     """out[i] = J_i for every atom (Eq. 3 + 4), serial."""
     # kick=False reads none of v .. x_ref: pass arrays at hand (no allocation per evaluation)

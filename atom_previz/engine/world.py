@@ -145,9 +145,9 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
                                                         vo, True, euler, va, damping, gravity, ext, s, dt, vmax2, xo,
                                                         collidable, x_ref)
         else:
-            nbad, moved = forces.impulses_kick(xa, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo,
-                                               True, euler, va, damping, gravity, ext, s, dt, vmax2, xo,
-                                               collidable, x_ref)
+            nbad, moved = forces.impulses_kick_half(xa, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo,
+                                                    euler, va, damping, gravity, ext, s, dt, vmax2, xo, collidable,
+                                                    x_ref)
         if nbad > 0:
             _record_fault(euler, xa, va, vo, dt, vmax2, fault, done)
             status = STATUS_FAULT

@@ -64,6 +64,7 @@ MAX_PUBLISH_RATE = 1000.0
 DIAGNOSTICS_PERIOD = 1.0  # s wall
 RTF_WINDOW = 2.0  # s wall over which the achieved real-time factor is measured
 WARN_PERIOD = 2.0  # s wall between two warnings of one kind
+MAX_LAG = 0.25  # s wall the simulation may fall behind its schedule and catch up; beyond, the backlog is dropped
 
 VIS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -205,6 +206,9 @@ class SimNode(Node):
         now = time.monotonic()
         self.schedule = Schedule(self.world.dt, self.p["real_time_factor"], now, self.world.state.step)
         self.meter = RateMeter(RTF_WINDOW)
+        self.cloud_meter = RateMeter(RTF_WINDOW)  # ~/cloud publications per wall second
+        self._clouds = 0
+        self.cloud_meter.reset(now, 0)
         self._anchor(now)
         self._next_pub = now
         self._next_diag = now
@@ -286,13 +290,21 @@ class SimNode(Node):
         self.commands.apply(st.x, st.time, w.control.force)
         end = time.monotonic()
         # cannot keep up: run as fast as we can and drop the backlog (never queue work)
-        self.schedule.settle(end, st.step, slack_steps=max(1, int(self.schedule.rtf * self._tick_period / w.dt)))
+        # a late tick (a publication, the executor, another process) is caught up over the next ticks;
+        # only a lag of more than MAX_LAG wall seconds counts as "cannot keep up"
+        self.schedule.settle(end, st.step, slack_steps=max(1, int(self.schedule.rtf * MAX_LAG / w.dt)))
         self.meter.add(end, st.time)
 
     def achieved_rtf(self) -> float:
         if self.p["paused"] or self.fault:
             return 0.0
         return self.meter.value()
+
+    def _cloud_rate(self, now: float) -> float:
+        """~/cloud publications per wall second over the last RTF_WINDOW (0 when none lately)."""
+        self.cloud_meter.add(now, self._clouds)
+        rate = self.cloud_meter.value()
+        return rate if math.isfinite(rate) else 0.0
 
     def _on_fault(self, e: SimulationError) -> None:
         """Faulted: stopped at the last good state (still published), reason in /diagnostics, any
@@ -324,11 +336,14 @@ class SimNode(Node):
             self.pub_markers.publish(messages.marker_array_cdr(self.model, st, stamp, fid, self.p["bonds"]))
         if self.p["cloud"] and (force or self.pub_cloud.get_subscription_count()):
             self.pub_cloud.publish(messages.point_cloud_cdr(self.model, st, stamp, fid))
+            self._clouds += 1
+            self.cloud_meter.add(time.monotonic(), self._clouds)
         self._publish_cost = 0.8 * self._publish_cost + 0.2 * (time.perf_counter() - t0)
 
     def _publish_diagnostics(self, now: float) -> None:
         extra = {"faulted": bool(self.fault), "commands_clamped": self.clamped, "commands_active": self.commands.active,
-                 "step_time_ms": (self._step_cost or 0.0) * 1e3, "publish_time_ms": self._publish_cost * 1e3}
+                 "step_time_ms": (self._step_cost or 0.0) * 1e3, "publish_time_ms": self._publish_cost * 1e3,
+                 "cloud_rate_hz": self._cloud_rate(now)}
         msg = messages.diagnostics(self.world, self._stamp(), real_time_factor=self.achieved_rtf(),
                                    target_real_time_factor=self.p["real_time_factor"], accepted=self.accepted,
                                    rejected=self.rejected, paused=self.p["paused"] or bool(self.fault),
