@@ -154,6 +154,35 @@ def test_impulses_match_brute_force_along_a_run(make):
         assert all(tuple(p) in listed for p in pairs[d < 2.0].tolist())
 
 
+@pytest.mark.parametrize("make", SCENES, ids=["cloud-nonlinear", "cloud-linear", "cloud-pairs", "strings"])
+@pytest.mark.parametrize("euler", [False, True], ids=["symplectic_euler", "euler"])
+def test_newton_half_kernel_equals_the_gather_bit_for_bit(make, euler):
+    """The serial step computes each pair once and scatters the opposite impulse; the parallel
+    gather computes it from both sides. Same new state to the last bit, at many states."""
+    from atom_previz.engine import forces
+
+    model = make()
+    w = World(model)
+    rng = np.random.default_rng(3)
+    ext = rng.normal(0.0, 1.0, size=w.state.x.shape)
+    gravity = np.array([0.0, -9.81, 0.5])
+    for _ in range(12):
+        w.step(5)
+        w._ensure_neighbors()
+        sy = w._system
+        x, v = w.state.x, w.state.v
+        args = (v, w._damping, gravity, ext, 0.7, 0.01, 1e6)
+        vg, xg = np.zeros_like(x), np.zeros_like(x)
+        ng = forces.impulses_kick(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], vg, True, euler, *args, xg,
+                                  w._collidable, sy[13])
+        vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the half kernel must overwrite everything
+        nh = forces.impulses_kick_half(x, sy[22], sy[23], sy[24], sy[25], sy[14], sy[15], sy[21], vh, euler, *args,
+                                       xh, w._collidable, sy[13])
+        assert ng == nh
+        assert np.array_equal(vg, vh) and np.array_equal(xg, xh)
+        assert np.array_equal(np.signbit(vg), np.signbit(vh))
+
+
 def _run(model, parallel, threads, steps=80, integrator=None):
     before = numba.get_num_threads()
     numba.set_num_threads(threads)

@@ -147,13 +147,15 @@ impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses)
 
 
 @njit(cache=True)
-def impulses_kick_half(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo, euler, v, damping, gravity,
-                       ext, s, dt, vmax2, x_out, collidable, x_ref):
+def impulses_kick_half(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, nbr_lo, vo, euler, v, damping,
+                       gravity, ext, s, dt, vmax2, x_out, collidable, x_ref):
     """impulses_kick(kick=True)'s result, bit for bit, with each pair computed once (Newton's third law).
 
-    Serial only. Atoms are visited in ascending order; atom i computes its
-    pairs with partners k > i (the upper part of its sorted bond and Verlet
-    rows) and adds the opposite impulse to k's running sum. Partner k therefore
+    Serial only. The bond arrays hold each bond once, in the row of its lower
+    atom (system[22:26]); nbr_lo[i] is where row i's partners above i start.
+    Atoms are visited in ascending order; atom i computes its
+    pairs with partners k > i (its upper bonds and the upper part of its sorted
+    Verlet row) and adds the opposite impulse to k's running sum. Partner k therefore
     receives its terms in ascending partner order -- first from every i < k
     (earlier visits), then its own upper ones -- which is exactly the gather's
     order, and each term is exactly the gather's: fb(k, r, i) = -fb(i, r, k) in
@@ -183,10 +185,8 @@ def impulses_kick_half(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_
         bx = x_out[i, 0]
         by = x_out[i, 1]
         bz = x_out[i, 2]
-        for e in range(bond_start[i], bond_start[i + 1]):
+        for e in range(bond_start[i], bond_start[i + 1]):  # i's bonds to atoms above i
             k = bond_other[e]
-            if k < i:
-                continue
             dx = x[k, 0] - xi0
             dy = x[k, 1] - xi1
             dz = x[k, 2] - xi2
@@ -204,11 +204,7 @@ def impulses_kick_half(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_
         cx = vo[i, 0]
         cy = vo[i, 1]
         cz = vo[i, 2]
-        cnt = nbr_n[i]
-        lo = 0
-        for p in range(cnt):  # the row is sorted: partners below i come first
-            lo += 1 if nbr[i, p] < i else 0
-        for p in range(lo, cnt):
+        for p in range(nbr_lo[i], nbr_n[i]):  # the sorted row's partners above i
             k = nbr[i, p]
             dx = x[k, 0] - xi0
             dy = x[k, 1] - xi1
@@ -294,20 +290,28 @@ def damping_impulse(v: np.ndarray, damping: np.ndarray) -> np.ndarray:
 #   0 bond_start 1 bond_other 2 bond_rest 3 bond_law
 #   4 members 5 skin 6 cutoff 7 group 8 group_index 9 rule 10 self_gap
 #   11 pair_start 12 pair_other 13 x_ref 14 nbr 15 nbr_n 16 meta
-#   17 cell_start 18 cell_atoms 19 grid 20 parallel (bool)
+#   17 cell_start 18 cell_atoms 19 grid 20 parallel (bool) 21 nbr_lo (row i's partners below i)
+#   22 .. 25 bond_start .. bond_law of the upper bonds only (bond (i, k) in row min(i, k))
 @njit(cache=True)
 def ensure_list(x, system):
     """Keep the Verlet list valid for x; False if it needs wider rows (the caller grows it)."""
-    meta = system[16]
-    if neighbors.needs_rebuild(x, system[13], system[4], system[5], meta):
-        if system[20]:
-            return neighbors.build_parallel(x, system[4], system[6], system[7], system[8], system[9], system[10],
-                                            system[0], system[1], system[11], system[12], system[13], system[14],
-                                            system[15], meta, system[17], system[18], system[19])
-        return neighbors.build(x, system[4], system[6], system[7], system[8], system[9], system[10],
-                               system[0], system[1], system[11], system[12], system[13], system[14],
-                               system[15], meta, system[17], system[18], system[19])
+    if neighbors.needs_rebuild(x, system[13], system[4], system[5], system[16]):
+        if not _build(x, system):
+            return False
+        neighbors.row_splits(system[14], system[15], system[21])
     return True
+
+
+@njit(cache=True)
+def _build(x, system):
+    """One list build, serial or parallel by system[20]."""
+    if system[20]:
+        return neighbors.build_parallel(x, system[4], system[6], system[7], system[8], system[9], system[10],
+                                        system[0], system[1], system[11], system[12], system[13], system[14],
+                                        system[15], system[16], system[17], system[18], system[19])
+    return neighbors.build(x, system[4], system[6], system[7], system[8], system[9], system[10],
+                           system[0], system[1], system[11], system[12], system[13], system[14],
+                           system[15], system[16], system[17], system[18], system[19])
 
 
 @njit(cache=True)

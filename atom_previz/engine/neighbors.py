@@ -543,6 +543,16 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
 
 
 @njit(cache=True)
+def row_splits(nbr, nbr_n, nbr_lo):
+    """nbr_lo[i] = how many of row i's (sorted) partners are below i: the upper half starts there."""
+    for i in range(nbr_n.shape[0]):
+        lo = 0
+        for p in range(nbr_n[i]):
+            lo += 1 if nbr[i, p] < i else 0
+        nbr_lo[i] = lo
+
+
+@njit(cache=True)
 def first_close_pair(x, members, radius, group, group_index, rule, self_gap, bond_start, bond_other, pair_start,
                      pair_other, cell_start, cell_atoms, grid):
     """The first allowed pair (i < k, by i then k) closer than radius, or (-1, -1). Memory: the grid only."""

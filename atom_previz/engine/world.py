@@ -145,9 +145,9 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
                                                         vo, True, euler, va, damping, gravity, ext, s, dt, vmax2, xo,
                                                         collidable, x_ref)
         else:
-            nbad, moved = forces.impulses_kick_half(xa, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo,
-                                                    euler, va, damping, gravity, ext, s, dt, vmax2, xo, collidable,
-                                                    x_ref)
+            nbad, moved = forces.impulses_kick_half(xa, system[22], system[23], system[24], system[25], nbr, nbr_n,
+                                                    system[21], vo, euler, va, damping, gravity, ext, s, dt, vmax2,
+                                                    xo, collidable, x_ref)
         if nbad > 0:
             _record_fault(euler, xa, va, vo, dt, vmax2, fault, done)
             status = STATUS_FAULT
@@ -253,6 +253,9 @@ class World:
         rest = np.concatenate([model.bond_rest, model.bond_rest]).astype(np.float64)
         law = np.concatenate([model.bond_law, model.bond_law]).astype(np.int8)
         self._bond_start, self._bond_other, self._bond_rest, self._bond_law = _csr(n, rows, cols, rest, law)
+        up = rows < cols  # each bond once, in the row of its lower atom (the serial kernel's Newton half)
+        self._bup_start, self._bup_other, self._bup_rest, self._bup_law = _csr(n, rows[up], cols[up], rest[up], law[up])
+        del up
         del rows, cols, rest, law
         p = model.pairs
         self._pair_start, self._pair_other = _csr(
@@ -263,6 +266,7 @@ class World:
         self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
         self._nbr = np.zeros((n, 8 if m else 0), dtype=np.int32)
         self._nbr_n = np.zeros(n, dtype=np.int32)
+        self._nbr_lo = np.zeros(n, dtype=np.int32)
         self._meta = np.zeros(META_SIZE, dtype=np.int64)
         self._cell_start = np.zeros(neighbors.cell_capacity(m) + 1, dtype=np.int32)
         self._cell_atoms = np.zeros(m, dtype=np.int32)
@@ -287,7 +291,8 @@ class World:
         self._system = (self._bond_start, self._bond_other, self._bond_rest, self._bond_law,
                         self._members, float(m.skin), 2.0 + float(m.skin), m.group, m.group_index, m.rule,
                         m.self_gap, self._pair_start, self._pair_other, self._x_ref, self._nbr,
-                        self._nbr_n, self._meta, self._cell_start, self._cell_atoms, self._grid, bool(parallel))
+                        self._nbr_n, self._meta, self._cell_start, self._cell_atoms, self._grid, bool(parallel),
+                        self._nbr_lo, self._bup_start, self._bup_other, self._bup_rest, self._bup_law)
 
     def _use_parallel(self) -> bool:
         if self.parallel is not None:
