@@ -228,9 +228,11 @@ def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
 
 
 # Scenes with at least this many atoms step in parallel when numba has more than
-# one thread (a prange region costs a few microseconds per launch, which small
-# scenes such as Section 4.6 cannot pay back). Results are bit-identical either way.
-PARALLEL_MIN_ATOMS = 4096
+# one thread (a prange region costs a few microseconds per launch, and the serial
+# step computes each pair once while the parallel gather computes it twice: on this
+# 2-core machine the crossover lies between 4096 and 10648 atoms of the bench block).
+# Results are bit-identical either way.
+PARALLEL_MIN_ATOMS = 8192
 _FUSED = (integrators.EULER, integrators.SYMPLECTIC_EULER)
 
 
