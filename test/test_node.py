@@ -103,6 +103,14 @@ def test_markers_and_cloud(sim):
     np.testing.assert_array_equal(a["component"], [0] * 5 + [1] * 3)
 
 
+def test_diagnostics_report_the_cloud_rate(sim):
+    """The node counts its own ~/cloud publications (publish_rate is 20 Hz here)."""
+    sim.spin_for(2.5)  # a full 2 s window of publications
+    d = diag_values(sim.fresh("/diagnostics", timeout=5))
+    assert 12.0 <= float(d["cloud_rate_hz"]) <= 22.0, d["cloud_rate_hz"]
+    assert float(d["real_time_factor"]) > 0.8
+
+
 def test_clock_advances_and_stamps_are_sim_time(sim):
     t0 = sim_time(sim)
     sim.spin_for(0.3)
