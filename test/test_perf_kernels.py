@@ -275,3 +275,9 @@ def test_bench_chain_and_lammps_data(tmp_path):
     w = World(model)
     w.step(10)
     assert np.isfinite(w.state.x).all()
+    # the packed variant: the bonds' rest length follows the spacing, in the engine and in LAMMPS' input
+    dense = chain_model(n=512, steps=10, spacing=1.6)
+    assert np.allclose(np.linalg.norm(np.diff(dense.x0, axis=0), axis=1), 1.6)
+    assert np.all(dense.bond_rest == 1.6)
+    assert "bond_coeff      1 1.0 1.6\n" in lammps_input("chain.data", 10, 0.4, 1.6)
+    assert "bond_coeff      1 1.0 2.0\n" in lammps_input("chain.data", 10, 0.4)

@@ -46,12 +46,13 @@ class Twin:
         self.data = self.dir / f"{model.name}.data"
         write_lammps_data(model, self.data)
         self.n = model.n_atoms
+        self.bond_r0 = float(model.bond_rest[0]) if model.bond_rest.size else 2.0
 
     def run(self, steps: int, skin: float, procs: int = 1) -> dict:
         """One LAMMPS run; returns seconds, atom-steps/s and neighbour builds."""
         lmp = find_lmp()
         inp = self.dir / f"in.{self.data.stem}.{skin}"
-        inp.write_text(lammps_input(self.data.name, steps, skin))
+        inp.write_text(lammps_input(self.data.name, steps, skin, self.bond_r0))
         cmd = [lmp, "-in", inp.name, "-log", "none", "-echo", "none"]
         if procs > 1:
             mpiexec = str(Path(lmp).parent / "mpiexec") if (Path(lmp).parent / "mpiexec").exists() else "mpiexec"

@@ -53,20 +53,26 @@ def _cube_dims(n: int) -> tuple[int, int, int]:
     return nx, ny, nz
 
 
-def chain_model(n: int = 32768, seed: int = 6, sigma: float = 1.0, steps: int = 1000):
-    """The bonded chain benchmark (see module docstring); velocities Gaussian(sigma), zero net momentum."""
+def chain_model(n: int = 32768, seed: int = 6, sigma: float = 1.0, steps: int = 1000,
+                spacing: float = SPACING_CHAIN):
+    """The bonded chain benchmark (see module docstring); velocities Gaussian(sigma), zero net momentum.
+
+    spacing < 2 packs the lattice closer (bond rest length = spacing): every lattice neighbour
+    overlaps and the diagonal neighbours come within the cutoff, several times the contacts per atom.
+    """
     nx, ny, nz = _cube_dims(n)
-    x = snake_lattice(nx, ny, nz, SPACING_CHAIN)[:n]
+    x = snake_lattice(nx, ny, nz, spacing)[:n]
     rng = np.random.default_rng(seed)
     v = rng.normal(0.0, sigma, size=(n, 3))
     v -= v.mean(axis=0)
-    model = build_model({"name": f"bench_chain_{n}", "description": f"{n}-atom bonded chain on a lattice",
+    dense = "" if spacing == SPACING_CHAIN else f"_spacing_{spacing:g}"
+    model = build_model({"name": f"bench_chain_{n}{dense}", "description": f"{n}-atom bonded chain on a lattice",
                          "tau": TAU, "dt": DT, "steps": steps, "bond_law": "linear",
                          "atoms": {"positions": [[0.0, 0.0, 0.0]], "velocities": [[0.0, 0.0, 0.0]]},
                          "collisions": "all", "damping": DAMPING}, source="<bench chain>")
     # the explicit form validates per entry in Python; build the arrays directly (same fields)
     bonds = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1).astype(np.int64)
-    rest = np.full(n - 1, SPACING_CHAIN)
+    rest = np.full(n - 1, float(spacing))
     return _with_atoms(model, x, v, bonds, rest, law=1)
 
 
@@ -130,8 +136,8 @@ def write_lammps_data(model, path) -> None:
             np.savetxt(f, np.column_stack([np.arange(1, b.shape[0] + 1), np.ones(b.shape[0]), b + 1]), fmt="%d")
 
 
-def lammps_input(data_file: str, steps: int, skin: float) -> str:
-    """The peer's input for a bench scene (issue 6): harmonic bonds and contacts, nve + viscous."""
+def lammps_input(data_file: str, steps: int, skin: float, bond_r0: float = SPACING_CHAIN) -> str:
+    """The peer's input for a bench scene (issue 6): harmonic bonds (rest bond_r0) and contacts, nve + viscous."""
     return f"""# atom_previz bench twin of {data_file}
 units           lj
 atom_style      bond
@@ -139,7 +145,7 @@ boundary        s s s
 read_data       {data_file}
 special_bonds   lj 0.0 1.0 1.0
 bond_style      harmonic
-bond_coeff      1 {BOND_K} {SPACING_CHAIN}
+bond_coeff      1 {BOND_K} {float(bond_r0)!r}
 pair_style      harmonic/cut
 pair_coeff      * * {CONTACT_K} 2.0
 neighbor        {skin} bin

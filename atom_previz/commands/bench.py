@@ -2,7 +2,8 @@
 
 Figures: Section 4.6 (4000 steps, ms and steps/s); the 32,768-atom bonded chain
 (atom-steps/s, engine on 1 and 2 threads against LAMMPS on 1 and 2 procs, skin
-0.4 and 1.0, the better reported); the 10^6-atom lattice block (peak RSS per
+0.4 and 1.0, the better reported), and the same chain packed closer (spacing 1.6,
+1 core: how the ratio moves with the contacts per atom); the 10^6-atom lattice block (peak RSS per
 atom, measured in a fresh process; atom-steps/s). With --chart, the cost per
 atom-step against N (10^2..10^6) with the brute-force declared-pairs cost.
 Every figure is the best of --reps repetitions: the machine may be shared.
@@ -20,6 +21,7 @@ CHAIN_N = 32768
 BLOCK_N = 1_000_000
 SWEEP = (100, 1000, 10648, 103823, 1_000_000)  # full lattice blocks: 5x5x4, 10^3, 22^3, 47^3, 100^3
 SKINS = (0.4, 1.0)
+DENSE_SPACING = 1.6  # a second, contact-heavy chain: lattice neighbours overlap, diagonals within the cutoff
 
 
 def add_arguments(p) -> None:
@@ -79,31 +81,37 @@ def bench_46(args, reps: int) -> dict:
             "paper_ms": 3200.0}
 
 
-def bench_chain(args, reps: int, peer: bool) -> dict:
+def bench_chain(args, reps: int, peer: bool, spacing: float = 2.0, two_cores: bool = True) -> dict:
     from atom_previz.bench import peer as lmp
     from atom_previz.bench.scenes import chain_model
 
     steps = 200 if args.quick else 1000
-    model = chain_model(CHAIN_N, steps=steps)
+    model = chain_model(CHAIN_N, steps=steps, spacing=spacing)
     twin = lmp.Twin(model) if peer else None
     ours1, ours2, peer1, peer2 = [], [], [], []
     for r in range(reps):  # interleaved: each repetition runs every contender once
         ours1.append(_time_engine(model, steps, 1, False, 1))
         if twin:
             peer1 += [twin.run(steps, s, 1) for s in SKINS]
-        ours2.append(_time_engine(model, steps, 2, True, 1))
-        if twin:
-            peer2 += [twin.run(steps, s, 2) for s in SKINS]
-        _log(args, f"  chain rep {r + 1}/{reps}: ours {ours1[-1]['atom_steps_per_s'] / 1e6:.1f} M (1 thread), "
-                   f"{ours2[-1]['atom_steps_per_s'] / 1e6:.1f} M (2 threads)"
-                   + (f"; LAMMPS {max(p['atom_steps_per_s'] for p in peer1[-2:]) / 1e6:.1f} M (1 proc), "
-                      f"{max(p['atom_steps_per_s'] for p in peer2[-2:]) / 1e6:.1f} M (2 procs)" if twin else ""))
-    out = {"atoms": CHAIN_N, "steps": steps, "ours_1": _best_peer(ours1), "ours_2": _best_peer(ours2)}
+        if two_cores:
+            ours2.append(_time_engine(model, steps, 2, True, 1))
+            if twin:
+                peer2 += [twin.run(steps, s, 2) for s in SKINS]
+        _log(args, f"  chain (spacing {spacing:g}) rep {r + 1}/{reps}: ours "
+                   f"{ours1[-1]['atom_steps_per_s'] / 1e6:.1f} M (1 thread)"
+                   + (f", {ours2[-1]['atom_steps_per_s'] / 1e6:.1f} M (2 threads)" if two_cores else "")
+                   + (f"; LAMMPS {max(p['atom_steps_per_s'] for p in peer1[-2:]) / 1e6:.1f} M (1 proc)" if twin else "")
+                   + (f", {max(p['atom_steps_per_s'] for p in peer2[-2:]) / 1e6:.1f} M (2 procs)"
+                      if twin and two_cores else ""))
+    out = {"atoms": CHAIN_N, "steps": steps, "spacing": spacing, "ours_1": _best_peer(ours1)}
+    if two_cores:
+        out["ours_2"] = _best_peer(ours2)
     if twin:
         out["lammps_1"] = _best_peer(peer1)
-        out["lammps_2"] = _best_peer(peer2)
         out["ratio_1"] = out["ours_1"]["atom_steps_per_s"] / out["lammps_1"]["atom_steps_per_s"]
-        out["ratio_2"] = out["ours_2"]["atom_steps_per_s"] / out["lammps_2"]["atom_steps_per_s"]
+        if two_cores:
+            out["lammps_2"] = _best_peer(peer2)
+            out["ratio_2"] = out["ours_2"]["atom_steps_per_s"] / out["lammps_2"]["atom_steps_per_s"]
     return out
 
 
@@ -200,6 +208,8 @@ def main(args) -> int:
         pass
     _log(args, f"32,768-atom bonded chain ...")
     result["chain"] = bench_chain(args, reps, peer)
+    _log(args, f"the same chain packed closer (spacing {DENSE_SPACING:g}: several times the contacts per atom) ...")
+    result["chain_dense"] = bench_chain(args, reps, peer, spacing=DENSE_SPACING, two_cores=False)
     if not args.quick:
         _log(args, "10^6-atom lattice block: peak memory (fresh process) ...")
         result["block_memory"] = bench_memory(BLOCK_N, 20)
@@ -224,6 +234,10 @@ def main(args) -> int:
               f"{c['lammps_1']['skin']}), {c['lammps_2']['atom_steps_per_s'] / 1e6:.1f} M (2 procs, skin "
               f"{c['lammps_2']['skin']})")
         print(f"                 ratio ours/LAMMPS {c['ratio_1']:.2f} (1 core), {c['ratio_2']:.2f} (2 cores)")
+    c = result["chain_dense"]
+    print(f"chain, spacing {c['spacing']:g}  ours {c['ours_1']['atom_steps_per_s'] / 1e6:.1f} M atom-steps/s (1 thread)"
+          + (f"; LAMMPS {c['lammps_1']['atom_steps_per_s'] / 1e6:.1f} M (1 proc, skin {c['lammps_1']['skin']}); "
+             f"ratio {c['ratio_1']:.2f}" if "lammps_1" in c else ""))
     if "block_memory" in result:
         b = result["block_memory"]
         print(f"block 10^6       peak RSS {b['peak_rss'] / 1e6:.0f} MB = {b['bytes_per_atom_total']:.0f} B/atom "
