@@ -219,6 +219,8 @@ def impulses_kick_half(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_
             vo[k, 0] -= fx
             vo[k, 1] -= fy
             vo[k, 2] -= fz
+        # the kick: impulses_kick's (kick=True) arithmetic, term for term, written out again. An
+        # inline="always" helper shared by both kernels made both steps 7-10 % slower (measured).
         j0 = bx + cx
         j1 = by + cy
         j2 = bz + cz
