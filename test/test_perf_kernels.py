@@ -281,3 +281,74 @@ def test_bench_chain_and_lammps_data(tmp_path):
     assert np.all(dense.bond_rest == 1.6)
     assert "bond_coeff      1 1.0 1.6\n" in lammps_input("chain.data", 10, 0.4, 1.6)
     assert "bond_coeff      1 1.0 2.0\n" in lammps_input("chain.data", 10, 0.4)
+
+
+# --------------------------------------------------------------------------- locality reorder
+def _shuffled_block(n_side: int = 26, seed: int = 0):
+    """A lattice block with contacts whose atoms are listed in random order (a scene from elsewhere)."""
+    from atom_previz.bench.scenes import block_model
+
+    model = block_model(n_side ** 3, steps=10)
+    perm = np.random.default_rng(seed).permutation(model.n_atoms)
+    return model, model.replace(x0=model.x0[perm].copy(), v0=model.v0[perm].copy()), perm
+
+
+def test_only_big_scattered_scenes_are_reordered():
+    from atom_previz.bench.scenes import chain_model
+    from atom_previz.engine import load_scene
+
+    ordered, shuffled, _ = _shuffled_block()
+    assert ordered.n_atoms >= 16384
+    assert World(shuffled).reordered
+    assert not World(ordered).reordered  # generated blocks, strings and chains are local already
+    assert not World(chain_model(32768, steps=1)).reordered
+    assert not World(load_scene("paper_4_6_nonrigid_strings")).reordered  # small
+    assert not World(shuffled, reorder=False).reordered
+    assert World(ordered.replace(x0=ordered.x0[::-1].copy()), reorder=True).reordered
+
+
+def test_a_reordered_world_is_the_same_simulation_in_scene_order():
+    """Public state, impulses, pairs and contacts stay in scene order; the trajectory equals the
+    scene-order run to rounding (each atom's sum runs over its partners in another order)."""
+    _, shuffled, _ = _shuffled_block()
+    a = World(shuffled, reorder=False)
+    b = World(shuffled)
+    assert b.reordered and not a.reordered
+    ext = np.zeros_like(shuffled.x0)
+    ext[:50] = np.random.default_rng(1).normal(0.0, 3.0, size=(50, 3))  # control forces are in scene order
+    for w in (a, b):
+        w.control.force[:] = ext
+        w.step(25)
+    assert np.abs(a.state.x - b.state.x).max() < TOL
+    assert np.abs(a.state.v - b.state.v).max() < TOL
+    assert np.abs(a.impulses() - b.impulses()).max() < TOL
+    assert a.contacts() == b.contacts() > 1000
+    pb = b.neighbor_pairs()
+    assert np.all(pb[:, 0] < pb[:, 1]) and np.all(np.diff(pb[:, 0]) >= 0)
+    d = np.linalg.norm(b.state.x[pb[:, 1]] - b.state.x[pb[:, 0]], axis=1)
+    assert d.max() < 2.0 + shuffled.skin + 2 * shuffled.skin  # real neighbours, in scene indices
+    # the state written directly (no set_state) is what the next step starts from
+    b.state.x[:] = shuffled.x0
+    b.state.v[:] = shuffled.v0
+    b.step(25)
+    fresh = World(shuffled)
+    fresh.control.force[:] = ext
+    fresh.step(25)
+    assert np.array_equal(b.state.x, fresh.state.x) and np.array_equal(b.state.v, fresh.state.v)
+
+
+def test_a_reordered_world_is_bit_identical_across_threads_and_names_scene_atoms_in_errors():
+    _, shuffled, _ = _shuffled_block()
+    runs = [_run(shuffled, False, 1, steps=20), _run(shuffled, True, 1, steps=20)]
+    if numba.config.NUMBA_NUM_THREADS >= 2:
+        runs.append(_run(shuffled, True, 2, steps=20))
+    for x, v in runs[1:]:
+        assert np.array_equal(x, runs[0][0]) and np.array_equal(v, runs[0][1])
+    w = World(shuffled.replace(max_speed=50.0))
+    w.step(2)
+    before = w.state.x.copy()
+    w.control.force[12345] = [1e7, 0.0, 0.0]
+    with pytest.raises(SimulationError) as e:
+        w.step(1)
+    assert e.value.atoms == [12345]
+    assert np.array_equal(w.state.x, before)  # the last good state, in scene order

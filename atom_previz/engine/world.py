@@ -236,18 +236,73 @@ PARALLEL_MIN_ATOMS = 8192
 _FUSED = (integrators.EULER, integrators.SYMPLECTIC_EULER)
 
 
+# Scenes of at least this many atoms whose own order scatters spatial neighbours in
+# memory are stepped internally in cell order (see locality_order): a shuffled
+# 10^5-atom block stepped in scene order costs 45 instead of 24 ns/atom-step.
+REORDER_MIN_ATOMS = 16384
+REORDER_SCATTER = 0.5  # reorder when more than this fraction of consecutive atoms are not in adjacent cells
+
+
+def locality_order(model: Model, force: bool | None = None) -> np.ndarray | None:
+    """The atoms in cell order (cells of side 2 + skin, row-major, scene order within a cell), or None.
+
+    None (keep the scene's order) when the scene is small or already local: when
+    most consecutive atoms (i, i + 1) lie in the same or adjacent cells, as in
+    every generated block, string and chain. force=True / False overrides.
+    """
+    n = model.n_atoms
+    if force is False or n < 2 or (force is None and n < REORDER_MIN_ATOMS):
+        return None
+    x = model.x0
+    cs = 2.0 + float(model.skin)
+    c = np.floor((x - x.min(axis=0)) / cs).astype(np.int64)
+    if force is None:
+        far = np.abs(np.diff(c, axis=0)).max(axis=1) > 1
+        if far.mean() <= REORDER_SCATTER:
+            return None
+    dims = c.max(axis=0) + 1
+    key = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
+    perm = np.argsort(key, kind="stable")
+    if np.array_equal(perm, np.arange(n)):
+        return None
+    return perm
+
+
+def _permuted(model: Model, perm: np.ndarray) -> Model:
+    """The model with its atoms renumbered: internal atom j is scene atom perm[j]."""
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.shape[0])
+    fields = dict(x0=model.x0[perm], v0=model.v0[perm], damping=model.damping[perm], group=model.group[perm],
+                  group_index=model.group_index[perm], bonds=inv[model.bonds], pairs=inv[model.pairs])
+    for a in fields.values():
+        a.setflags(write=False)
+    return model.replace(components=(), actuators=(), **fields)
+
+
 class World:
     """One running scene: model + state + control + the compiled step.
 
     `parallel`: None (default) picks serial or parallel kernels by atom count and
     numba's thread count; True or False forces one. Results do not depend on it.
+
+    `reorder`: None (default) steps a big scene whose atom order is not spatially
+    local in cell order internally (locality_order); True / False forces it.
+    Everything public stays in scene order: state, control, impulses, pairs,
+    errors. A reordered scene sums each atom's forces in another order, so its
+    results differ from the scene-order ones by rounding (1e-12), and are still
+    bit-identical across runs and thread counts.
     """
 
-    def __init__(self, model: Model, integrator: str | None = None, dt: float | None = None):
+    def __init__(self, model: Model, integrator: str | None = None, dt: float | None = None,
+                 reorder: bool | None = None):
         if integrator is not None or dt is not None:
             model = model.replace(**{k: val for k, val in (("integrator", integrator), ("dt", dt)) if val is not None})
         self.model = model
         self.parallel = None
+        self._perm = locality_order(model, reorder)
+        if self._perm is not None:
+            model = _permuted(model, self._perm)  # what the kernels see from here on
+        self._m = model
         n = model.n_atoms
         b = model.bonds
         rows = np.concatenate([b[:, 0], b[:, 1]]).astype(np.int64)
@@ -284,12 +339,41 @@ class World:
         self._gravity = np.ascontiguousarray(model.gravity, dtype=np.float64)
         self._damping = np.ascontiguousarray(model.damping, dtype=np.float64)
         self.control = Control(n)
-        self.state = State(model.x0.copy(), model.v0.copy())
+        self.state = State(self.model.x0.copy(), self.model.v0.copy())
+        if self._perm is None:  # the kernels work on the public arrays themselves
+            self._x = self._v = self._f = None
+        else:  # the kernels' copies, in cell order (copied in and out around each step)
+            self._x = np.zeros((n, 3))
+            self._v = np.zeros((n, 3))
+            self._f = np.zeros((n, 3))
         self._system = None
         self._pack(False)
 
+    @property
+    def reordered(self) -> bool:
+        """True when the kernels step the atoms in cell order (locality_order)."""
+        return self._perm is not None
+
+    def _kernel_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, v, force) in the kernels' atom order, copied in from the public state and control."""
+        if self._perm is None:
+            return self.state.x, self.state.v, self.control.force
+        np.take(self.state.x, self._perm, axis=0, out=self._x)
+        np.take(self.state.v, self._perm, axis=0, out=self._v)
+        np.take(self.control.force, self._perm, axis=0, out=self._f)
+        return self._x, self._v, self._f
+
+    def _publish_state(self) -> None:
+        """Copy the kernels' state back into the public one (scene order)."""
+        if self._perm is not None:
+            self.state.x[self._perm] = self._x
+            self.state.v[self._perm] = self._v
+
+    def _scene_atoms(self, atoms) -> list[int]:
+        return [int(a) if self._perm is None else int(self._perm[a]) for a in atoms]
+
     def _pack(self, parallel: bool) -> None:
-        m = self.model
+        m = self._m
         self._system = (self._bond_start, self._bond_other, self._bond_rest, self._bond_law,
                         self._members, float(m.skin), 2.0 + float(m.skin), m.group, m.group_index, m.rule,
                         m.self_gap, self._pair_start, self._pair_other, self._x_ref, self._nbr,
@@ -307,7 +391,7 @@ class World:
         width = max(need + max(4, need // 4), self._nbr.shape[1] + 1)
         par = self._system[20]
         self._nbr = self._system = None  # free the old rows first (peak memory of big scenes)
-        self._nbr = np.zeros((self.model.n_atoms, width), dtype=np.int32)
+        self._nbr = np.zeros((self._m.n_atoms, width), dtype=np.int32)
         self._meta[META_VALID] = 0
         self._meta[META_FCACHE] = 0
         self._pack(par)
@@ -341,16 +425,17 @@ class World:
         if par != self._system[20]:
             self._pack(par)
         st = self.state
+        x, v, force = self._kernel_state()
         left = int(n)
         while left > 0:
             if code in _FUSED:
-                done, status = run_inplace(left, code == integrators.EULER, st.x, st.v, self._xb, self._vb,
+                done, status = run_inplace(left, code == integrators.EULER, x, v, self._xb, self._vb,
                                            self._system, self._collidable, self._damping, self._gravity,
-                                           self.control.force, self.model.tau, self.model.dt, self.model.max_speed,
+                                           force, self.model.tau, self.model.dt, self.model.max_speed,
                                            self._fault)
             else:
-                done, status = run_steps(left, code, st.x, st.v, self._xb, self._vb, self._system, self._ws,
-                                         self._damping, self._gravity, self.control.force, self.model.tau,
+                done, status = run_steps(left, code, x, v, self._xb, self._vb, self._system, self._ws,
+                                         self._damping, self._gravity, force, self.model.tau,
                                          self.model.dt, self.model.max_speed, self._fault)
             st.step += done
             st.time = st.step * self.model.dt
@@ -358,13 +443,15 @@ class World:
             if status == STATUS_GROW:
                 self._grow_list()
             elif status == STATUS_FAULT:
+                self._publish_state()
                 nbad = int(self._fault[4])
-                atoms = [int(a) for a in self._fault[1:1 + min(3, nbad)]]
+                atoms = self._scene_atoms(self._fault[1:1 + min(3, nbad)])
                 raise SimulationError(
                     f"simulation blew up at step {st.step + 1} (t={(st.step + 1) * self.model.dt:.6g}): "
                     f"{nbad} atom(s) non-finite or faster than max_speed={self.model.max_speed:g}, "
                     f"e.g. atom(s) {', '.join(map(str, atoms))}; try a smaller dt or check overlaps",
                     st.step + 1, atoms)
+        self._publish_state()
         return st
 
     # --- quantities ----------------------------------------------------------
@@ -377,27 +464,40 @@ class World:
         return int(self._meta[META_BUILDS])
 
     def neighbor_pairs(self) -> np.ndarray:
-        """The current Verlet list as (P, 2) pairs i < k (rebuilt if stale)."""
-        self._ensure_neighbors()
-        return neighbors.rows_to_pairs(self._nbr, self._nbr_n)
+        """The current Verlet list as (P, 2) pairs i < k in scene order, sorted (rebuilt if stale)."""
+        x = self._ensure_neighbors()
+        pairs = neighbors.rows_to_pairs(self._nbr, self._nbr_n)
+        if self._perm is None:
+            return pairs
+        pairs = np.sort(self._perm[pairs], axis=1)
+        return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if pairs.size else pairs
 
-    def _ensure_neighbors(self) -> None:
-        while not forces.ensure_list(self.state.x, self._system):
+    def _ensure_neighbors(self) -> np.ndarray:
+        """Keep the list valid for the current state; returns the positions in the kernels' order."""
+        x = self._kernel_state()[0]
+        while not forces.ensure_list(x, self._system):
             self._grow_list()
+        return x
 
     def impulses(self, x: np.ndarray | None = None) -> np.ndarray:
         """Total impulse per tick from bonds and collisions (Eq. 3 + 4) at x (default: the state)."""
         x = self.state.x if x is None else np.ascontiguousarray(x, dtype=np.float64)
+        if self._perm is not None:
+            x = np.ascontiguousarray(x[self._perm])
         out = np.zeros_like(x)
         while not forces.evaluate(x, self._system, out):
             self._grow_list()
         self._meta[META_FCACHE] = 0
+        if self._perm is not None:
+            scene = np.empty_like(out)
+            scene[self._perm] = out
+            return scene
         return out
 
     def contacts(self) -> int:
         """Colliding pairs now (|c_k - c_i| < 2 among allowed pairs)."""
-        self._ensure_neighbors()
-        return int(count_contacts(self.state.x, self._nbr, self._nbr_n))
+        x = self._ensure_neighbors()
+        return int(count_contacts(x, self._nbr, self._nbr_n))
 
     def kinetic_energy(self) -> float:
         v = self.state.v
@@ -410,7 +510,6 @@ class World:
         """Potential of the bond and collision forces (as accelerations J / tau)."""
         from .quantities import potential_energy
 
-        self._ensure_neighbors()
         return potential_energy(self.model, self.state.x, self.neighbor_pairs())
 
     def energy(self) -> float:
