@@ -268,6 +268,29 @@ def locality_order(model: Model, force: bool | None = None) -> np.ndarray | None
     return perm
 
 
+@njit(cache=True)
+def _take_rows(inv, x, v, f, xs, vs, fs):
+    """xs[inv[i]] = x[i] (and v, f): the public state in the kernels' order.
+
+    Reads run in order and writes scatter (cheaper than scattered reads)."""
+    for i in range(inv.shape[0]):
+        j = inv[i]
+        for d in range(3):
+            xs[j, d] = x[i, d]
+            vs[j, d] = v[i, d]
+            fs[j, d] = f[i, d]
+
+
+@njit(cache=True)
+def _put_rows(perm, xs, vs, x, v):
+    """x[perm[j]] = xs[j] (and v): the kernels' state back in scene order."""
+    for j in range(perm.shape[0]):
+        i = perm[j]
+        for d in range(3):
+            x[i, d] = xs[j, d]
+            v[i, d] = vs[j, d]
+
+
 def _permuted(model: Model, perm: np.ndarray) -> Model:
     """The model with its atoms renumbered: internal atom j is scene atom perm[j]."""
     inv = np.empty_like(perm)
@@ -299,8 +322,10 @@ class World:
             model = model.replace(**{k: val for k, val in (("integrator", integrator), ("dt", dt)) if val is not None})
         self.model = model
         self.parallel = None
-        self._perm = locality_order(model, reorder)
+        self._perm = locality_order(model, reorder)  # kernel atom j is scene atom perm[j]
         if self._perm is not None:
+            self._inv = np.empty_like(self._perm)
+            self._inv[self._perm] = np.arange(self._perm.shape[0])
             model = _permuted(model, self._perm)  # what the kernels see from here on
         self._m = model
         n = model.n_atoms
@@ -358,16 +383,13 @@ class World:
         """(x, v, force) in the kernels' atom order, copied in from the public state and control."""
         if self._perm is None:
             return self.state.x, self.state.v, self.control.force
-        np.take(self.state.x, self._perm, axis=0, out=self._x)
-        np.take(self.state.v, self._perm, axis=0, out=self._v)
-        np.take(self.control.force, self._perm, axis=0, out=self._f)
+        _take_rows(self._inv, self.state.x, self.state.v, self.control.force, self._x, self._v, self._f)
         return self._x, self._v, self._f
 
     def _publish_state(self) -> None:
         """Copy the kernels' state back into the public one (scene order)."""
         if self._perm is not None:
-            self.state.x[self._perm] = self._x
-            self.state.v[self._perm] = self._v
+            _put_rows(self._perm, self._x, self._v, self.state.x, self.state.v)
 
     def _scene_atoms(self, atoms) -> list[int]:
         return [int(a) if self._perm is None else int(self._perm[a]) for a in atoms]
