@@ -1,10 +1,12 @@
 """The force laws of the paper as numba kernels (Eq. 2-4), one kernel per law.
 
 Every kernel returns *impulses per tick tau* as the paper defines them; the
-integrators turn them into accelerations (impulse / tau). Kernels gather: each
-atom sums its own bonds and contacts, so the result does not depend on thread
-count, and fb(i, r, k) = -fb(k, r, i) holds bit for bit (c_i - c_k is exactly
--(c_k - c_i) in IEEE arithmetic).
+integrators turn them into accelerations (impulse / tau). The parallel kernels
+gather: each atom sums its own bonds and contacts, so the result does not
+depend on thread count, and fb(i, r, k) = -fb(k, r, i) holds bit for bit
+(c_i - c_k is exactly -(c_k - c_i) in IEEE arithmetic). The serial step
+(impulses_kick_half) computes each pair once and hands the opposite impulse to
+the partner, in an order that reproduces the gather's sums bit for bit.
 """
 from __future__ import annotations
 
