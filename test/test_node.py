@@ -280,6 +280,49 @@ def test_zz_sigterm_stops_cleanly(sim):
     assert "rejected: /atom_previz/actuators: data[2] (a/tip z) is nan" in err, err
 
 
+BUSY_SCENE = """
+name: busy
+tau: 0.01
+components:
+  - {name: left, block: {counts: [13, 13, 13], start: [-32, 0, 0], spacing: 2.2}, velocity: [1, 0, 0],
+     bonds: {within: 2.5}}
+  - {name: right, block: {counts: [13, 13, 13], start: [3, 0, 0], spacing: 2.2}, velocity: [-1, 0, 0],
+     bonds: {within: 2.5}}
+collide: all
+"""
+
+
+def test_sigterm_in_the_middle_of_publishing_stops_cleanly(tmp_path):
+    """SIGTERM shuts the context down from a signal handler, often in the middle of a tick that
+    then publishes on the dead context. That is the shutdown, not an error: exit 0, no traceback,
+    the bag finished. (Before the fix, 21 of 25 such stops exited 1 with 'publisher's context is
+    invalid'.) 4,394 atoms, as fast as possible, 200 Hz publications, recording."""
+    import random
+
+    from atom_previz.record.reader import Bag
+
+    path = tmp_path / "busy.yaml"
+    path.write_text(BUSY_SCENE)
+    dom = domain_id(3)
+    client = Client(dom, "sigterm_tester")
+    try:
+        client.subscribe(PointCloud2, "/atom_previz/cloud", raw=True)
+        for it in range(3):
+            bag = tmp_path / f"bag{it}"
+            proc = start_sim([str(path), "--real-time-factor", "0", "--publish-rate", "200", "--record", str(bag)],
+                             dom)
+            n0 = client.count.get("/atom_previz/cloud", 0)
+            client.spin_until(lambda: proc.poll() is not None or client.count.get("/atom_previz/cloud", 0) > n0 + 5,
+                              120, "clouds from the busy node")
+            assert proc.poll() is None, stop(proc)
+            client.spin_for(random.Random(it).uniform(0.05, 0.4))
+            code, out, err = stop(proc)
+            assert code == 0 and "Traceback" not in err, f"stop {it}: exit {code}: {err[-800:]}"
+            assert Bag(bag).summary.statistics.message_count > 0  # a complete bag, readable without recover
+    finally:
+        client.close()
+
+
 def test_bad_startup_is_one_line():
     for args in (["no_such_scene"], ["--rtf", "-1"], ["--ros-args", "-p", "publish_rate:=fast"],
                  ["--integrator", "leapfrog"], ["--ros-args", "--bogus"], ["--dt", "abc"]):

@@ -36,7 +36,15 @@ def spin(make_node, ros_argv: list[str], user_errors: tuple = ()) -> int:
             raise
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        try:
+            executor.spin()
+        except Exception:
+            # SIGINT / SIGTERM shut the context down from a signal handler, possibly in the middle
+            # of a callback, whose next publish then fails ("publisher's context is invalid"):
+            # that is the shutdown, not an error
+            if not rclpy.ok():
+                return 0
+            raise
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
