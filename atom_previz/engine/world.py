@@ -260,9 +260,7 @@ def locality_order(model: Model, force: bool | None = None) -> np.ndarray | None
         far = np.abs(np.diff(c, axis=0)).max(axis=1) > 1
         if far.mean() <= REORDER_SCATTER:
             return None
-    dims = c.max(axis=0) + 1
-    key = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
-    perm = np.argsort(key, kind="stable")
+    perm = np.lexsort((c[:, 2], c[:, 1], c[:, 0]))  # stable; no composite key that could overflow
     if np.array_equal(perm, np.arange(n)):
         return None
     return perm
