@@ -289,10 +289,8 @@ def _put_rows(perm, xs, vs, x, v):
             v[i, d] = vs[j, d]
 
 
-def _permuted(model: Model, perm: np.ndarray) -> Model:
-    """The model with its atoms renumbered: internal atom j is scene atom perm[j]."""
-    inv = np.empty_like(perm)
-    inv[perm] = np.arange(perm.shape[0])
+def _permuted(model: Model, perm: np.ndarray, inv: np.ndarray) -> Model:
+    """The model with its atoms renumbered: internal atom j is scene atom perm[j] (inv[perm[j]] = j)."""
     fields = dict(x0=model.x0[perm], v0=model.v0[perm], damping=model.damping[perm], group=model.group[perm],
                   group_index=model.group_index[perm], bonds=inv[model.bonds], pairs=inv[model.pairs])
     for a in fields.values():
@@ -324,7 +322,7 @@ class World:
         if self._perm is not None:
             self._inv = np.empty_like(self._perm)
             self._inv[self._perm] = np.arange(self._perm.shape[0])
-            model = _permuted(model, self._perm)  # what the kernels see from here on
+            model = _permuted(model, self._perm, self._inv)  # what the kernels see from here on
         self._m = model
         n = model.n_atoms
         b = model.bonds
@@ -485,7 +483,7 @@ class World:
 
     def neighbor_pairs(self) -> np.ndarray:
         """The current Verlet list as (P, 2) pairs i < k in scene order, sorted (rebuilt if stale)."""
-        x = self._ensure_neighbors()
+        self._ensure_neighbors()
         pairs = neighbors.rows_to_pairs(self._nbr, self._nbr_n)
         if self._perm is None:
             return pairs
