@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test sim scenes bench-node study study-quick bench bench-deps clean clean-cache
+.PHONY: venv test sim scenes bench-node study study-quick bench bench-breakdown bench-deps clean clean-cache
 
 venv: $(STAMP)
 
@@ -38,6 +38,10 @@ bench: $(STAMP)
 	$(PY) -m atom_previz bench --chart docs/perf_scaling.png
 
 BENCH_STAMP := $(VENV)/.bench-installed
+# where the time goes (docs/performance.md); --startup also times sim's cold start (empties numba's cache)
+bench-breakdown: $(STAMP)
+	$(PY) scripts/bench_breakdown.py $(ARGS)
+
 bench-deps: $(BENCH_STAMP)
 
 $(BENCH_STAMP): $(STAMP) requirements-bench.txt

@@ -1,0 +1,290 @@
+#!/usr/bin/env python3
+"""Where the time goes (docs/performance.md, "Where the time goes"): make bench-breakdown
+
+    python scripts/bench_breakdown.py [--startup] [--no-peer]
+
+Prints, on one thread unless said otherwise:
+  * the 32,768-atom chain: the whole run, one list build, and the one-pass step
+    split by taking parts away (no contacts: empty Verlet rows; no bonds: an
+    empty bond table), next to LAMMPS' own timing breakdown of its twin;
+  * Section 4.6: the whole run, then the step and a build at 8 states along the
+    run, and the run at other skins;
+  * a 10^5-atom block listed in random order, in scene order and reordered
+    (World(reorder=...)), with the cost of the copies per step() call;
+  * serial against parallel (2 threads) around PARALLEL_MIN_ATOMS;
+  * the node benchmark's 100k-atom scene stepped by the engine alone;
+  * with --startup: seconds from launching `sim` to its first ~/cloud heard over
+    DDS, cold (numba's cache emptied first: every kernel compiles) and warm.
+Every figure is the best of a few repetitions; the machine may be shared.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before numba starts its threads (shared cores)
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "test"))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import numba  # noqa: E402
+from numba import njit  # noqa: E402
+
+from atom_previz.engine import World, forces, load_scene  # noqa: E402
+
+
+def best(fn, reps: int = 3, prep=None) -> float:
+    """Best wall time of fn() over reps; prep() runs before each, untimed."""
+    out = float("inf")
+    for _ in range(reps):
+        if prep is not None:
+            prep()
+        t = time.perf_counter()
+        fn()
+        out = min(out, time.perf_counter() - t)
+    return out
+
+
+@njit
+def _kicks(n, x, s, b0, b1, b2, b3, nbr_n, vo, v, damping, gravity, ext, xo, coll):
+    t = 0
+    for _ in range(n):
+        a, b = forces.impulses_kick_half(x, b0, b1, b2, b3, s[14], nbr_n, s[21], vo, False, v, damping, gravity, ext,
+                                         0.02, 0.01, 1e10, xo, coll, s[13])
+        t += a + b
+    return t
+
+
+@njit
+def _builds(n, x, s):
+    for _ in range(n):
+        s[16][0] = 0
+        forces.ensure_list(x, s)
+
+
+def kernel_seconds(w: World, reps: int, bonds: bool = True, contacts: bool = True) -> float:
+    """One serial one-pass step at the world's state, optionally without its bonds or its contacts."""
+    s = w._system
+    x = w.state.x
+    n = x.shape[0]
+    if bonds:
+        b = (s[22], s[23], s[24], s[25])
+    else:  # an empty bond table
+        b = (np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int8))
+    nbr_n = s[15] if contacts else np.zeros_like(s[15])
+    args = (x, s, *b, nbr_n, w._vb.copy(), w.state.v, w._damping, w._gravity, w.control.force, w._xb.copy(),
+            w._collidable)
+    _kicks(2, *args)
+    return best(lambda: _kicks(reps, *args)) / reps
+
+
+def build_seconds(w: World, reps: int) -> float:
+    x = w.state.x.copy()
+    _builds(1, x, w._system)
+    t = best(lambda: _builds(reps, x, w._system)) / reps
+    w._meta[0] = 0  # the list was built for the copy: let the next step rebuild for the state
+    return t
+
+
+def lammps_breakdown(model, steps: int) -> dict | None:
+    from atom_previz.bench import peer as lmp
+    from atom_previz.bench.scenes import lammps_input
+
+    if not lmp.available():
+        return None
+    twin = lmp.Twin(model)
+    inp = twin.dir / "in.breakdown"
+    inp.write_text(lammps_input(twin.data.name, steps, 0.4, twin.bond_r0))
+    out = subprocess.run([lmp.find_lmp(), "-in", inp.name, "-log", "none", "-echo", "none"], cwd=twin.dir,
+                         env=lmp._env(), capture_output=True, text=True, timeout=1800).stdout
+    rows = {m.group(1): float(m.group(2)) for m in re.finditer(r"^(\w+)\s+\|\s+[0-9.e+-]+\s+\|\s+([0-9.e+-]+)", out,
+                                                                re.M)}
+    loop = re.search(r"Loop time of ([0-9.eE+-]+)", out)
+    rows["total"] = float(loop.group(1)) if loop else float("nan")
+    return rows
+
+
+def chain(peer: bool) -> None:
+    from atom_previz.bench.scenes import chain_model
+
+    numba.set_num_threads(1)
+    n, steps = 32768, 1000
+    model = chain_model(n, steps=steps)
+    w = World(model)
+    w.parallel = False
+    w.step(2)
+
+    def prep():  # like LAMMPS' "Loop time": the first step's list is setup
+        w.reset()
+        w.neighbor_pairs()
+        prep.b0 = w.neighbor_builds
+
+    whole = best(lambda: w.step(steps), prep=prep)
+    builds = w.neighbor_builds - prep.b0
+    w.reset()
+    w.step(300)  # a state inside the run
+    k_all = kernel_seconds(w, 300)
+    k_nc = kernel_seconds(w, 300, contacts=False)
+    k_nb = kernel_seconds(w, 300, bonds=False)
+    k_none = kernel_seconds(w, 300, bonds=False, contacts=False)
+    b = build_seconds(w, 20)
+    per = lambda sec: sec / n * 1e9  # noqa: E731
+    print(f"32,768-atom chain, 1 thread: {n * steps / whole / 1e6:.1f} M atom-steps/s, "
+          f"{per(whole / steps):.1f} ns/atom-step, {builds} builds in {steps} steps")
+    print(f"  one-pass step {per(k_all):.1f} ns/atom: contacts {per(k_all - k_nc):.1f}, bonds {per(k_all - k_nb):.1f}, "
+          f"integration + zeroing {per(k_none):.1f}")
+    print(f"  list build {per(b):.0f} ns/atom per build = {per(b) * builds / steps:.1f} ns/atom-step")
+    if peer:
+        r = lammps_breakdown(model, steps)
+        if r:
+            parts = ", ".join(f"{k} {v / steps / n * 1e9:.1f}" for k, v in r.items() if k != "total")
+            print(f"  LAMMPS (skin 0.4): {r['total'] / steps / n * 1e9:.1f} ns/atom-step: {parts}")
+        else:
+            print("  LAMMPS not installed (make bench-deps)")
+
+
+def section_4_6() -> None:
+    model = load_scene("paper_4_6_nonrigid_strings")
+    w = World(model)
+    w.step(model.steps)
+
+    def run():
+        w.reset()
+        w.step(model.steps)
+
+    print(f"\nSection 4.6: {best(run, 7) * 1e3:.1f} ms per {model.steps} steps, "
+          f"{w.neighbor_builds // 8} builds per run (skin {model.skin:g})")
+    w.reset()
+    ks, bs = [], []
+    for _ in range(8):
+        w.step(model.steps // 8)
+        ks.append(kernel_seconds(w, 2000))
+        bs.append(build_seconds(w, 500))
+    print(f"  one-pass step {min(ks) * 1e6:.1f}-{max(ks) * 1e6:.1f} us (mean {np.mean(ks) * 1e6:.1f}) at 8 states "
+          f"along the run; a build {min(bs) * 1e6:.0f}-{max(bs) * 1e6:.0f} us (mean {np.mean(bs) * 1e6:.1f})")
+    w.reset()
+    w._x_ref[:, 3] = np.inf  # no rebuild at all: the step with the first list (empty: strings apart)
+    w.neighbor_pairs()
+    w._x_ref[:, 3] = np.inf
+    print(f"  one-pass step with an empty list (bonds and integration only): {kernel_seconds(w, 2000) * 1e6:.1f} us")
+    for skin in (0.5, 0.8, 1.2, 1.6, 2.5):
+        ws = World(model.replace(skin=skin))
+        ws.step(model.steps)
+
+        def runs():
+            ws.reset()
+            ws.step(model.steps)
+
+        t = best(runs, 5)
+        print(f"  skin {skin:g}: {t * 1e3:.1f} ms, {ws.neighbor_builds // 6} builds")
+
+
+def reorder() -> None:
+    from atom_previz.bench.scenes import block_model
+
+    numba.set_num_threads(1)
+    n = 103823
+    m = block_model(n, steps=100)
+    perm = np.random.default_rng(0).permutation(n)
+    shuffled = m.replace(x0=m.x0[perm].copy(), v0=m.v0[perm].copy())
+    print(f"\n{n}-atom block, 1 thread, 50 steps per step() call:")
+    for name, model, ro in (("lattice order", m, None), ("random order, kept", shuffled, False),
+                            ("random order, reordered", shuffled, None)):
+        w = World(model, reorder=ro)
+        w.parallel = False
+        w.step(2)
+
+        def prep():
+            w.reset()
+            w.neighbor_pairs()
+
+        t50 = best(lambda: w.step(50), prep=prep)
+        per1 = [best(lambda: [w.step(1) for _ in range(20)], 2) / 20, best(lambda: w.step(10), 2) / 10]
+        print(f"  {name:24s} {t50 / 50 / n * 1e9:.1f} ns/atom-step (reordered={w.reordered}); "
+              f"step(1) {per1[0] * 1e3:.2f} ms, step(10) {per1[1] * 1e3:.2f} ms per step")
+
+
+def crossover() -> None:
+    from atom_previz.bench.scenes import block_model
+
+    print("\nserial (1 thread) against parallel (2 threads), lattice block:")
+    for n in (4096, 10648, 103823):
+        row = []
+        for par, th in ((False, 1), (True, 2)):
+            numba.set_num_threads(min(th, numba.config.NUMBA_NUM_THREADS))
+            w = World(block_model(n, steps=100))
+            w.parallel = par
+            w.step(2)
+            steps = max(20, int(3e6 // n))
+
+            def prep():
+                w.reset()
+                w.neighbor_pairs()
+
+            row.append(best(lambda: w.step(steps), prep=prep) / steps / n * 1e9)
+        print(f"  {n:>7} atoms: serial {row[0]:.1f}, parallel {row[1]:.1f} ns/atom-step")
+
+
+def node_scene() -> None:
+    from atom_previz.engine import build_model
+    from bench_node import scene
+
+    m = build_model(scene(100000))
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    w = World(m)
+    w.step(5)
+    t = best(lambda: w.step(100)) / 100
+    print(f"\nnode benchmark scene, {m.n_atoms} atoms, engine alone ({numba.get_num_threads()} threads): "
+          f"{t * 1e3:.2f} ms per step")
+
+
+def startup() -> None:
+    from sensor_msgs.msg import PointCloud2
+
+    from ros_helpers import Client, start_sim, stop
+
+    domain = 120 + os.getpid() % 50
+    print("\nsim on the default scene, launch to the first ~/cloud over DDS:")
+    subprocess.run(["make", "-s", "clean-cache"], cwd=ROOT, check=True)
+    client = Client(domain, "startup")
+    try:
+        client.subscribe(PointCloud2, "/atom_previz/cloud", raw=True)
+        for label in ("cold", "warm (after a cold start)", "warm", "warm"):
+            n0 = client.count.get("/atom_previz/cloud", 0)
+            t0 = time.monotonic()
+            proc = start_sim([], domain)
+            client.spin_until(lambda: client.count.get("/atom_previz/cloud", 0) > n0 or proc.poll() is not None, 300,
+                              "the first cloud")
+            print(f"  {label}: {time.monotonic() - t0:.2f} s")
+            client.spin_for(3.0 if label == "cold" else 0.5)  # let the rest of the kernels compile and be cached
+            stop(proc)
+    finally:
+        client.close()
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--startup", action="store_true", help="also time sim's cold and warm start (empties the cache)")
+    p.add_argument("--no-peer", action="store_true", help="skip LAMMPS' breakdown")
+    a = p.parse_args()
+    print(f"machine: {os.cpu_count()} cpu(s), load average {os.getloadavg()[0]:.2f}")
+    chain(not a.no_peer)
+    section_4_6()
+    reorder()
+    crossover()
+    node_scene()
+    if a.startup:
+        startup()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
