@@ -7,8 +7,11 @@ Prints, on one thread unless said otherwise:
   * the 32,768-atom chain: the whole run, one list build, and the one-pass step
     split by taking parts away (no contacts: empty Verlet rows; no bonds: an
     empty bond table), next to LAMMPS' own timing breakdown of its twin;
-  * Section 4.6: the whole run, then the step and a build at 8 states along the
-    run, and the run at other skins;
+  * Section 4.6: the whole run (and with the grid build instead of the all-pairs
+    one), then the step and a build at 8 states along the run, and the run at
+    other skins;
+  * small scenes: the all-pairs build against the grid build, on the states of
+    a run where the lists were built (where SMALL_MEMBERS comes from);
   * a 10^5-atom block listed in random order, in scene order and reordered
     (World(reorder=...)), with the cost of the copies per step() call;
   * serial against parallel (2 threads) around PARALLEL_MIN_ATOMS;
@@ -38,7 +41,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 import numba  # noqa: E402
 from numba import njit  # noqa: E402
 
-from atom_previz.engine import World, forces, load_scene  # noqa: E402
+from atom_previz.engine import World, forces, load_scene, neighbors  # noqa: E402
 
 
 def best(fn, reps: int = 3, prep=None) -> float:
@@ -162,6 +165,15 @@ def section_4_6() -> None:
 
     print(f"\nSection 4.6: {best(run, 7) * 1e3:.1f} ms per {model.steps} steps, "
           f"{w.neighbor_builds // 8} builds per run (skin {model.skin:g})")
+    g = grid_only(World(model))
+    g.step(model.steps)
+
+    def run_grid():
+        g.reset()
+        g.step(model.steps)
+
+    print(f"  with the grid build instead of the all-pairs one: {best(run_grid, 7) * 1e3:.1f} ms, "
+          f"{g.neighbor_builds // 8} builds per run")
     w.reset()
     ks, bs = [], []
     for _ in range(8):
@@ -185,6 +197,53 @@ def section_4_6() -> None:
 
         t = best(runs, 5)
         print(f"  skin {skin:g}: {t * 1e3:.1f} ms, {ws.neighbor_builds // 6} builds")
+
+
+def grid_only(w: World) -> World:
+    """The world with its small-scene all-pairs build switched off (the grid build, as for big scenes)."""
+    w._allow = np.zeros((0, 0))
+    w._pack(w._system[20])
+    return w
+
+
+@njit
+def _build_all(snaps, s):
+    for j in range(snaps.shape[0]):
+        s[16][0] = 0
+        forces._build(snaps[j], s)
+
+
+def small_builds() -> None:
+    from atom_previz.bench.scenes import block_model, chain_model
+
+    print("\nsmall scenes, one list build on the states of a run where it was built (ns/atom):")
+    for label, model in (("Section 4.6", load_scene("paper_4_6_nonrigid_strings")),
+                         *((f"chain {n}", chain_model(n)) for n in (128, 256, 512, 768)),
+                         *((f"block {n}", block_model(n, sigma=0.5)) for n in (216, 512, 729))):
+        w = World(model)
+        snaps = []
+        b = w.neighbor_builds
+        for _ in range(min(model.steps, 4000)):
+            x0 = w.state.x.copy()
+            w.step(1)
+            if w.neighbor_builds != b:
+                snaps.append(x0)
+                b = w.neighbor_builds
+        snaps = np.array(snaps)
+        m = model.n_atoms
+        limit = neighbors.SMALL_MEMBERS
+        neighbors.SMALL_MEMBERS = 1 << 30  # the all-pairs build above the limit too, to show the crossover
+        try:
+            small = World(model, reorder=False)
+        finally:
+            neighbors.SMALL_MEMBERS = limit
+        row = []
+        for ww in (small, grid_only(World(model, reorder=False))):
+            _build_all(snaps[:1], ww._system)
+            row.append(best(lambda: _build_all(snaps, ww._system), 5) / len(snaps) / m * 1e9)
+        used = "all pairs" if m <= limit else "grid"
+        print(f"  {label:12s} {m:4d} atoms, {len(snaps):4d} states: all pairs {row[0]:4.0f}, grid {row[1]:4.0f} "
+              f"(the engine uses: {used})")
 
 
 def reorder() -> None:
@@ -278,6 +337,7 @@ def main() -> int:
     print(f"machine: {os.cpu_count()} cpu(s), load average {os.getloadavg()[0]:.2f}")
     chain(not a.no_peer)
     section_4_6()
+    small_builds()
     reorder()
     crossover()
     node_scene()

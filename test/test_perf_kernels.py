@@ -9,7 +9,7 @@ import numba
 import numpy as np
 import pytest
 
-from atom_previz.engine import SimulationError, World, build_model
+from atom_previz.engine import SimulationError, World, build_model, load_scene, neighbors
 from atom_previz.engine.model import RULE_EXCEPT_BONDED, RULE_NONE
 
 TOL = 1e-12
@@ -115,12 +115,21 @@ SCENES = [lambda: random_cloud(1), lambda: random_cloud(2), lambda: random_cloud
 
 
 # --------------------------------------------------------------------------- tests
+@pytest.fixture(params=["all-pairs", "grid"])
+def build(request, monkeypatch):
+    """Small scenes build their lists over all pairs; "grid" makes them use the cell grid of big scenes."""
+    if request.param == "grid":
+        monkeypatch.setattr(neighbors, "SMALL_MEMBERS", 0)
+    return request.param
+
+
 @pytest.mark.parametrize("make", SCENES, ids=["cloud-nonlinear", "cloud-linear", "cloud-pairs", "strings"])
 @pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
-def test_trajectory_matches_brute_force(make, parallel):
+def test_trajectory_matches_brute_force(make, parallel, build):
     model = make()
     steps = 60
     w = World(model)
+    assert (w._allow.size > 0) == (build == "all-pairs")
     w.parallel = parallel
     w.step(steps)
     assert w.neighbor_builds > 1  # atoms crossed cells: the list was rebuilt during the run
@@ -196,7 +205,7 @@ def _run(model, parallel, threads, steps=80, integrator=None):
 
 
 @pytest.mark.parametrize("integrator", ["symplectic_euler", "euler", "velocity_verlet", "rk4"])
-def test_bit_identical_across_runs_threads_and_kernels(integrator):
+def test_bit_identical_across_runs_threads_and_kernels(integrator, build):
     model = two_strings(5)
     ref = _run(model, False, 1, integrator=integrator)
     runs = [_run(model, False, 1, integrator=integrator),
@@ -352,3 +361,80 @@ def test_a_reordered_world_is_bit_identical_across_threads_and_names_scene_atoms
         w.step(1)
     assert e.value.atoms == [12345]
     assert np.array_equal(w.state.x, before)  # the last good state, in scene order
+
+
+# --------------------------------------------------------------------------- small scenes: all-pairs build
+def _lists(model, x, small: bool):
+    """(rows, margins) of one list build at positions x, all-pairs (small) or grid."""
+    limit = neighbors.SMALL_MEMBERS
+    neighbors.SMALL_MEMBERS = limit if small else 0
+    try:
+        w = World(model)
+    finally:
+        neighbors.SMALL_MEMBERS = limit
+    assert (w._allow.size > 0) == small
+    w.set_state(x, np.zeros_like(x))
+    pairs = w.neighbor_pairs()  # builds the list for x (growing the rows if needed)
+    return pairs, w._x_ref[:, 3].copy(), w
+
+
+@pytest.mark.parametrize("make", SCENES + [lambda: load_scene("paper_4_6_nonrigid_strings")],
+                         ids=["cloud-nonlinear", "cloud-linear", "cloud-pairs", "strings", "paper-4.6"])
+def test_all_pairs_build_lists_what_the_grid_lists_and_its_margins_are_safe(make):
+    """Same rows as the grid build at states along a run; each margin at least the grid's and never more
+    than half the gap (distance - 2) to the atom's nearest allowed partner left out of its row."""
+    model = make()
+    allowed = allowed_pairs(model)
+    w = World(model)
+    for _ in range(6):
+        w.step(25)
+        x = w.state.x.copy()
+        small, m_small, ws = _lists(model, x, True)
+        grid, m_grid, _ = _lists(model, x, False)
+        assert np.array_equal(small, grid)
+        assert (m_small >= m_grid).all()
+        # brute force: nearest allowed partner beyond the cutoff, per atom
+        d = np.linalg.norm(x[allowed[:, 1]] - x[allowed[:, 0]], axis=1)
+        out = d > 2.0 + model.skin
+        near = np.full(model.n_atoms, np.inf)
+        np.minimum.at(near, allowed[out, 0], d[out])
+        np.minimum.at(near, allowed[out, 1], d[out])
+        members = model.collidable
+        assert (np.sqrt(m_small[members]) <= (near[members] - 2.0) / 2.0).all()
+        # and every allowed pair within the cutoff is listed
+        within = {tuple(p) for p in allowed[~out].tolist()}
+        assert within == {tuple(p) for p in small.tolist()}
+
+
+def test_all_pairs_build_grows_rows_and_keeps_the_simulation_bit_for_bit():
+    """A packed cluster (rows far wider than 8) and Section 4.6: the all-pairs build and the grid build
+    give the same simulation, bit for bit (rows are sorted sets; partners out of reach add exact zeros)."""
+    rng = np.random.default_rng(3)
+    g = np.stack(np.meshgrid(*[np.arange(4)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)[:61]
+    x = g * 0.9 + rng.uniform(-0.05, 0.05, size=g.shape)  # 61 atoms: m not a multiple of 8
+    cluster = build_model({"tau": 0.01, "atoms": {"positions": x.tolist(),
+                                                  "velocities": rng.normal(0, 1, x.shape).tolist()},
+                           "collisions": "all", "damping": 0.05}, source="<cluster>")
+    for model, steps in ((cluster, 300), (load_scene("paper_4_6_nonrigid_strings"), 4000)):
+        runs = []
+        for small in (True, False):
+            monkey = neighbors.SMALL_MEMBERS
+            neighbors.SMALL_MEMBERS = monkey if small else 0
+            try:
+                w = World(model)
+            finally:
+                neighbors.SMALL_MEMBERS = monkey
+            w.step(steps)
+            runs.append((w.state.x.copy(), w.state.v.copy(), w.neighbor_builds))
+        assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+        assert runs[0][2] > 1
+    w = World(cluster)  # the cluster's rows outgrew the initial width of 8 through the all-pairs build
+    w.step(1)
+    assert w._nbr.shape[1] > 8 and w._allow.size > 0
+
+
+def test_only_small_scenes_build_over_all_pairs():
+    from atom_previz.bench.scenes import chain_model
+
+    assert World(chain_model(neighbors.SMALL_MEMBERS))._allow.shape == (neighbors.SMALL_MEMBERS,) * 2
+    assert World(chain_model(neighbors.SMALL_MEMBERS + 1))._allow.size == 0

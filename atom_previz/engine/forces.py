@@ -296,6 +296,7 @@ def damping_impulse(v: np.ndarray, damping: np.ndarray) -> np.ndarray:
 #   11 pair_start 12 pair_other 13 x_ref 14 nbr 15 nbr_n 16 meta
 #   17 cell_start 18 cell_atoms 19 grid 20 parallel (bool) 21 nbr_lo (row i's partners below i)
 #   22 .. 25 bond_start .. bond_law of the upper bonds only (bond (i, k) in row min(i, k))
+#   26 allow matrix of a small scene ((0, 0) otherwise) 27 28 29 its work arrays (neighbors.build_small)
 @njit(cache=True)
 def ensure_list(x, system):
     """Keep the Verlet list valid for x; False if it needs wider rows (the caller grows it)."""
@@ -308,7 +309,10 @@ def ensure_list(x, system):
 
 @njit(cache=True)
 def _build(x, system):
-    """One list build, serial or parallel by system[20]."""
+    """One list build: all pairs for a small scene (system[26] non-empty), else serial or parallel by system[20]."""
+    if system[26].shape[0] > 0:
+        return neighbors.build_small(x, system[4], system[6], system[26], system[27], system[28], system[29],
+                                     system[13], system[14], system[15], system[16])
     if system[20]:
         return neighbors.build_parallel(x, system[4], system[6], system[7], system[8], system[9], system[10],
                                         system[0], system[1], system[11], system[12], system[13], system[14],

@@ -542,6 +542,117 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
 
 
 
+# --- small scenes: all pairs, vectorised ---------------------------------------
+# Up to SMALL_MEMBERS members, a build tests every pair: a loop over contiguous
+# arrays that numba vectorises (no grid, no branch per candidate, the rules
+# looked up in a precomputed matrix) beats the grid's branchy candidate loop
+# up to about 600 members (`make bench-breakdown` times both on the states of a run; at
+# 768 the grid is ahead). The matrix costs 8 m^2 bytes: 2 MB at 512.
+# It yields the same rows as the grid build, and margins at least as large
+# (the nearest left-out partner itself, not the grid's face bound).
+SMALL_MEMBERS = 512
+
+
+@njit(cache=True)
+def allow_matrix(members, group, group_index, rule, self_gap, bond_start, bond_other, pair_start, pair_other):
+    """(m, m) float64: 0.0 where members a, b may collide, inf where not (and on the diagonal)."""
+    m = members.shape[0]
+    out = np.full((m, m), np.inf)
+    for a in range(m):
+        for b in range(a + 1, m):
+            if pair_allowed(members[a], members[b], group, group_index, rule, self_gap, bond_start, bond_other,
+                            pair_start, pair_other):
+                out[a, b] = 0.0
+                out[b, a] = 0.0
+    return out
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _small_row(xs, ys, zs, near, hit, allow, a, m, cut2):
+    """Member a against all members: hit[b] = allowed and within the cutoff; near[b] = min(near[b], the
+    squared distance of an allowed partner beyond it). Contiguous, branch-free: numba vectorises it.
+    allow[a, b] (0 or inf) is added to the squared distance, so a forbidden pair is at infinity."""
+    xi0 = xs[a]
+    xi1 = ys[a]
+    xi2 = zs[a]
+    xv = xs[:m]
+    yv = ys[:m]
+    zv = zs[:m]
+    nv = near[:m]
+    hv = hit[:m]
+    rv = allow[a, :m]
+    for j in range(m):
+        dx = xv[j] - xi0
+        dy = yv[j] - xi1
+        dz = zv[j] - xi2
+        d = dx * dx + dy * dy + dz * dz + rv[j]
+        h = d <= cut2
+        hv[j] = h
+        far = np.inf if h else d
+        t = nv[j]
+        nv[j] = far if far < t else t
+
+
+@njit(cache=True, error_model="numpy")
+def build_small(x, members, cutoff, allow, sbuf, hit, hidx, x_ref, nbr, nbr_n, meta):
+    """build()'s rows (sorted, allowed partners within the cutoff) by testing all member pairs.
+
+    allow: allow_matrix(); sbuf: float64 (4, m) work rows; hit: uint8, length m rounded up to a
+    multiple of 8 (the padding stays 0); hidx: int64, that length + 8. Margins: each atom's
+    nearest allowed partner left out, exactly (build() bounds it by its cell block's faces).
+    """
+    n = x.shape[0]
+    m = members.shape[0]
+    meta[META_VALID] = 0
+    for i in range(n):
+        nbr_n[i] = 0
+    xs = sbuf[0]
+    ys = sbuf[1]
+    zs = sbuf[2]
+    near = sbuf[3]
+    for a in range(m):
+        i = members[a]
+        xs[a] = x[i, 0]
+        ys[a] = x[i, 1]
+        zs[a] = x[i, 2]
+        near[a] = np.inf
+    cut2 = cutoff * cutoff
+    width = nbr.shape[1]
+    words = hit.view(np.uint64)
+    most = 0
+    used = 0
+    for a in range(m):
+        _small_row(xs, ys, zs, near, hit, allow, a, m, cut2)
+        cnt = 0
+        for q in range(words.shape[0]):  # 8 candidates per test; the hits of a word gathered without branches
+            if words[q] != 0:
+                for b in range(8 * q, 8 * q + 8):
+                    hidx[cnt] = b
+                    cnt += hit[b]
+        i = members[a]
+        nbr_n[i] = cnt
+        if cnt <= width:
+            for h in range(cnt):  # ascending b, members ascend: the row is sorted
+                nbr[i, h] = members[hidx[h]]
+        most = max(most, cnt)
+        used += cnt
+    for a in range(m):
+        margin = np.sqrt(near[a]) - COLLISION_DISTANCE
+        x_ref[members[a], 3] = 0.25 * margin * margin * (1.0 - 1e-12) if margin < np.inf else np.inf
+    if most > width:
+        meta[META_NEED] = most
+        return False
+    for i in range(n):
+        x_ref[i, 0] = x[i, 0]
+        x_ref[i, 1] = x[i, 1]
+        x_ref[i, 2] = x[i, 2]
+    meta[META_NCELLS] = 0
+    meta[META_USED] = used
+    meta[META_VALID] = 1
+    meta[META_BUILDS] += 1
+    return True
+
+
 @njit(cache=True)
 def row_splits(nbr, nbr_n, nbr_lo):
     """nbr_lo[i] = how many of row i's (sorted) partners are below i: the upper half starts there."""

@@ -349,6 +349,15 @@ class World:
         self._cell_start = np.zeros(neighbors.cell_capacity(m) + 1, dtype=np.int32)
         self._cell_atoms = np.zeros(m, dtype=np.int32)
         self._grid = np.zeros(7)
+        # small scenes build their lists over all pairs (neighbors.build_small)
+        small = 0 < m <= neighbors.SMALL_MEMBERS
+        m8 = 8 * ((m + 7) // 8) if small else 0
+        self._allow = (neighbors.allow_matrix(self._members, model.group, model.group_index, model.rule,
+                                              model.self_gap, self._bond_start, self._bond_other, self._pair_start,
+                                              self._pair_other) if small else np.zeros((0, 0)))
+        self._sbuf = np.zeros((4, m if small else 0))
+        self._hit = np.zeros(m8, dtype=np.uint8)
+        self._hidx = np.zeros(m8 + 8 if small else 0, dtype=np.int64)
         code = integrators.CODES[model.integrator]
         # work arrays by need: J (velocity_verlet, rk4; euler and symplectic_euler step in one pass),
         # J_cached (velocity_verlet), xs vs kx kv (rk4)
@@ -396,7 +405,8 @@ class World:
                         self._members, float(m.skin), 2.0 + float(m.skin), m.group, m.group_index, m.rule,
                         m.self_gap, self._pair_start, self._pair_other, self._x_ref, self._nbr,
                         self._nbr_n, self._meta, self._cell_start, self._cell_atoms, self._grid, bool(parallel),
-                        self._nbr_lo, self._bup_start, self._bup_other, self._bup_rest, self._bup_law)
+                        self._nbr_lo, self._bup_start, self._bup_other, self._bup_rest, self._bup_law,
+                        self._allow, self._sbuf, self._hit, self._hidx)
 
     def _use_parallel(self) -> bool:
         if self.parallel is not None:
