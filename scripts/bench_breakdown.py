@@ -4,8 +4,8 @@
     python scripts/bench_breakdown.py [--startup] [--no-peer]
 
 Prints, on one thread unless said otherwise:
-  * the 32,768-atom chain: the whole run, one list build, and the one-pass step
-    split by taking parts away (no contacts: empty Verlet rows; no bonds: an
+  * the 32,768-atom chain: the whole run, one list build, and the serial step
+    split by taking parts away (no contacts: no contact pairs; no bonds: an
     empty bond table), next to LAMMPS' own timing breakdown of its twin;
   * Section 4.6: the whole run (and with the grid build instead of the all-pairs
     one), then the step and a build at 8 states along the run, and the run at
@@ -57,11 +57,11 @@ def best(fn, reps: int = 3, prep=None) -> float:
 
 
 @njit
-def _kicks(n, x, s, b0, b1, b2, b3, nbr_n, vo, v, damping, gravity, ext, xo, coll):
+def _kicks(n, x, s, b0, b1, b2, b3, n_pairs, vo, v, damping, gravity, ext, xo, coll):
     t = 0
     for _ in range(n):
-        a, b = forces.impulses_kick_half(x, b0, b1, b2, b3, s[14], nbr_n, s[21], vo, False, v, damping, gravity, ext,
-                                         0.02, 0.01, 1e10, xo, coll, s[13])
+        a, b = forces.step_pairs(x, b0, b1, b2, b3, s[21], n_pairs, vo, False, v, damping, gravity, ext, 0.02, 0.01,
+                                 1e10, xo, coll, s[13])
         t += a + b
     return t
 
@@ -74,16 +74,16 @@ def _builds(n, x, s):
 
 
 def kernel_seconds(w: World, reps: int, bonds: bool = True, contacts: bool = True) -> float:
-    """One serial one-pass step at the world's state, optionally without its bonds or its contacts."""
+    """One serial step (forces.step_pairs) at the world's state, optionally without its bonds or its contacts."""
     s = w._system
     x = w.state.x
     n = x.shape[0]
     if bonds:
         b = (s[22], s[23], s[24], s[25])
     else:  # an empty bond table
-        b = (np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int8))
-    nbr_n = s[15] if contacts else np.zeros_like(s[15])
-    args = (x, s, *b, nbr_n, w._vb.copy(), w.state.v, w._damping, w._gravity, w.control.force, w._xb.copy(),
+        b = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int8))
+    n_pairs = s[16][neighbors.META_PAIRS] if contacts else 0
+    args = (x, s, *b, n_pairs, w._vb.copy(), w.state.v, w._damping, w._gravity, w.control.force, w._xb.copy(),
             w._collidable)
     _kicks(2, *args)
     return best(lambda: _kicks(reps, *args)) / reps
@@ -142,7 +142,7 @@ def chain(peer: bool) -> None:
     per = lambda sec: sec / n * 1e9  # noqa: E731
     print(f"32,768-atom chain, 1 thread: {n * steps / whole / 1e6:.1f} M atom-steps/s, "
           f"{per(whole / steps):.1f} ns/atom-step, {builds} builds in {steps} steps")
-    print(f"  one-pass step {per(k_all):.1f} ns/atom: contacts {per(k_all - k_nc):.1f}, bonds {per(k_all - k_nb):.1f}, "
+    print(f"  serial step {per(k_all):.1f} ns/atom: contacts {per(k_all - k_nc):.1f}, bonds {per(k_all - k_nb):.1f}, "
           f"integration + zeroing {per(k_none):.1f}")
     print(f"  list build {per(b):.0f} ns/atom per build = {per(b) * builds / steps:.1f} ns/atom-step")
     if peer:
@@ -180,13 +180,13 @@ def section_4_6() -> None:
         w.step(model.steps // 8)
         ks.append(kernel_seconds(w, 2000))
         bs.append(build_seconds(w, 500))
-    print(f"  one-pass step {min(ks) * 1e6:.1f}-{max(ks) * 1e6:.1f} us (mean {np.mean(ks) * 1e6:.1f}) at 8 states "
+    print(f"  serial step {min(ks) * 1e6:.1f}-{max(ks) * 1e6:.1f} us (mean {np.mean(ks) * 1e6:.1f}) at 8 states "
           f"along the run; a build {min(bs) * 1e6:.0f}-{max(bs) * 1e6:.0f} us (mean {np.mean(bs) * 1e6:.1f})")
     w.reset()
     w._x_ref[:, 3] = np.inf  # no rebuild at all: the step with the first list (empty: strings apart)
     w.neighbor_pairs()
     w._x_ref[:, 3] = np.inf
-    print(f"  one-pass step with an empty list (bonds and integration only): {kernel_seconds(w, 2000) * 1e6:.1f} us")
+    print(f"  serial step with an empty list (bonds and integration only): {kernel_seconds(w, 2000) * 1e6:.1f} us")
     for skin in (0.5, 0.8, 1.2, 1.6, 2.5):
         ws = World(model.replace(skin=skin))
         ws.step(model.steps)

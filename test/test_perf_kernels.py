@@ -165,9 +165,10 @@ def test_impulses_match_brute_force_along_a_run(make):
 
 @pytest.mark.parametrize("make", SCENES, ids=["cloud-nonlinear", "cloud-linear", "cloud-pairs", "strings"])
 @pytest.mark.parametrize("euler", [False, True], ids=["symplectic_euler", "euler"])
-def test_newton_half_kernel_equals_the_gather_bit_for_bit(make, euler):
-    """The serial step computes each pair once and scatters the opposite impulse; the parallel
-    gather computes it from both sides. Same new state to the last bit, at many states."""
+def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
+    """The serial step computes each pair once, in flat loops over the bonds and the contact pairs,
+    and scatters the opposite impulse; the parallel gather computes it from both sides. Same new
+    state to the last bit (signs of zero included), at many states."""
     from atom_previz.engine import forces
 
     model = make()
@@ -184,9 +185,10 @@ def test_newton_half_kernel_equals_the_gather_bit_for_bit(make, euler):
         vg, xg = np.zeros_like(x), np.zeros_like(x)
         ng = forces.impulses_kick(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], vg, True, euler, *args, xg,
                                   w._collidable, sy[13])
-        vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the half kernel must overwrite everything
-        nh = forces.impulses_kick_half(x, sy[22], sy[23], sy[24], sy[25], sy[14], sy[15], sy[21], vh, euler, *args,
-                                       xh, w._collidable, sy[13])
+        assert not sy[20] and sy[16][neighbors.META_PAIRS] == len(w.neighbor_pairs())
+        vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
+        nh = forces.step_pairs(x, sy[22], sy[23], sy[24], sy[25], sy[21], sy[16][neighbors.META_PAIRS], vh, euler,
+                               *args, xh, w._collidable, sy[13])
         assert ng == nh
         assert np.array_equal(vg, vh) and np.array_equal(xg, xh)
         assert np.array_equal(np.signbit(vg), np.signbit(vh))

@@ -5,8 +5,8 @@ integrators turn them into accelerations (impulse / tau). The parallel kernels
 gather: each atom sums its own bonds and contacts, so the result does not
 depend on thread count, and fb(i, r, k) = -fb(k, r, i) holds bit for bit
 (c_i - c_k is exactly -(c_k - c_i) in IEEE arithmetic). The serial step
-(impulses_kick_half) computes each pair once and hands the opposite impulse to
-the partner, in an order that reproduces the gather's sums bit for bit.
+(step_pairs) computes each pair once and hands the opposite impulse to the
+partner, in an order that reproduces the gather's sums bit for bit.
 """
 from __future__ import annotations
 
@@ -149,27 +149,22 @@ impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses)
 
 
 @njit(cache=True)
-def impulses_kick_half(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, nbr_lo, vo, euler, v, damping,
-                       gravity, ext, s, dt, vmax2, x_out, collidable, x_ref):
+def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt,
+               vmax2, x_out, collidable, x_ref):
     """impulses_kick(kick=True)'s result, bit for bit, with each pair computed once (Newton's third law).
 
-    Serial only. The bond arrays hold each bond once, in the row of its lower
-    atom (system[22:26]); nbr_lo[i] is where row i's partners above i start.
-    Atoms are visited in ascending order; atom i computes its
-    pairs with partners k > i (its upper bonds and the upper part of its sorted
-    Verlet row) and adds the opposite impulse to k's running sum. Partner k therefore
-    receives its terms in ascending partner order -- first from every i < k
-    (earlier visits), then its own upper ones -- which is exactly the gather's
-    order, and each term is exactly the gather's: fb(k, r, i) = -fb(i, r, k) in
-    IEEE arithmetic and a + (-b) == a - b. When i's visit ends its sums are
-    complete, so it takes its step at once: still one pass. The running sums of
-    atoms not yet visited live in the output buffers (x_out: bonds, vo:
-    contacts), which are written with i's new state only at its visit.
+    Serial only. Three flat loops, no loop per atom (whose varying trip counts
+    mispredict): over the bonds (bond_i[e] < bond_k[e], system[22:26]), over the
+    contact candidates (pairs[0, p] < pairs[1, p], p < n_pairs: the upper half
+    of the Verlet rows, neighbors.upper_pairs), then the kick. Both pair lists
+    are sorted by (lower atom, upper atom), so atom a receives its terms in
+    ascending partner order -- first as the upper atom of pairs whose lower
+    atom is below a, then its own upper pairs -- which is exactly the gather's
+    order; and each term is exactly the gather's: fb(k, r, i) = -fb(i, r, k) in
+    IEEE arithmetic and a + (-b) == a - b. The sums of bonds (in x_out) and
+    contacts (in vo) stay apart until the kick adds them, as the gather does.
     """
     lim = COLLISION_DISTANCE * COLLISION_DISTANCE
-    g0 = gravity[0]
-    g1 = gravity[1]
-    g2 = gravity[2]
     n = x.shape[0]
     for i in range(n):
         x_out[i, 0] = 0.0
@@ -178,54 +173,49 @@ def impulses_kick_half(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_
         vo[i, 0] = 0.0
         vo[i, 1] = 0.0
         vo[i, 2] = 0.0
+    for e in range(bond_i.shape[0]):
+        i = bond_i[e]
+        k = bond_k[e]
+        dx = x[k, 0] - x[i, 0]
+        dy = x[k, 1] - x[i, 1]
+        dz = x[k, 2] - x[i, 2]
+        c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
+        fx = c * dx
+        fy = c * dy
+        fz = c * dz
+        x_out[i, 0] += fx
+        x_out[i, 1] += fy
+        x_out[i, 2] += fz
+        x_out[k, 0] -= fx
+        x_out[k, 1] -= fy
+        x_out[k, 2] -= fz
+    for p in range(n_pairs):
+        i = pairs[0, p]
+        k = pairs[1, p]
+        dx = x[k, 0] - x[i, 0]
+        dy = x[k, 1] - x[i, 1]
+        dz = x[k, 2] - x[i, 2]
+        c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)  # as in _impulses (no branch)
+        fx = c * dx
+        fy = c * dy
+        fz = c * dz
+        vo[i, 0] += fx
+        vo[i, 1] += fy
+        vo[i, 2] += fz
+        vo[k, 0] -= fx
+        vo[k, 1] -= fy
+        vo[k, 2] -= fz
+    # the kick: impulses_kick's (kick=True) arithmetic, term for term, written out again. An
+    # inline="always" helper shared by both kernels made both steps 7-10 % slower (measured).
+    g0 = gravity[0]
+    g1 = gravity[1]
+    g2 = gravity[2]
     nbad = 0
     moved = 0
     for i in range(n):
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        bx = x_out[i, 0]
-        by = x_out[i, 1]
-        bz = x_out[i, 2]
-        for e in range(bond_start[i], bond_start[i + 1]):  # i's bonds to atoms above i
-            k = bond_other[e]
-            dx = x[k, 0] - xi0
-            dy = x[k, 1] - xi1
-            dz = x[k, 2] - xi2
-            d2 = dx * dx + dy * dy + dz * dz
-            c = bond_coefficient(d2, bond_rest[e], bond_law[e])
-            fx = c * dx
-            fy = c * dy
-            fz = c * dz
-            bx += fx
-            by += fy
-            bz += fz
-            x_out[k, 0] -= fx
-            x_out[k, 1] -= fy
-            x_out[k, 2] -= fz
-        cx = vo[i, 0]
-        cy = vo[i, 1]
-        cz = vo[i, 2]
-        for p in range(nbr_lo[i], nbr_n[i]):  # the sorted row's partners above i
-            k = nbr[i, p]
-            dx = x[k, 0] - xi0
-            dy = x[k, 1] - xi1
-            dz = x[k, 2] - xi2
-            c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
-            fx = c * dx
-            fy = c * dy
-            fz = c * dz
-            cx += fx
-            cy += fy
-            cz += fz
-            vo[k, 0] -= fx
-            vo[k, 1] -= fy
-            vo[k, 2] -= fz
-        # the kick: impulses_kick's (kick=True) arithmetic, term for term, written out again. An
-        # inline="always" helper shared by both kernels made both steps 7-10 % slower (measured).
-        j0 = bx + cx
-        j1 = by + cy
-        j2 = bz + cz
+        j0 = x_out[i, 0] + vo[i, 0]
+        j1 = x_out[i, 1] + vo[i, 1]
+        j2 = x_out[i, 2] + vo[i, 2]
         m = damping[i]
         v0 = v[i, 0]
         v1 = v[i, 1]
@@ -237,9 +227,9 @@ def impulses_kick_half(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_
         vo[i, 1] = n1
         vo[i, 2] = n2
         nbad += 0 if n0 * n0 + n1 * n1 + n2 * n2 <= vmax2 else 1
-        y0 = xi0 + dt * (v0 if euler else n0)
-        y1 = xi1 + dt * (v1 if euler else n1)
-        y2 = xi2 + dt * (v2 if euler else n2)
+        y0 = x[i, 0] + dt * (v0 if euler else n0)
+        y1 = x[i, 1] + dt * (v1 if euler else n1)
+        y2 = x[i, 2] + dt * (v2 if euler else n2)
         x_out[i, 0] = y0
         x_out[i, 1] = y1
         x_out[i, 2] = y2
@@ -294,16 +284,19 @@ def damping_impulse(v: np.ndarray, damping: np.ndarray) -> np.ndarray:
 #   0 bond_start 1 bond_other 2 bond_rest 3 bond_law
 #   4 members 5 skin 6 cutoff 7 group 8 group_index 9 rule 10 self_gap
 #   11 pair_start 12 pair_other 13 x_ref 14 nbr 15 nbr_n 16 meta
-#   17 cell_start 18 cell_atoms 19 grid 20 parallel (bool) 21 nbr_lo (row i's partners below i)
-#   22 .. 25 bond_start .. bond_law of the upper bonds only (bond (i, k) in row min(i, k))
+#   17 cell_start 18 cell_atoms 19 grid 20 parallel (bool)
+#   21 pairs: (2, capacity) int32, the upper half of the rows as (i, k) pairs, i < k (serial lists only;
+#      meta[META_PAIRS] of them; neighbors.upper_pairs)
+#   22 .. 25 each bond once as (i, k, rest, law), i < k, sorted by (i, k) (step_pairs)
 #   26 allow matrix of a small scene ((0, 0) otherwise) 27 28 29 its work arrays (neighbors.build_small)
 @njit(cache=True)
 def ensure_list(x, system):
-    """Keep the Verlet list valid for x; False if it needs wider rows (the caller grows it)."""
+    """Keep the Verlet list valid for x; False if it needs wider rows or more pairs (the caller grows them)."""
     if neighbors.needs_rebuild(x, system[13], system[4], system[5], system[16]):
         if not _build(x, system):
             return False
-        neighbors.row_splits(system[14], system[15], system[21])
+        if not system[20] and not neighbors.upper_pairs(system[14], system[15], system[21], system[16]):
+            return False
     return True
 
 

@@ -34,7 +34,8 @@ META_NEED = 3  # row width a failed build needed (capacity overflow)
 META_FCACHE = 4  # 1 when the integrator's cached impulses match the current positions
 META_EVALS = 5  # force evaluations done (for cost accounting)
 META_NCELLS = 6  # cells in the grid of the last build
-META_SIZE = 7
+META_PAIRS = 7  # pairs (i < k) in the upper half of the rows (upper_pairs; serial lists only)
+META_SIZE = 8
 
 
 def cell_capacity(n_members: int) -> int:
@@ -654,13 +655,30 @@ def build_small(x, members, cutoff, allow, sbuf, hit, hidx, x_ref, nbr, nbr_n, m
 
 
 @njit(cache=True)
-def row_splits(nbr, nbr_n, nbr_lo):
-    """nbr_lo[i] = how many of row i's (sorted) partners are below i: the upper half starts there."""
-    for i in range(nbr_n.shape[0]):
-        lo = 0
-        for p in range(nbr_n[i]):
-            lo += 1 if nbr[i, p] < i else 0
-        nbr_lo[i] = lo
+def upper_pairs(nbr, nbr_n, pairs, meta):
+    """pairs[:, p] = (i, k) for every row entry k > i, by i then k (rows are sorted): the serial step's list.
+
+    meta[META_PAIRS] = their number. False (pairs not written, the list marked
+    invalid) when pairs has too few columns: the caller grows it to that number.
+    """
+    n = nbr_n.shape[0]
+    count = 0
+    for i in range(n):
+        for q in range(nbr_n[i]):
+            count += 1 if nbr[i, q] > i else 0
+    meta[META_PAIRS] = count
+    if count > pairs.shape[1]:
+        meta[META_VALID] = 0
+        return False
+    p = 0
+    for i in range(n):
+        for q in range(nbr_n[i]):
+            k = nbr[i, q]
+            if k > i:
+                pairs[0, p] = i
+                pairs[1, p] = k
+                p += 1
+    return True
 
 
 @njit(cache=True)

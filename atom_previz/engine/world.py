@@ -16,7 +16,7 @@ from numba import njit
 from . import forces, integrators, neighbors
 from .forces import count_contacts
 from .model import Model
-from .neighbors import META_BUILDS, META_EVALS, META_FCACHE, META_NEED, META_SIZE, META_VALID
+from .neighbors import META_BUILDS, META_EVALS, META_FCACHE, META_NEED, META_PAIRS, META_SIZE, META_VALID
 from .state import Control, State
 
 STATUS_OK = 0
@@ -145,9 +145,9 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
                                                         vo, True, euler, va, damping, gravity, ext, s, dt, vmax2, xo,
                                                         collidable, x_ref)
         else:
-            nbad, moved = forces.impulses_kick_half(xa, system[22], system[23], system[24], system[25], nbr, nbr_n,
-                                                    system[21], vo, euler, va, damping, gravity, ext, s, dt, vmax2,
-                                                    xo, collidable, x_ref)
+            nbad, moved = forces.step_pairs(xa, system[22], system[23], system[24], system[25], system[21],
+                                            meta[META_PAIRS], vo, euler, va, damping, gravity, ext, s, dt, vmax2, xo,
+                                            collidable, x_ref)
         if nbad > 0:
             _record_fault(euler, xa, va, vo, dt, vmax2, fault, done)
             status = STATUS_FAULT
@@ -331,9 +331,10 @@ class World:
         rest = np.concatenate([model.bond_rest, model.bond_rest]).astype(np.float64)
         law = np.concatenate([model.bond_law, model.bond_law]).astype(np.int8)
         self._bond_start, self._bond_other, self._bond_rest, self._bond_law = _csr(n, rows, cols, rest, law)
-        up = rows < cols  # each bond once, in the row of its lower atom (the serial kernel's Newton half)
-        self._bup_start, self._bup_other, self._bup_rest, self._bup_law = _csr(n, rows[up], cols[up], rest[up], law[up])
-        del up
+        up = rows < cols  # each bond once, as (i, k) with i < k, sorted (the serial step's Newton half)
+        bup_start, self._bup_other, self._bup_rest, self._bup_law = _csr(n, rows[up], cols[up], rest[up], law[up])
+        self._bup_i = np.repeat(np.arange(n, dtype=np.int64), np.diff(bup_start))
+        del up, bup_start
         del rows, cols, rest, law
         p = model.pairs
         self._pair_start, self._pair_other = _csr(
@@ -344,7 +345,7 @@ class World:
         self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
         self._nbr = np.zeros((n, 8 if m else 0), dtype=np.int32)
         self._nbr_n = np.zeros(n, dtype=np.int32)
-        self._nbr_lo = np.zeros(n, dtype=np.int32)
+        self._pairs = np.zeros((2, 0), dtype=np.int32)  # the serial step's contact pairs, sized by the first build
         self._meta = np.zeros(META_SIZE, dtype=np.int64)
         self._cell_start = np.zeros(neighbors.cell_capacity(m) + 1, dtype=np.int32)
         self._cell_atoms = np.zeros(m, dtype=np.int32)
@@ -401,11 +402,13 @@ class World:
 
     def _pack(self, parallel: bool) -> None:
         m = self._m
+        if self._system is not None and self._system[20] != parallel:
+            self._meta[META_VALID] = 0  # a parallel build does not write the serial step's pairs
         self._system = (self._bond_start, self._bond_other, self._bond_rest, self._bond_law,
                         self._members, float(m.skin), 2.0 + float(m.skin), m.group, m.group_index, m.rule,
                         m.self_gap, self._pair_start, self._pair_other, self._x_ref, self._nbr,
                         self._nbr_n, self._meta, self._cell_start, self._cell_atoms, self._grid, bool(parallel),
-                        self._nbr_lo, self._bup_start, self._bup_other, self._bup_rest, self._bup_law,
+                        self._pairs, self._bup_i, self._bup_other, self._bup_rest, self._bup_law,
                         self._allow, self._sbuf, self._hit, self._hidx)
 
     def _use_parallel(self) -> bool:
@@ -414,7 +417,14 @@ class World:
         return self.model.n_atoms >= PARALLEL_MIN_ATOMS and numba.get_num_threads() > 1
 
     def _grow_list(self) -> None:
-        """Widen the neighbour rows to what the failed build needed (plus a margin)."""
+        """Widen the neighbour rows, or lengthen the serial step's pairs, to what the failed build needed."""
+        pairs = int(self._meta[META_PAIRS])
+        if pairs > self._pairs.shape[1]:
+            self._pairs = None
+            self._pairs = np.zeros((2, pairs + pairs // 4 + 64), dtype=np.int32)
+            self._meta[META_VALID] = 0
+            self._pack(self._system[20])
+            return
         need = int(self._meta[META_NEED])
         width = max(need + max(4, need // 4), self._nbr.shape[1] + 1)
         par = self._system[20]
