@@ -440,3 +440,17 @@ def test_only_small_scenes_build_over_all_pairs():
 
     assert World(chain_model(neighbors.SMALL_MEMBERS))._allow.shape == (neighbors.SMALL_MEMBERS,) * 2
     assert World(chain_model(neighbors.SMALL_MEMBERS + 1))._allow.size == 0
+
+
+def test_switching_between_serial_and_parallel_mid_run_changes_nothing():
+    """The serial step reads contact pairs that only serial builds write: a switch rebuilds the list."""
+    model = two_strings(8)
+    ref = World(model)
+    ref.parallel = False
+    ref.step(90)
+    w = World(model)
+    for parallel in (False, True, False):
+        w.parallel = parallel
+        w.step(30)
+    assert w._pairs.shape[1] >= w._meta[neighbors.META_PAIRS] > 0
+    assert np.array_equal(w.state.x, ref.state.x) and np.array_equal(w.state.v, ref.state.v)
