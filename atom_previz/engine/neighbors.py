@@ -39,8 +39,9 @@ META_SIZE = 8
 
 
 def cell_capacity(n_members: int) -> int:
-    """Cells the grid may use (the cell size grows for sparse scenes to stay within it)."""
-    return max(2 * n_members, 4096)
+    """Cells the grid may use (the cell size grows for sparse scenes to stay within it): one per member
+    (4 bytes each), so only a scene sparser than one member per cell of side cutoff gets bigger cells."""
+    return max(n_members, 4096)
 
 
 @njit(cache=True, inline="always")

@@ -340,7 +340,7 @@ class World:
         self._pair_start, self._pair_other = _csr(
             n, np.concatenate([p[:, 0], p[:, 1]]).astype(np.int64), np.concatenate([p[:, 1], p[:, 0]]).astype(np.int64))
         self._collidable = np.ascontiguousarray(model.collidable, dtype=np.bool_)
-        self._members = np.flatnonzero(self._collidable).astype(np.int64)
+        self._members = np.flatnonzero(self._collidable).astype(np.int32)  # int32: 4 B per atom less at 10^6 atoms
         m = self._members.shape[0]
         self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
         self._nbr = np.zeros((n, 8 if m else 0), dtype=np.int32)
@@ -419,11 +419,12 @@ class World:
     def _grow_list(self) -> None:
         """Widen the neighbour rows, or lengthen the serial step's pairs, to what the failed build needed."""
         pairs = int(self._meta[META_PAIRS])
-        if pairs > self._pairs.shape[1]:
+        if pairs > self._pairs.shape[1]:  # the rows were built: list their pairs again, no new build
             self._pairs = None
-            self._pairs = np.zeros((2, pairs + pairs // 4 + 64), dtype=np.int32)
-            self._meta[META_VALID] = 0
+            self._pairs = np.zeros((2, pairs + pairs // 16 + 64), dtype=np.int32)  # slack: 10^6 atoms < 300 B each
             self._pack(self._system[20])
+            if neighbors.upper_pairs(self._nbr, self._nbr_n, self._pairs, self._meta):
+                self._meta[META_VALID] = 1
             return
         need = int(self._meta[META_NEED])
         width = max(need + max(4, need // 4), self._nbr.shape[1] + 1)
