@@ -242,6 +242,59 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
 
 
 @njit(cache=True)
+def impulses_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out, contacts):
+    """impulses()'s result, bit for bit, from step_pairs' flat loops (each pair once); serial.
+
+    contacts: an (n, 3) work array (the contact sums stay apart from the bond sums
+    until the end, as in the gather)."""
+    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
+    n = x.shape[0]
+    for i in range(n):
+        out[i, 0] = 0.0
+        out[i, 1] = 0.0
+        out[i, 2] = 0.0
+        contacts[i, 0] = 0.0
+        contacts[i, 1] = 0.0
+        contacts[i, 2] = 0.0
+    for e in range(bond_i.shape[0]):
+        i = bond_i[e]
+        k = bond_k[e]
+        dx = x[k, 0] - x[i, 0]
+        dy = x[k, 1] - x[i, 1]
+        dz = x[k, 2] - x[i, 2]
+        c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
+        fx = c * dx
+        fy = c * dy
+        fz = c * dz
+        out[i, 0] += fx
+        out[i, 1] += fy
+        out[i, 2] += fz
+        out[k, 0] -= fx
+        out[k, 1] -= fy
+        out[k, 2] -= fz
+    for p in range(n_pairs):
+        i = pairs[0, p]
+        k = pairs[1, p]
+        dx = x[k, 0] - x[i, 0]
+        dy = x[k, 1] - x[i, 1]
+        dz = x[k, 2] - x[i, 2]
+        c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
+        fx = c * dx
+        fy = c * dy
+        fz = c * dz
+        contacts[i, 0] += fx
+        contacts[i, 1] += fy
+        contacts[i, 2] += fz
+        contacts[k, 0] -= fx
+        contacts[k, 1] -= fy
+        contacts[k, 2] -= fz
+    for i in range(n):
+        out[i, 0] += contacts[i, 0]
+        out[i, 1] += contacts[i, 1]
+        out[i, 2] += contacts[i, 2]
+
+
+@njit(cache=True)
 def impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
     """out[i] = J_i for every atom (Eq. 3 + 4), serial."""
     # kick=False reads none of v .. x_ref: pass arrays at hand (no allocation per evaluation)
@@ -289,6 +342,7 @@ def damping_impulse(v: np.ndarray, damping: np.ndarray) -> np.ndarray:
 #      meta[META_PAIRS] of them; neighbors.upper_pairs)
 #   22 .. 25 each bond once as (i, k, rest, law), i < k, sorted by (i, k) (step_pairs)
 #   26 allow matrix of a small scene ((0, 0) otherwise) 27 28 29 its work arrays (neighbors.build_small)
+#   30 (n, 3) contact sums of impulses_pairs (velocity_verlet, rk4; (0, 3) otherwise: the gather)
 @njit(cache=True)
 def ensure_list(x, system):
     """Keep the Verlet list valid for x; False if it needs wider rows or more pairs (the caller grows them)."""
@@ -326,6 +380,9 @@ def evaluate(x, system, out):
         return False
     if system[20]:
         impulses_parallel(x, system[0], system[1], system[2], system[3], system[14], system[15], out)
+    elif system[30].shape[0] == x.shape[0]:  # a work array for the contact sums: each pair once
+        impulses_pairs(x, system[22], system[23], system[24], system[25], system[21],
+                       system[16][neighbors.META_PAIRS], out, system[30])
     else:
         impulses(x, system[0], system[1], system[2], system[3], system[14], system[15], out)
     system[16][neighbors.META_EVALS] += 1
