@@ -218,8 +218,8 @@ def small_builds() -> None:
 
     print("\nsmall scenes, one list build on the states of a run where it was built (ns/atom):")
     for label, model in (("Section 4.6", load_scene("paper_4_6_nonrigid_strings")),
-                         *((f"chain {n}", chain_model(n)) for n in (128, 256, 512, 768)),
-                         *((f"block {n}", block_model(n, sigma=0.5)) for n in (216, 512, 729))):
+                         *((f"chain {n}", chain_model(n)) for n in (128, 256, 384, 512, 768)),
+                         *((f"block {n}", block_model(n, sigma=0.5)) for n in (216, 343, 512, 729))):
         w = World(model)
         snaps = []
         b = w.neighbor_builds

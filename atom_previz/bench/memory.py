@@ -23,7 +23,12 @@ def main(argv=None) -> int:
     from atom_previz.bench.scenes import block_model
     from atom_previz.engine import World
 
-    w = World(block_model(1000, steps=1))  # load / compile the kernels the big run uses
+    import numba
+
+    from atom_previz.engine.world import PARALLEL_MIN_ATOMS
+
+    w = World(block_model(1000, steps=1))  # load / compile the kernels the big run uses (serial or parallel)
+    w.parallel = n >= PARALLEL_MIN_ATOMS and numba.get_num_threads() > 1
     w.step(2)
     del w
     before = peak_rss_bytes()

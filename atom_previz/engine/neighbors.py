@@ -548,11 +548,10 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
 # Up to SMALL_MEMBERS members, a build tests every pair: a loop over contiguous
 # arrays that numba vectorises (no grid, no branch per candidate, the rules
 # looked up in a precomputed matrix) beats the grid's branchy candidate loop
-# up to about 600 members (`make bench-breakdown` times both on the states of a run; at
-# 768 the grid is ahead). The matrix costs 8 m^2 bytes: 2 MB at 512.
-# It yields the same rows as the grid build, and margins at least as large
-# (the nearest left-out partner itself, not the grid's face bound).
-SMALL_MEMBERS = 512
+# up to about 450 members (`make bench-breakdown` times both on the states of a
+# run: ahead by ~30 % at 384, level or behind at 512). The matrix costs 8 m^2
+# bytes: 1.2 MB at 384.
+SMALL_MEMBERS = 384
 
 
 @njit(cache=True)
