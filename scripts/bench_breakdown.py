@@ -157,22 +157,12 @@ def chain(peer: bool) -> None:
 def section_4_6() -> None:
     model = load_scene("paper_4_6_nonrigid_strings")
     w = World(model)
-    w.step(model.steps)
-
-    def run():
-        w.reset()
-        w.step(model.steps)
-
-    print(f"\nSection 4.6: {best(run, 7) * 1e3:.1f} ms per {model.steps} steps, "
+    t = whole_runs(w, model.steps, 7)
+    print(f"\nSection 4.6: {t * 1e3:.1f} ms per {model.steps} steps, "
           f"{w.neighbor_builds // 8} builds per run (skin {model.skin:g})")
     g = grid_only(World(model))
-    g.step(model.steps)
-
-    def run_grid():
-        g.reset()
-        g.step(model.steps)
-
-    print(f"  with the grid build instead of the all-pairs one: {best(run_grid, 7) * 1e3:.1f} ms, "
+    t = whole_runs(g, model.steps, 7)
+    print(f"  with the grid build instead of the all-pairs one: {t * 1e3:.1f} ms, "
           f"{g.neighbor_builds // 8} builds per run")
     w.reset()
     ks, bs = [], []
@@ -189,14 +179,19 @@ def section_4_6() -> None:
     print(f"  serial step with an empty list (bonds and integration only): {kernel_seconds(w, 2000) * 1e6:.1f} us")
     for skin in (0.5, 0.8, 1.2, 1.6, 2.5):
         ws = World(model.replace(skin=skin))
-        ws.step(model.steps)
-
-        def runs():
-            ws.reset()
-            ws.step(model.steps)
-
-        t = best(runs, 5)
+        t = whole_runs(ws, model.steps, 5)
         print(f"  skin {skin:g}: {t * 1e3:.1f} ms, {ws.neighbor_builds // 6} builds")
+
+
+def whole_runs(w: World, steps: int, reps: int) -> float:
+    """Best time of reps runs of steps from the initial state (after one untimed run)."""
+    w.step(steps)
+
+    def run():
+        w.reset()
+        w.step(steps)
+
+    return best(run, reps)
 
 
 def grid_only(w: World) -> World:

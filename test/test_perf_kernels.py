@@ -366,8 +366,8 @@ def test_a_reordered_world_is_bit_identical_across_threads_and_names_scene_atoms
 
 
 # --------------------------------------------------------------------------- small scenes: all-pairs build
-def _lists(model, x, small: bool):
-    """(rows, margins) of one list build at positions x, all-pairs (small) or grid."""
+def _world(model, small: bool) -> World:
+    """A World of a small scene with the all-pairs build (small) or with the grid build of big scenes."""
     limit = neighbors.SMALL_MEMBERS
     neighbors.SMALL_MEMBERS = limit if small else 0
     try:
@@ -375,6 +375,12 @@ def _lists(model, x, small: bool):
     finally:
         neighbors.SMALL_MEMBERS = limit
     assert (w._allow.size > 0) == small
+    return w
+
+
+def _lists(model, x, small: bool):
+    """(rows, margins) of one list build at positions x, all-pairs (small) or grid."""
+    w = _world(model, small)
     w.set_state(x, np.zeros_like(x))
     pairs = w.neighbor_pairs()  # builds the list for x (growing the rows if needed)
     return pairs, w._x_ref[:, 3].copy(), w
@@ -420,12 +426,7 @@ def test_all_pairs_build_grows_rows_and_keeps_the_simulation_bit_for_bit():
     for model, steps in ((cluster, 300), (load_scene("paper_4_6_nonrigid_strings"), 4000)):
         runs = []
         for small in (True, False):
-            monkey = neighbors.SMALL_MEMBERS
-            neighbors.SMALL_MEMBERS = monkey if small else 0
-            try:
-                w = World(model)
-            finally:
-                neighbors.SMALL_MEMBERS = monkey
+            w = _world(model, small)
             w.step(steps)
             runs.append((w.state.x.copy(), w.state.v.copy(), w.neighbor_builds))
         assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])

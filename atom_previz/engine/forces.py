@@ -149,6 +149,53 @@ impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses)
 
 
 @njit(cache=True)
+def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, bonds_out, contacts_out):
+    """bonds_out[i], contacts_out[i] = atom i's sums of bond (Eq. 3) and contact (Eq. 4) impulses, each pair
+    computed once: a flat loop over the bonds, then one over the contact pairs (see step_pairs)."""
+    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
+    n = x.shape[0]
+    for i in range(n):
+        bonds_out[i, 0] = 0.0
+        bonds_out[i, 1] = 0.0
+        bonds_out[i, 2] = 0.0
+        contacts_out[i, 0] = 0.0
+        contacts_out[i, 1] = 0.0
+        contacts_out[i, 2] = 0.0
+    for e in range(bond_i.shape[0]):
+        i = bond_i[e]
+        k = bond_k[e]
+        dx = x[k, 0] - x[i, 0]
+        dy = x[k, 1] - x[i, 1]
+        dz = x[k, 2] - x[i, 2]
+        c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
+        fx = c * dx
+        fy = c * dy
+        fz = c * dz
+        bonds_out[i, 0] += fx
+        bonds_out[i, 1] += fy
+        bonds_out[i, 2] += fz
+        bonds_out[k, 0] -= fx
+        bonds_out[k, 1] -= fy
+        bonds_out[k, 2] -= fz
+    for p in range(n_pairs):
+        i = pairs[0, p]
+        k = pairs[1, p]
+        dx = x[k, 0] - x[i, 0]
+        dy = x[k, 1] - x[i, 1]
+        dz = x[k, 2] - x[i, 2]
+        c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)  # as in _impulses (no branch)
+        fx = c * dx
+        fy = c * dy
+        fz = c * dz
+        contacts_out[i, 0] += fx
+        contacts_out[i, 1] += fy
+        contacts_out[i, 2] += fz
+        contacts_out[k, 0] -= fx
+        contacts_out[k, 1] -= fy
+        contacts_out[k, 2] -= fz
+
+
+@njit(cache=True)
 def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt,
                vmax2, x_out, collidable, x_ref):
     """impulses_kick(kick=True)'s result, bit for bit, with each pair computed once (Newton's third law).
@@ -164,47 +211,8 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     IEEE arithmetic and a + (-b) == a - b. The sums of bonds (in x_out) and
     contacts (in vo) stay apart until the kick adds them, as the gather does.
     """
-    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
+    pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, x_out, vo)
     n = x.shape[0]
-    for i in range(n):
-        x_out[i, 0] = 0.0
-        x_out[i, 1] = 0.0
-        x_out[i, 2] = 0.0
-        vo[i, 0] = 0.0
-        vo[i, 1] = 0.0
-        vo[i, 2] = 0.0
-    for e in range(bond_i.shape[0]):
-        i = bond_i[e]
-        k = bond_k[e]
-        dx = x[k, 0] - x[i, 0]
-        dy = x[k, 1] - x[i, 1]
-        dz = x[k, 2] - x[i, 2]
-        c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
-        fx = c * dx
-        fy = c * dy
-        fz = c * dz
-        x_out[i, 0] += fx
-        x_out[i, 1] += fy
-        x_out[i, 2] += fz
-        x_out[k, 0] -= fx
-        x_out[k, 1] -= fy
-        x_out[k, 2] -= fz
-    for p in range(n_pairs):
-        i = pairs[0, p]
-        k = pairs[1, p]
-        dx = x[k, 0] - x[i, 0]
-        dy = x[k, 1] - x[i, 1]
-        dz = x[k, 2] - x[i, 2]
-        c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)  # as in _impulses (no branch)
-        fx = c * dx
-        fy = c * dy
-        fz = c * dz
-        vo[i, 0] += fx
-        vo[i, 1] += fy
-        vo[i, 2] += fz
-        vo[k, 0] -= fx
-        vo[k, 1] -= fy
-        vo[k, 2] -= fz
     # the kick: impulses_kick's (kick=True) arithmetic, term for term, written out again. An
     # inline="always" helper shared by both kernels made both steps 7-10 % slower (measured).
     g0 = gravity[0]
@@ -247,48 +255,8 @@ def impulses_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out, 
 
     contacts: an (n, 3) work array (the contact sums stay apart from the bond sums
     until the end, as in the gather)."""
-    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
-    n = x.shape[0]
-    for i in range(n):
-        out[i, 0] = 0.0
-        out[i, 1] = 0.0
-        out[i, 2] = 0.0
-        contacts[i, 0] = 0.0
-        contacts[i, 1] = 0.0
-        contacts[i, 2] = 0.0
-    for e in range(bond_i.shape[0]):
-        i = bond_i[e]
-        k = bond_k[e]
-        dx = x[k, 0] - x[i, 0]
-        dy = x[k, 1] - x[i, 1]
-        dz = x[k, 2] - x[i, 2]
-        c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
-        fx = c * dx
-        fy = c * dy
-        fz = c * dz
-        out[i, 0] += fx
-        out[i, 1] += fy
-        out[i, 2] += fz
-        out[k, 0] -= fx
-        out[k, 1] -= fy
-        out[k, 2] -= fz
-    for p in range(n_pairs):
-        i = pairs[0, p]
-        k = pairs[1, p]
-        dx = x[k, 0] - x[i, 0]
-        dy = x[k, 1] - x[i, 1]
-        dz = x[k, 2] - x[i, 2]
-        c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
-        fx = c * dx
-        fy = c * dy
-        fz = c * dz
-        contacts[i, 0] += fx
-        contacts[i, 1] += fy
-        contacts[i, 2] += fz
-        contacts[k, 0] -= fx
-        contacts[k, 1] -= fy
-        contacts[k, 2] -= fz
-    for i in range(n):
+    pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out, contacts)
+    for i in range(x.shape[0]):
         out[i, 0] += contacts[i, 0]
         out[i, 1] += contacts[i, 1]
         out[i, 2] += contacts[i, 2]

@@ -374,6 +374,23 @@ _build_gather, build_parallel = serial_and_parallel(_build)
 
 
 @njit(cache=True)
+def commit_list(x, x_ref, meta, used, most, width):
+    """End of a serial build: False (meta[META_NEED] = most) when a row outgrew width, else record the
+    build positions in x_ref[:, :3] and mark the list valid."""
+    if most > width:
+        meta[META_NEED] = most
+        return False
+    for i in range(x.shape[0]):
+        x_ref[i, 0] = x[i, 0]
+        x_ref[i, 1] = x[i, 1]
+        x_ref[i, 2] = x[i, 2]
+    meta[META_USED] = used
+    meta[META_VALID] = 1
+    meta[META_BUILDS] += 1
+    return True
+
+
+@njit(cache=True)
 def _face_bound(xi, lo, cs, c, dims, face):
     """Distance from xi to the far faces of the 3-cell block around cell c along one axis (inf at the grid's edge)."""
     if c >= 2:
@@ -530,17 +547,7 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
         used += cnt
         margin = np.sqrt(x_ref[i, 3]) - COLLISION_DISTANCE
         x_ref[i, 3] = 0.25 * margin * margin * (1.0 - 1e-12) if margin < np.inf else np.inf
-    if most > width:
-        meta[META_NEED] = most
-        return False
-    for i in range(n):
-        x_ref[i, 0] = x[i, 0]
-        x_ref[i, 1] = x[i, 1]
-        x_ref[i, 2] = x[i, 2]
-    meta[META_USED] = used
-    meta[META_VALID] = 1
-    meta[META_BUILDS] += 1
-    return True
+    return commit_list(x, x_ref, meta, used, most, width)
 
 
 
@@ -640,18 +647,8 @@ def build_small(x, members, cutoff, allow, sbuf, hit, hidx, x_ref, nbr, nbr_n, m
     for a in range(m):
         margin = np.sqrt(near[a]) - COLLISION_DISTANCE
         x_ref[members[a], 3] = 0.25 * margin * margin * (1.0 - 1e-12) if margin < np.inf else np.inf
-    if most > width:
-        meta[META_NEED] = most
-        return False
-    for i in range(n):
-        x_ref[i, 0] = x[i, 0]
-        x_ref[i, 1] = x[i, 1]
-        x_ref[i, 2] = x[i, 2]
     meta[META_NCELLS] = 0
-    meta[META_USED] = used
-    meta[META_VALID] = 1
-    meta[META_BUILDS] += 1
-    return True
+    return commit_list(x, x_ref, meta, used, most, width)
 
 
 @njit(cache=True)
