@@ -23,12 +23,10 @@ def main(argv=None) -> int:
     from atom_previz.bench.scenes import block_model
     from atom_previz.engine import World
 
-    import numba
-
-    from atom_previz.engine.world import PARALLEL_MIN_ATOMS
+    from atom_previz.engine.world import uses_parallel
 
     w = World(block_model(1000, steps=1))  # load / compile the kernels the big run uses (serial or parallel)
-    w.parallel = n >= PARALLEL_MIN_ATOMS and numba.get_num_threads() > 1
+    w.parallel = uses_parallel(n)
     w.step(2)
     del w
     before = peak_rss_bytes()

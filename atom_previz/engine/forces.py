@@ -214,7 +214,9 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, x_out, vo)
     n = x.shape[0]
     # the kick: impulses_kick's (kick=True) arithmetic, term for term, written out again. An
-    # inline="always" helper shared by both kernels made both steps 7-10 % slower (measured).
+    # inline="always" helper shared by both kernels made the steps 7-10 % slower in the per-atom
+    # design, and this serial step 12 % slower (chain 31.4-32.0 -> 27.3-28.1 M atom-steps/s, 4.6
+    # 16.7-17.7 -> 19.8-20.6 ms; same bits), measured twice.
     g0 = gravity[0]
     g1 = gravity[1]
     g2 = gravity[2]

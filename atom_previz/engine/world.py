@@ -230,9 +230,17 @@ def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
 # Scenes with at least this many atoms step in parallel when numba has more than
 # one thread (a prange region costs a few microseconds per launch, and the serial
 # step computes each pair once while the parallel gather computes it twice: on this
-# 2-core machine the crossover lies between 4096 and 10648 atoms of the bench block).
+# 2-core machine the crossover lies between 4096 and 10648 atoms of the bench block on a quiet
+# machine; under load from other sessions the serial step can win at 10648).
 # Results are bit-identical either way.
 PARALLEL_MIN_ATOMS = 8192
+
+
+def uses_parallel(n_atoms: int) -> bool:
+    """The kernels a World of n_atoms picks by default: parallel from PARALLEL_MIN_ATOMS, with > 1 thread."""
+    return n_atoms >= PARALLEL_MIN_ATOMS and numba.get_num_threads() > 1
+
+
 _FUSED = (integrators.EULER, integrators.SYMPLECTIC_EULER)
 
 
@@ -415,7 +423,7 @@ class World:
     def _use_parallel(self) -> bool:
         if self.parallel is not None:
             return bool(self.parallel)
-        return self.model.n_atoms >= PARALLEL_MIN_ATOMS and numba.get_num_threads() > 1
+        return uses_parallel(self.model.n_atoms)
 
     def _grow_list(self) -> None:
         """Widen the neighbour rows, or lengthen the serial step's pairs, to what the failed build needed."""
