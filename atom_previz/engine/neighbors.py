@@ -550,7 +550,6 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
     return commit_list(x, x_ref, meta, used, most, width)
 
 
-
 # --- small scenes: all pairs, vectorised ---------------------------------------
 # Up to SMALL_MEMBERS members, a build tests every pair: a loop over contiguous
 # arrays that numba vectorises (no grid, no branch per candidate, the rules
