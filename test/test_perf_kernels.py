@@ -267,6 +267,27 @@ def test_blow_up_keeps_last_good_state(parallel):
     assert 2 in e.value.atoms
 
 
+@pytest.mark.parametrize("integrator", ["symplectic_euler", "velocity_verlet"])
+@pytest.mark.parametrize("parallel", [False, True])
+def test_atoms_that_coincide_mid_run_are_a_simulation_error(parallel, integrator):
+    """Eq. 3 and 4 divide by |d|^2: two colliding (or bonded) atoms set onto one point make the step fail
+    with the run's SimulationError naming them, in serial and parallel kernels alike (the serial kernel
+    once raised a bare ZeroDivisionError), and the state stays as it was."""
+    model = build_model({"tau": 0.01, "integrator": integrator,
+                         "atoms": {"positions": [[0, 0, 0], [3, 0, 0], [6, 0, 0], [9, 0, 0]]},
+                         "bonds": [[2, 3, 3.0]], "collisions": "all"})
+    for a, b in ((0, 1), (2, 3)):
+        w = World(model)
+        w.parallel = parallel
+        x = model.x0.copy()
+        x[b] = x[a]
+        w.set_state(x, np.zeros_like(x))
+        with pytest.raises(SimulationError) as e:
+            w.step(1)
+        assert {a, b} <= set(e.value.atoms)
+        assert np.array_equal(w.state.x, x)
+
+
 def test_bench_chain_and_lammps_data(tmp_path):
     """The generator's chain is one bonded path through a lattice; its LAMMPS twin has the same atoms."""
     from atom_previz.bench.scenes import chain_model, lammps_input, write_lammps_data

@@ -20,7 +20,7 @@ LAW_LINEAR = 1
 COLLISION_DISTANCE = 2.0  # sum of the radii of two unit balls
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def bond_coefficient(d2, r, law):
     """Eq. 3 coefficient 1 - r^2/|d|^2 (nonlinear, no square root) or 1 - r/|d| (linear)."""
     if law == LAW_NONLINEAR:
@@ -145,10 +145,12 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, k
     return nbad, moved
 
 
-impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses)
+# numpy's error model, as in step_pairs: a division by zero (atoms that coincide mid-run) gives inf / nan, which
+# the run's speed check reports as a SimulationError in both kernels alike (python's model raised ZeroDivisionError)
+impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses, error_model="numpy")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, bonds_out, contacts_out):
     """bonds_out[i], contacts_out[i] = atom i's sums of bond (Eq. 3) and contact (Eq. 4) impulses, each pair
     computed once: a flat loop over the bonds, then one over the contact pairs (see step_pairs)."""
@@ -162,8 +164,8 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, bonds_out,
         contacts_out[i, 1] = 0.0
         contacts_out[i, 2] = 0.0
     for e in range(bond_i.shape[0]):
-        i = bond_i[e]
-        k = bond_k[e]
+        i = np.uint32(bond_i[e])  # unsigned: no negative-index wrap-around code (4.5 % of the step with numpy's
+        k = np.uint32(bond_k[e])  # error model below: no zero-division branch; a division by zero gives inf / nan)
         dx = x[k, 0] - x[i, 0]
         dy = x[k, 1] - x[i, 1]
         dz = x[k, 2] - x[i, 2]
@@ -178,8 +180,8 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, bonds_out,
         bonds_out[k, 1] -= fy
         bonds_out[k, 2] -= fz
     for p in range(n_pairs):
-        i = pairs[0, p]
-        k = pairs[1, p]
+        i = np.uint32(pairs[0, p])
+        k = np.uint32(pairs[1, p])
         dx = x[k, 0] - x[i, 0]
         dy = x[k, 1] - x[i, 1]
         dz = x[k, 2] - x[i, 2]
@@ -195,7 +197,7 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, bonds_out,
         contacts_out[k, 2] -= fz
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt,
                vmax2, x_out, collidable, x_ref):
     """impulses_kick(kick=True)'s result, bit for bit, with each pair computed once (Newton's third law).
@@ -251,7 +253,7 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     return nbad, moved
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def impulses_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out, contacts):
     """impulses()'s result, bit for bit, from step_pairs' flat loops (each pair once); serial.
 

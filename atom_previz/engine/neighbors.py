@@ -199,7 +199,7 @@ def cell_coord(v, lo, cs, dims):
     return c
 
 
-def serial_and_parallel(py_func):
+def serial_and_parallel(py_func, **options):
     """Compile one kernel source twice: serial and parallel=True.
 
     The serial copy sees `prange` as plain `range` (numba's serial prange
@@ -208,6 +208,7 @@ def serial_and_parallel(py_func):
     arithmetic in the same order, so their results are bit-identical; only the
     loop over atoms is shared out among threads. Call this after every global
     the kernel uses is defined (the serial copy snapshots the module globals).
+    options: more njit options for both copies.
     """
     serial_globals = dict(py_func.__globals__)
     serial_globals["prange"] = range
@@ -221,7 +222,7 @@ def serial_and_parallel(py_func):
     clone.__qualname__ = py_func.__qualname__ + "_parallel"
     clone.__doc__ = py_func.__doc__
     clone.__module__ = py_func.__module__
-    return njit(cache=True)(serial), njit(cache=True, parallel=True)(clone)
+    return njit(cache=True, **options)(serial), njit(cache=True, parallel=True, **options)(clone)
 
 
 def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bond_other, pair_start,
