@@ -652,30 +652,30 @@ def build_small(x, members, cutoff, allow, sbuf, hit, hidx, x_ref, nbr, nbr_n, m
     return commit_list(x, x_ref, meta, used, most, width)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def upper_pairs(nbr, nbr_n, pairs, meta):
     """pairs[:, p] = (i, k) for every row entry k > i, by i then k (rows are sorted): the serial step's list.
 
-    meta[META_PAIRS] = their number. False (pairs not written, the list marked
-    invalid) when pairs has too few columns: the caller grows it to that number.
+    meta[META_PAIRS] = their number, meta[META_USED] / 2: rows are symmetric, each pair is in both. The
+    loop writes every entry and advances only past upper ones (no branch: 21 -> 7 ns per atom on the
+    chain), so pairs needs one column to spare. False (pairs not written, the list marked invalid) when
+    it has fewer than that number + 1 columns: the caller grows it.
     """
-    n = nbr_n.shape[0]
-    count = 0
-    for i in range(n):
-        for q in range(nbr_n[i]):
-            count += 1 if nbr[i, q] > i else 0
+    count = meta[META_USED] // 2
     meta[META_PAIRS] = count
-    if count > pairs.shape[1]:
+    if count >= pairs.shape[1]:
         meta[META_VALID] = 0
         return False
+    last = pairs.shape[1] - 1
     p = 0
-    for i in range(n):
+    for i in range(nbr_n.shape[0]):
         for q in range(nbr_n[i]):
             k = nbr[i, q]
-            if k > i:
-                pairs[0, p] = i
-                pairs[1, p] = k
-                p += 1
+            pairs[0, p] = i
+            pairs[1, p] = k
+            p = min(p + (k > i), last)  # min: never past the array, even if a row broke the symmetry
+    if p != count:
+        raise AssertionError("upper_pairs: the neighbour rows are not symmetric")
     return True
 
 

@@ -353,7 +353,7 @@ class World:
         self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
         self._nbr = np.zeros((n, 8 if m else 0), dtype=np.int32)
         self._nbr_n = np.zeros(n, dtype=np.int32)
-        self._pairs = np.zeros((2, 0), dtype=np.int32)  # the serial step's contact pairs, sized by the first build
+        self._pairs = np.zeros((2, 1), dtype=np.int32)  # the serial step's pairs (+ upper_pairs' spare column)
         self._meta = np.zeros(META_SIZE, dtype=np.int64)
         self._cell_start = np.zeros(neighbors.cell_capacity(m) + 1, dtype=np.int32)
         self._cell_atoms = np.zeros(m, dtype=np.int32)
@@ -428,7 +428,7 @@ class World:
     def _grow_list(self) -> None:
         """Widen the neighbour rows, or lengthen the serial step's pairs, to what the failed build needed."""
         pairs = int(self._meta[META_PAIRS])
-        if pairs > self._pairs.shape[1]:  # the rows were built: list their pairs again, no new build
+        if pairs >= self._pairs.shape[1]:  # the rows were built: list their pairs again, no new build
             self._pairs = None
             self._pairs = np.zeros((2, pairs + pairs // 16 + 64), dtype=np.int32)  # slack: 10^6 atoms < 300 B each
             self._pack(self._system[20])
