@@ -59,9 +59,9 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, k
     """out[i] = J_i, the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
 
     A gather: atom i sums its own bonds (CSR order, partners ascending) and
-    then its own Verlet-list partners (ascending; only pairs closer than 2
-    push), so the sums run in the same order whatever the thread count, the
-    skin or the moment the list was built. Written out, with no helper calls
+    then, into the same sum, its own Verlet-list partners (ascending; only
+    pairs closer than 2 push), so the sum runs in the same order whatever the
+    thread count, the skin or the moment the list was built. Written out, with no helper calls
     inside the loop (numba's per-call array bookkeeping would dominate).
 
     kick=True fuses the velocity update of euler / symplectic_euler into the
@@ -81,9 +81,9 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, k
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
-        bx = 0.0
-        by = 0.0
-        bz = 0.0
+        j0 = 0.0  # one sum per atom: its bonds, then its contacts (step_pairs adds in this order too)
+        j1 = 0.0
+        j2 = 0.0
         for e in range(bond_start[i], bond_start[i + 1]):
             k = bond_other[e]
             dx = x[k, 0] - xi0
@@ -91,12 +91,9 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, k
             dz = x[k, 2] - xi2
             d2 = dx * dx + dy * dy + dz * dz
             c = bond_coefficient(d2, bond_rest[e], bond_law[e])
-            bx += c * dx
-            by += c * dy
-            bz += c * dz
-        cx = 0.0
-        cy = 0.0
-        cz = 0.0
+            j0 += c * dx
+            j1 += c * dy
+            j2 += c * dz
         for p in range(nbr_n[i]):
             k = nbr[i, p]
             dx = x[k, 0] - xi0
@@ -105,12 +102,9 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, k
             # min{0, 1 - 4/|d|^2}: no branch (half the partners touch: a branch would mispredict);
             # a partner not touching adds an exact zero
             c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
-            cx += c * dx
-            cy += c * dy
-            cz += c * dz
-        j0 = bx + cx
-        j1 = by + cy
-        j2 = bz + cz
+            j0 += c * dx
+            j1 += c * dy
+            j2 += c * dz
         if kick:
             m = damping[i]
             v0 = v[i, 0]
@@ -151,18 +145,15 @@ impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses,
 
 
 @njit(cache=True, error_model="numpy")
-def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, bonds_out, contacts_out):
-    """bonds_out[i], contacts_out[i] = atom i's sums of bond (Eq. 3) and contact (Eq. 4) impulses, each pair
-    computed once: a flat loop over the bonds, then one over the contact pairs (see step_pairs)."""
+def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
+    """out[i] = atom i's sum of bond (Eq. 3), then contact (Eq. 4) impulses, each pair computed once: a flat
+    loop over the bonds, then one over the contact pairs (see step_pairs)."""
     lim = COLLISION_DISTANCE * COLLISION_DISTANCE
     n = x.shape[0]
     for i in range(n):
-        bonds_out[i, 0] = 0.0
-        bonds_out[i, 1] = 0.0
-        bonds_out[i, 2] = 0.0
-        contacts_out[i, 0] = 0.0
-        contacts_out[i, 1] = 0.0
-        contacts_out[i, 2] = 0.0
+        out[i, 0] = 0.0
+        out[i, 1] = 0.0
+        out[i, 2] = 0.0
     for e in range(bond_i.shape[0]):
         i = np.uint32(bond_i[e])  # unsigned: no negative-index wrap-around code (4.5 % of the step with numpy's
         k = np.uint32(bond_k[e])  # error model below: no zero-division branch; a division by zero gives inf / nan)
@@ -173,12 +164,12 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, bonds_out,
         fx = c * dx
         fy = c * dy
         fz = c * dz
-        bonds_out[i, 0] += fx
-        bonds_out[i, 1] += fy
-        bonds_out[i, 2] += fz
-        bonds_out[k, 0] -= fx
-        bonds_out[k, 1] -= fy
-        bonds_out[k, 2] -= fz
+        out[i, 0] += fx
+        out[i, 1] += fy
+        out[i, 2] += fz
+        out[k, 0] -= fx
+        out[k, 1] -= fy
+        out[k, 2] -= fz
     for p in range(n_pairs):
         i = np.uint32(pairs[0, p])
         k = np.uint32(pairs[1, p])
@@ -189,12 +180,12 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, bonds_out,
         fx = c * dx
         fy = c * dy
         fz = c * dz
-        contacts_out[i, 0] += fx
-        contacts_out[i, 1] += fy
-        contacts_out[i, 2] += fz
-        contacts_out[k, 0] -= fx
-        contacts_out[k, 1] -= fy
-        contacts_out[k, 2] -= fz
+        out[i, 0] += fx
+        out[i, 1] += fy
+        out[i, 2] += fz
+        out[k, 0] -= fx
+        out[k, 1] -= fy
+        out[k, 2] -= fz
 
 
 @njit(cache=True, error_model="numpy")
@@ -210,10 +201,10 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     ascending partner order -- first as the upper atom of pairs whose lower
     atom is below a, then its own upper pairs -- which is exactly the gather's
     order; and each term is exactly the gather's: fb(k, r, i) = -fb(i, r, k) in
-    IEEE arithmetic and a + (-b) == a - b. The sums of bonds (in x_out) and
-    contacts (in vo) stay apart until the kick adds them, as the gather does.
+    IEEE arithmetic and a + (-b) == a - b. Each atom's one sum (in vo) takes its
+    bonds first, then its contacts, as the gather's does.
     """
-    pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, x_out, vo)
+    pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo)
     n = x.shape[0]
     # the kick: impulses_kick's (kick=True) arithmetic, term for term, written out again. An
     # inline="always" helper shared by both kernels made the steps 7-10 % slower in the per-atom
@@ -225,9 +216,9 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     nbad = 0
     moved = 0
     for i in range(n):
-        j0 = x_out[i, 0] + vo[i, 0]
-        j1 = x_out[i, 1] + vo[i, 1]
-        j2 = x_out[i, 2] + vo[i, 2]
+        j0 = vo[i, 0]
+        j1 = vo[i, 1]
+        j2 = vo[i, 2]
         m = damping[i]
         v0 = v[i, 0]
         v1 = v[i, 1]
@@ -254,16 +245,9 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
 
 
 @njit(cache=True, error_model="numpy")
-def impulses_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out, contacts):
-    """impulses()'s result, bit for bit, from step_pairs' flat loops (each pair once); serial.
-
-    contacts: an (n, 3) work array (the contact sums stay apart from the bond sums
-    until the end, as in the gather)."""
-    pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out, contacts)
-    for i in range(x.shape[0]):
-        out[i, 0] += contacts[i, 0]
-        out[i, 1] += contacts[i, 1]
-        out[i, 2] += contacts[i, 2]
+def impulses_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
+    """impulses()'s result, bit for bit, from step_pairs' flat loops (each pair once); serial."""
+    pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out)
 
 
 @njit(cache=True)
@@ -314,7 +298,6 @@ def damping_impulse(v: np.ndarray, damping: np.ndarray) -> np.ndarray:
 #      meta[META_PAIRS] of them; neighbors.upper_pairs)
 #   22 .. 25 each bond once as (i, k, rest, law), i < k, sorted by (i, k) (step_pairs)
 #   26 allow matrix of a small scene ((0, 0) otherwise) 27 28 29 its work arrays (neighbors.build_small)
-#   30 (n, 3) contact sums of impulses_pairs (velocity_verlet, rk4; (0, 3) otherwise: the gather)
 @njit(cache=True)
 def ensure_list(x, system):
     """Keep the Verlet list valid for x; False if it needs wider rows or more pairs (the caller grows them)."""
@@ -352,10 +335,8 @@ def evaluate(x, system, out):
         return False
     if system[20]:
         impulses_parallel(x, system[0], system[1], system[2], system[3], system[14], system[15], out)
-    elif system[30].shape[0] == x.shape[0]:  # a work array for the contact sums: each pair once
+    else:  # each pair once, from the pairs ensure_list wrote
         impulses_pairs(x, system[22], system[23], system[24], system[25], system[21],
-                       system[16][neighbors.META_PAIRS], out, system[30])
-    else:
-        impulses(x, system[0], system[1], system[2], system[3], system[14], system[15], out)
+                       system[16][neighbors.META_PAIRS], out)
     system[16][neighbors.META_EVALS] += 1
     return True

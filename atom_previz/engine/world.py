@@ -372,7 +372,6 @@ class World:
         # J_cached (velocity_verlet), xs vs kx kv (rk4)
         need = {integrators.VELOCITY_VERLET: (0, 1), integrators.RK4: (0, 2, 3, 4, 5)}.get(code, ())
         self._ws = tuple(np.zeros((n if w in need else 0, 3)) for w in range(6))
-        self._jcontacts = np.zeros((n if need else 0, 3))  # serial evaluations, pairs once (impulses_pairs)
         self._xb = np.zeros((n, 3))  # the second state buffer (a blow-up keeps the last good state)
         self._vb = np.zeros((n, 3))
         self._fault = np.zeros(5, dtype=np.int64)
@@ -418,7 +417,7 @@ class World:
                         m.self_gap, self._pair_start, self._pair_other, self._x_ref, self._nbr,
                         self._nbr_n, self._meta, self._cell_start, self._cell_atoms, self._grid, bool(parallel),
                         self._pairs, self._bup_i, self._bup_other, self._bup_rest, self._bup_law,
-                        self._allow, self._sbuf, self._hit, self._hidx, self._jcontacts)
+                        self._allow, self._sbuf, self._hit, self._hidx)
 
     def _use_parallel(self) -> bool:
         if self.parallel is not None:
