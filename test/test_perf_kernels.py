@@ -467,6 +467,30 @@ def test_only_small_scenes_build_over_all_pairs():
     assert World(chain_model(neighbors.SMALL_MEMBERS + 1))._allow.size == 0
 
 
+def test_plain_rules_only_where_every_pair_may_collide():
+    """The grid builds skip the rules for the margins (any candidate beyond the cutoff counts) only in
+    scenes where the group rules let every pair collide; elsewhere a non-colliding neighbour must not
+    shrink a margin (bodies that do not collide with themselves would rebuild for nothing)."""
+    from atom_previz.bench.scenes import block_model, chain_model
+
+    def plain(model):
+        return neighbors.plain_rules(model.rule, model.self_gap, model.pairs.size > 0)
+
+    assert plain(chain_model(1000)) and plain(block_model(1000))
+    assert not plain(two_strings(4))  # groups that do not collide, self gaps
+    assert not plain(random_cloud(3, collisions="pairs"))  # declared pairs
+    model = two_strings(4)
+    w = World(model)
+    w.step(40)
+    x = w.state.x.copy()
+    grid, m_grid, _ = _lists(model, x, False)
+    small, m_small, _ = _lists(model, x, True)
+    assert np.array_equal(grid, small)
+    # the ruled margins stay exact up to the cell block: equal to the all-pairs ones wherever the nearest
+    # allowed partner left out lies within the block (most atoms here)
+    assert (m_small >= m_grid).all() and np.mean(m_small == m_grid) > 0.5
+
+
 def test_switching_between_serial_and_parallel_mid_run_changes_nothing():
     """The serial step reads contact pairs that only serial builds write: a switch rebuilds the list."""
     model = two_strings(8)

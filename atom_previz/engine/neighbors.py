@@ -93,6 +93,23 @@ def pair_allowed(i, k, group, group_index, rule, self_gap, bond_start, bond_othe
 
 
 @njit(cache=True)
+def plain_rules(rule, self_gap, has_pairs):
+    """True when every pair of distinct members may collide by the group rules (no group pair left out,
+    no self gap above 1, no declared pairs): then every candidate beyond the cutoff may set a margin,
+    tested without a branch (12-17 % off a build). Bonded partners beyond the cutoff count then too:
+    a margin may err small, never large."""
+    if has_pairs:
+        return False
+    for g in range(rule.shape[0]):
+        if self_gap[g] > 1:
+            return False
+        for h in range(rule.shape[1]):
+            if rule[g, h] == RULE_NONE:
+                return False
+    return True
+
+
+@njit(cache=True)
 def needs_rebuild(x, x_ref, members, skin, meta):
     """True when the list is invalid or some member moved farther than its margin since the build.
 
@@ -246,6 +263,7 @@ def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, b
         return True
     meta[META_NCELLS] = bin_members(x, members, cutoff, cell_start, cell_atoms, grid)
     has_pairs = pair_start[n] > 0
+    plain = plain_rules(rule, self_gap, has_pairs)
     cutoff2 = cutoff * cutoff
     lo0 = grid[0]
     lo1 = grid[1]
@@ -296,7 +314,11 @@ def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, b
                     dy = x[k, 1] - xi1
                     dz = x[k, 2] - xi2
                     dd = dx * dx + dy * dy + dz * dz
-                    if dd > cutoff2 and dd >= near2:
+                    if plain:  # every candidate beyond the cutoff may set the margin: no branch
+                        near2 = min(near2, dd if dd > cutoff2 else np.inf)
+                        if dd > cutoff2:
+                            continue
+                    elif dd > cutoff2 and dd >= near2:
                         continue
                     # the collision rules (pair_allowed), written out
                     gk = group[k]
@@ -411,7 +433,8 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
     k > i, and 13 of the 26 neighbour cells) and written into both rows; rows
     stay sorted by insertion. Rows are sets of partners, so the result does not
     depend on the order the pairs were found in: it equals the gather build.
-    x_ref[:, 3] holds each atom's nearest left-out partner (squared) while building.
+    x_ref[:, 3] holds each atom's nearest left-out partner (squared) while building (any partner beyond
+    the cutoff in a scene of plain_rules).
     """
     n = x.shape[0]
     meta[META_VALID] = 0
@@ -425,6 +448,7 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
         return True
     meta[META_NCELLS] = bin_members(x, members, cutoff, cell_start, cell_atoms, grid)
     has_pairs = pair_start[n] > 0
+    plain = plain_rules(rule, self_gap, has_pairs)
     cutoff2 = cutoff * cutoff
     lo0 = grid[0]
     lo1 = grid[1]
@@ -452,6 +476,7 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
         gi = group[i]
         gxi = group_index[i]
         gap_i = self_gap[gi]
+        near_i = x_ref[i, 3]  # i's margin so far, kept in a register through i's own candidates
         own = (c0 * d1 + c1) * d2 + c2
         own_end = cell_start[own + 1]
         # forward half of the 27 cells as 5 column ranges: (c0, c1, c2..c2+1), (c0, c1+1, *), (c0+1, c1+q, *)
@@ -477,7 +502,13 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
                 dy = x[k, 1] - xi1
                 dz = x[k, 2] - xi2
                 dd = dx * dx + dy * dy + dz * dz
-                if dd > cutoff2 and dd >= x_ref[i, 3] and dd >= x_ref[k, 3]:
+                if plain:  # both margins, without a branch (see plain_rules)
+                    far = dd if dd > cutoff2 else np.inf
+                    near_i = min(near_i, far)
+                    x_ref[k, 3] = min(x_ref[k, 3], far)
+                    if dd > cutoff2:
+                        continue
+                elif dd > cutoff2 and dd >= near_i and dd >= x_ref[k, 3]:
                     continue
                 # the collision rules (pair_allowed), written out
                 gk = group[k]
@@ -518,10 +549,8 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
                 if not ok:
                     continue
                 if dd > cutoff2:  # the nearest allowed partners left out set the margins
-                    if dd < x_ref[i, 3]:
-                        x_ref[i, 3] = dd
-                    if dd < x_ref[k, 3]:
-                        x_ref[k, 3] = dd
+                    near_i = min(near_i, dd)
+                    x_ref[k, 3] = min(x_ref[k, 3], dd)
                     continue
                 cnt = nbr_n[i]
                 if cnt < width:  # insert k into i's sorted row
@@ -539,6 +568,7 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
                         q -= 1
                     nbr[k, q] = i
                 nbr_n[k] = cnt + 1
+        x_ref[i, 3] = near_i  # later atoms that find i in their forward cells lower it in place
     most = 0
     used = 0
     for a in range(m):
