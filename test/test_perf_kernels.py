@@ -191,8 +191,8 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
         assert not sy[20] and sy[16][neighbors.META_PAIRS] == len(w.neighbor_pairs())
         vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
         nh = forces.step_pairs(x, sy[22], sy[23], sy[24], sy[25], sy[21], sy[16][neighbors.META_PAIRS], vh, euler,
-                               *args, xh, w._collidable, sy[13])
-        assert ng == nh
+                               *args, xh, w._collidable, sy[13], True)
+        assert ng == nh[:2] and nh[2] == (vg * vg).sum(axis=1).max()
         assert np.array_equal(vg, vh) and np.array_equal(xg, xh)
         assert np.array_equal(np.signbit(vg), np.signbit(vh))
 
@@ -220,6 +220,28 @@ def test_bit_identical_across_runs_threads_and_kernels(integrator, build):
         runs.append(_run(model, True, 2, integrator=integrator))
     for x, v in runs:
         assert np.array_equal(x, ref[0]) and np.array_equal(v, ref[1])
+
+
+@pytest.mark.parametrize("integrator", ["symplectic_euler", "euler"])
+@pytest.mark.parametrize("make", SCENES, ids=["cloud-nonlinear", "cloud-linear", "cloud-pairs", "strings"])
+def test_serial_loop_skips_margin_checks_only_while_no_atom_can_have_left_its_margin(make, integrator):
+    """The serial loop skips the per-atom margin check while dt * (largest speed) summed since the build
+    stays below the smallest margin. After every multi-step call a valid list must be valid for the
+    positions (every member within its margin), and the run must equal the one that always checks."""
+    model = make()
+    w = World(model, integrator=integrator)
+    w.parallel = False
+    for _ in range(20):
+        w.step(7)
+        if w._meta[neighbors.META_VALID]:
+            d = w.state.x - w._x_ref[:, :3]
+            assert ((d * d).sum(axis=1) <= w._x_ref[:, 3])[model.collidable].all()
+    x_skip = w.state.x.copy()
+    w = World(model, integrator=integrator)
+    w.parallel = False
+    for _ in range(140):
+        w.step(1)  # one step per call: the bound starts afresh from the exact displacements
+    assert np.array_equal(w.state.x, x_skip)
 
 
 def test_results_do_not_depend_on_skin():

@@ -190,7 +190,7 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
 
 @njit(cache=True, error_model="numpy")
 def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt,
-               vmax2, x_out, collidable, x_ref):
+               vmax2, x_out, collidable, x_ref, check):
     """impulses_kick(kick=True)'s result, bit for bit, with each pair computed once (Newton's third law).
 
     Serial only. Three flat loops, no loop per atom (whose varying trip counts
@@ -203,6 +203,10 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     order; and each term is exactly the gather's: fb(k, r, i) = -fb(i, r, k) in
     IEEE arithmetic and a + (-b) == a - b. Each atom's one sum (in vo) takes its
     bonds first, then its contacts, as the gather's does.
+
+    Returns (nbad, moved, qmax): impulses_kick's counts -- moved only when check,
+    else 0 (the caller knows from a bound that no atom can have left its margin,
+    see world._run_inplace) -- and the largest new squared speed.
     """
     pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo)
     n = x.shape[0]
@@ -215,6 +219,7 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     g2 = gravity[2]
     nbad = 0
     moved = 0
+    qmax = 0.0
     for i in range(n):
         j0 = vo[i, 0]
         j1 = vo[i, 1]
@@ -229,19 +234,21 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
         vo[i, 0] = n0
         vo[i, 1] = n1
         vo[i, 2] = n2
-        nbad += 0 if n0 * n0 + n1 * n1 + n2 * n2 <= vmax2 else 1
+        q = n0 * n0 + n1 * n1 + n2 * n2
+        nbad += 0 if q <= vmax2 else 1
+        qmax = q if q > qmax else qmax  # (a NaN is never taken: nbad counts it)
         y0 = x[i, 0] + dt * (v0 if euler else n0)
         y1 = x[i, 1] + dt * (v1 if euler else n1)
         y2 = x[i, 2] + dt * (v2 if euler else n2)
         x_out[i, 0] = y0
         x_out[i, 1] = y1
         x_out[i, 2] = y2
-        if collidable[i]:
+        if check and collidable[i]:
             e0 = y0 - x_ref[i, 0]
             e1 = y1 - x_ref[i, 1]
             e2 = y2 - x_ref[i, 2]
             moved += 0 if e0 * e0 + e1 * e1 + e2 * e2 <= x_ref[i, 3] else 1
-    return nbad, moved
+    return nbad, moved, qmax
 
 
 @njit(cache=True, error_model="numpy")

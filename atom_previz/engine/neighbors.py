@@ -110,6 +110,41 @@ def plain_rules(rule, self_gap, has_pairs):
 
 
 @njit(cache=True)
+def reach(x, v, x_ref, members):
+    """(d, hmin, vmax2, xabs): the largest displacement of a member since the build, the smallest
+    displacement a member may make (sqrt of min x_ref[:, 3]), the largest squared speed and the largest
+    absolute coordinate of any atom (for the serial loop's displacement bound, world._run_inplace)."""
+    d2 = 0.0
+    h2 = np.inf
+    for a in range(members.shape[0]):
+        i = members[a]
+        dx = x[i, 0] - x_ref[i, 0]
+        dy = x[i, 1] - x_ref[i, 1]
+        dz = x[i, 2] - x_ref[i, 2]
+        d2 = max(d2, dx * dx + dy * dy + dz * dz)
+        h2 = min(h2, x_ref[i, 3])
+    q = 0.0
+    xabs = 0.0
+    for i in range(x.shape[0]):
+        q = max(q, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2])
+        xabs = max(xabs, max(abs(x[i, 0]), max(abs(x[i, 1]), abs(x[i, 2]))))
+    return np.sqrt(d2), np.sqrt(h2), q, xabs
+
+
+@njit(cache=True)
+def count_moved(x, x_ref, members):
+    """Members farther from their build position than their margin allows (the step's check, as a pass)."""
+    moved = 0
+    for a in range(members.shape[0]):
+        i = members[a]
+        dx = x[i, 0] - x_ref[i, 0]
+        dy = x[i, 1] - x_ref[i, 1]
+        dz = x[i, 2] - x_ref[i, 2]
+        moved += 0 if dx * dx + dy * dy + dz * dz <= x_ref[i, 3] else 1
+    return moved
+
+
+@njit(cache=True)
 def needs_rebuild(x, x_ref, members, skin, meta):
     """True when the list is invalid or some member moved farther than its margin since the build.
 

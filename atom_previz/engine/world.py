@@ -135,6 +135,14 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
     va = v
     xo = xb
     vo = vb
+    # the serial step skips its per-atom margin check while a bound says no atom can have left its
+    # margin: d bounds every atom's displacement since the build (dt times the largest speed, summed
+    # over the steps, plus the rounding of the position updates), hmin is the smallest margin
+    builds = -1
+    d = np.inf
+    hmin = 0.0
+    qprev = np.inf
+    xabs = 0.0
     while done < n_steps:
         if meta[META_VALID] == 0:
             if not forces.ensure_list(xa, system):
@@ -145,9 +153,21 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
                                                         vo, True, euler, va, damping, gravity, ext, s, dt, vmax2, xo,
                                                         collidable, x_ref)
         else:
-            nbad, moved = forces.step_pairs(xa, system[22], system[23], system[24], system[25], system[21],
-                                            meta[META_PAIRS], vo, euler, va, damping, gravity, ext, s, dt, vmax2, xo,
-                                            collidable, x_ref)
+            if meta[META_BUILDS] != builds:  # a new list, or the first step of this call
+                builds = meta[META_BUILDS]
+                d, hmin, qprev, xabs = neighbors.reach(xa, va, x_ref, system[4])
+                hmin *= 1.0 - 1e-9
+            # this step moves an atom by at most dt * sqrt(qmax): the old speeds for euler (qprev),
+            # the new ones for symplectic_euler, predicted from the last step's and checked below
+            eps = 4e-16 * (xabs + d) + 1e-300  # the rounding of x + dt v, per coordinate, bounded
+            check = d + dt * np.sqrt(qprev) * (1.0 if euler else 1.25) + 2.0 * eps > hmin
+            nbad, moved, qmax = forces.step_pairs(xa, system[22], system[23], system[24], system[25], system[21],
+                                                  meta[META_PAIRS], vo, euler, va, damping, gravity, ext, s, dt,
+                                                  vmax2, xo, collidable, x_ref, check)
+            d += dt * np.sqrt(qprev if euler else qmax) * (1.0 + 1e-15) + 2.0 * eps
+            if not check and d > hmin:  # the prediction was short: the check, as a pass
+                moved = neighbors.count_moved(xo, x_ref, system[4])
+            qprev = qmax
         if nbad > 0:
             _record_fault(euler, xa, va, vo, dt, vmax2, fault, done)
             status = STATUS_FAULT
