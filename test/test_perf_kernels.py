@@ -257,6 +257,33 @@ def test_results_do_not_depend_on_skin():
         assert np.array_equal(x, runs[0][0])
 
 
+@pytest.mark.parametrize("parallel", [False, True])
+def test_auto_skin_follows_the_speed_and_changes_no_result(parallel):
+    """`skin: auto` picks each build's skin from the largest displacement per step since the last build,
+    within [AUTO_SKIN_MIN, AUTO_SKIN_MAX]: long while atoms fly, short once they have slowed down (the
+    chain's damping); the trajectory is the fixed skin's, bit for bit; reset() starts from the scene's."""
+    from atom_previz.bench.scenes import chain_model
+
+    model = chain_model(4096, steps=600)
+    runs = []
+    for auto in (False, True):
+        w = World(model.replace(skin_auto=auto))
+        w.parallel = parallel
+        skins = []
+        for _ in range(60):
+            w.step(10)
+            skins.append(w._grid[neighbors.GRID_CUTOFF] - 2.0)
+        runs.append((w.state.x.copy(), w.state.v.copy(), skins, w))
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+    assert np.allclose(runs[0][2], model.skin, rtol=0, atol=1e-12)  # fixed: the scene's skin throughout
+    skins = runs[1][2]
+    assert all(neighbors.AUTO_SKIN_MIN <= s <= neighbors.AUTO_SKIN_MAX for s in skins)
+    assert max(skins[:10]) >= 0.4 and skins[-1] < 0.25  # sigma 1 at the start; ~e^-6 of it at the end
+    w = runs[1][3]
+    w.reset()
+    assert w._grid[neighbors.GRID_CUTOFF] == 2.0 + model.skin
+
+
 def test_set_state_directly_is_seen_by_the_list():
     """Writing state.x without set_state still leaves a valid list (checked on entry to step)."""
     model = random_cloud(7)

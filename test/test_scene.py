@@ -56,6 +56,12 @@ def test_collisions_all_is_never_expanded_and_a_million_atoms_load_and_run():
     assert np.isfinite(w.state.x).all() and w.contacts() > 2 * 10 ** 6
 
 
+def test_skin_is_a_number_or_auto():
+    assert load_scene_text("atoms: {positions: [[0,0,0]]}\nskin: auto\n").skin_auto
+    m = load_scene_text("atoms: {positions: [[0,0,0]]}\nskin: 0.7\n")
+    assert m.skin == 0.7 and not m.skin_auto
+
+
 def test_components_generators_bonds_and_rules():
     m = build_model({"components": [
         {"name": "s", "string": {"count": 5, "start": [0, 0, 0], "step": [1, 0, 0]}, "bonds": {"nearest": 2},
@@ -90,6 +96,8 @@ BAD = [
     ("atoms: {positions: [[0,0,0]]}\ndt: -0.1\n", "dt: must be > 0"),
     ("atoms: {positions: [[0,0,0]]}\ndt: .nan\n", "dt: must be finite"),
     ("atoms: {positions: [[0,0,0]]}\ntau: fast\n", "tau: must be a number, got a string"),
+    ("atoms: {positions: [[0,0,0]]}\nskin: fast\n", "skin: must be a number or auto, got 'fast'"),
+    ("atoms: {positions: [[0,0,0]]}\nskin: 0\n", "skin: must be > 0"),
     ("atoms: {positions: [[0,0,0]]}\nintegrator: leapfrog\n", "integrator: must be one of"),
     ("atoms: {positions: [[0,0]]}\n", "atoms.positions[0]: must be a list of 3 numbers"),
     ("atoms: {positions: [[0,0,true]]}\n", "atoms.positions[0][2]: must be a number, got a boolean"),

@@ -1,8 +1,9 @@
 """`bench`: the engine and LAMMPS (if installed) on the same scenes, in one run, interleaved.
 
 Figures: Section 4.6 (4000 steps, ms and steps/s); the 32,768-atom bonded chain
-(atom-steps/s, engine on 1 and 2 threads against LAMMPS on 1 and 2 procs, skin
-0.4 and 1.0, the better reported), and the same chain packed closer (spacing 1.6,
+(atom-steps/s, engine on 1 and 2 threads against LAMMPS on 1 and 2 procs; LAMMPS at
+skins 0.4, 0.6 and 1.0, the engine at the scene's skin 0.4 and at `skin: auto`, the
+best of each reported), and the same chain packed closer (spacing 1.6,
 1 core: how the ratio moves with the contacts per atom); the 10^6-atom lattice block (peak RSS per
 atom, measured in a fresh process; atom-steps/s). With --chart, the cost per
 atom-step against N (10^2..10^6) with the brute-force declared-pairs cost.
@@ -21,7 +22,8 @@ CHAIN_N = 32768
 BLOCK_N = 1_000_000
 BLOCK_WARM_N = 10648  # above PARALLEL_MIN_ATOMS: the warm-up compiles what the big block runs
 SWEEP = (100, 1000, 10648, 103823, 1_000_000)  # full lattice blocks: 5x5x4, 10^3, 22^3, 47^3, 100^3
-SKINS = (0.4, 1.0)
+SKINS = (0.4, 0.6, 1.0)  # LAMMPS' neighbour skins (0.6 was its best here in session 4; 1.0 the issue's)
+OUR_SKINS = (0.4, "auto")  # the engine's: the scene's fixed skin and `skin: auto`
 DENSE_SPACING = 1.6  # a second, contact-heavy chain: lattice neighbours overlap, diagonals within the cutoff
 
 
@@ -40,11 +42,13 @@ def _log(args, msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
 
-def _time_engine(model, steps: int, threads: int, parallel: bool, reps: int) -> dict:
+def _time_engine(model, steps: int, threads: int, parallel: bool, reps: int, skin=None) -> dict:
     import numba
 
     from atom_previz.engine import World
 
+    if skin is not None:
+        model = model.replace(skin_auto=True) if skin == "auto" else model.replace(skin=float(skin), skin_auto=False)
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     w = World(model)
     w.parallel = parallel
@@ -59,7 +63,8 @@ def _time_engine(model, steps: int, threads: int, parallel: bool, reps: int) -> 
         w.step(steps)
         best = min(best, time.perf_counter() - t)
     return {"seconds": best, "steps": steps, "threads": numba.get_num_threads(), "parallel": parallel,
-            "atom_steps_per_s": model.n_atoms * steps / best, "neighbor_builds": w.neighbor_builds - b0}
+            "atom_steps_per_s": model.n_atoms * steps / best, "neighbor_builds": w.neighbor_builds - b0,
+            "skin": "auto" if model.skin_auto else model.skin}
 
 
 def _best_peer(results: list[dict]) -> dict | None:
@@ -90,24 +95,29 @@ def bench_chain(args, reps: int, peer: bool, spacing: float = 2.0, two_cores: bo
     model = chain_model(CHAIN_N, steps=steps, spacing=spacing)
     twin = lmp.Twin(model) if peer else None
     ours1, ours2, peer1, peer2 = [], [], [], []
+    k, q = len(OUR_SKINS), len(SKINS)
     for r in range(reps):  # interleaved: each repetition runs every contender once
-        ours1.append(_time_engine(model, steps, 1, False, 1))
+        ours1 += [_time_engine(model, steps, 1, False, 1, skin) for skin in OUR_SKINS]
         if twin:
             peer1 += [twin.run(steps, s, 1) for s in SKINS]
         if two_cores:
-            ours2.append(_time_engine(model, steps, 2, True, 1))
+            ours2 += [_time_engine(model, steps, 2, True, 1, skin) for skin in OUR_SKINS]
             if twin:
                 peer2 += [twin.run(steps, s, 2) for s in SKINS]
         _log(args, f"  chain (spacing {spacing:g}) rep {r + 1}/{reps}: ours "
-                   f"{ours1[-1]['atom_steps_per_s'] / 1e6:.1f} M (1 thread)"
-                   + (f", {ours2[-1]['atom_steps_per_s'] / 1e6:.1f} M (2 threads)" if two_cores else "")
-                   + (f"; LAMMPS {max(p['atom_steps_per_s'] for p in peer1[-2:]) / 1e6:.1f} M (1 proc)" if twin else "")
-                   + (f", {max(p['atom_steps_per_s'] for p in peer2[-2:]) / 1e6:.1f} M (2 procs)"
-                      if twin and two_cores else ""))
-    out = {"atoms": CHAIN_N, "steps": steps, "spacing": spacing, "ours_1": _best_peer(ours1)}
+                   + ", ".join(f"{o['atom_steps_per_s'] / 1e6:.1f} M (1 thread, skin {o['skin']})" for o in ours1[-k:])
+                   + "".join(f", {o['atom_steps_per_s'] / 1e6:.1f} M (2 threads, skin {o['skin']})"
+                             for o in (ours2[-k:] if two_cores else []))
+                   + ("; LAMMPS " + ", ".join(f"{p['atom_steps_per_s'] / 1e6:.1f} M (1 proc, skin {p['skin']})"
+                                              for p in peer1[-q:]) if twin else "")
+                   + (", " + ", ".join(f"{p['atom_steps_per_s'] / 1e6:.1f} M (2 procs, skin {p['skin']})"
+                                       for p in peer2[-q:]) if twin and two_cores else ""))
+    out = {"atoms": CHAIN_N, "steps": steps, "spacing": spacing, "ours_1": _best_peer(ours1),
+           "ours_1_by_skin": {str(skin): _best_peer([o for o in ours1 if o["skin"] == skin]) for skin in OUR_SKINS}}
     if two_cores:
         out["ours_2"] = _best_peer(ours2)
     if twin:
+        out["lammps_1_by_skin"] = {str(sk): _best_peer([p for p in peer1 if p["skin"] == sk]) for sk in SKINS}
         out["lammps_1"] = _best_peer(peer1)
         out["ratio_1"] = out["ours_1"]["atom_steps_per_s"] / out["lammps_1"]["atom_steps_per_s"]
         if two_cores:
@@ -230,13 +240,18 @@ def main(args) -> int:
     print(f"\nSection 4.6      {r['ms']:.1f} ms per {r['steps']} steps ({r['steps_per_s']:.0f} steps/s; "
           f"the paper: {r['paper_ms']:.0f} ms on a 500 MHz G3)")
     c = result["chain"]
-    line = f"chain {c['atoms']}   ours {c['ours_1']['atom_steps_per_s'] / 1e6:.1f} M atom-steps/s (1 thread), " \
-           f"{c['ours_2']['atom_steps_per_s'] / 1e6:.1f} M (2 threads)"
+    line = f"chain {c['atoms']}   ours {c['ours_1']['atom_steps_per_s'] / 1e6:.1f} M atom-steps/s (1 thread, skin " \
+           f"{c['ours_1']['skin']}), {c['ours_2']['atom_steps_per_s'] / 1e6:.1f} M (2 threads, skin " \
+           f"{c['ours_2']['skin']})"
     print(line)
+    print("                 1 thread by skin: " + ", ".join(f"{k} {o['atom_steps_per_s'] / 1e6:.1f} M"
+                                                            for k, o in c["ours_1_by_skin"].items()))
     if "lammps_1" in c:
         print(f"                 LAMMPS {c['lammps_1']['atom_steps_per_s'] / 1e6:.1f} M (1 proc, skin "
               f"{c['lammps_1']['skin']}), {c['lammps_2']['atom_steps_per_s'] / 1e6:.1f} M (2 procs, skin "
               f"{c['lammps_2']['skin']})")
+        print("                 LAMMPS 1 proc by skin: " + ", ".join(f"{k} {o['atom_steps_per_s'] / 1e6:.1f} M"
+                                                                 for k, o in c["lammps_1_by_skin"].items()))
         print(f"                 ratio ours/LAMMPS {c['ratio_1']:.2f} (1 core), {c['ratio_2']:.2f} (2 cores)")
     c = result["chain_dense"]
     print(f"chain, spacing {c['spacing']:g}  ours {c['ours_1']['atom_steps_per_s'] / 1e6:.1f} M atom-steps/s (1 thread)"

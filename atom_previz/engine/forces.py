@@ -309,6 +309,8 @@ def damping_impulse(v: np.ndarray, damping: np.ndarray) -> np.ndarray:
 def ensure_list(x, system):
     """Keep the Verlet list valid for x; False if it needs wider rows or more pairs (the caller grows them)."""
     if neighbors.needs_rebuild(x, system[13], system[4], system[5], system[16]):
+        if system[19][neighbors.GRID_AUTO] > 0.0:
+            neighbors.auto_skin(x, system[13], system[4], system[16], system[19])
         if not _build(x, system):
             return False
         if not system[20] and not neighbors.upper_pairs(system[14], system[15], system[21], system[16]):
@@ -319,14 +321,15 @@ def ensure_list(x, system):
 @njit(cache=True)
 def _build(x, system):
     """One list build: all pairs for a small scene (system[26] non-empty), else serial or parallel by system[20]."""
+    cutoff = system[19][neighbors.GRID_CUTOFF]
     if system[26].shape[0] > 0:
-        return neighbors.build_small(x, system[4], system[6], system[26], system[27], system[28], system[29],
+        return neighbors.build_small(x, system[4], cutoff, system[26], system[27], system[28], system[29],
                                      system[13], system[14], system[15], system[16])
     if system[20]:
-        return neighbors.build_parallel(x, system[4], system[6], system[7], system[8], system[9], system[10],
+        return neighbors.build_parallel(x, system[4], cutoff, system[7], system[8], system[9], system[10],
                                         system[0], system[1], system[11], system[12], system[13], system[14],
                                         system[15], system[16], system[17], system[18], system[19])
-    return neighbors.build(x, system[4], system[6], system[7], system[8], system[9], system[10],
+    return neighbors.build(x, system[4], cutoff, system[7], system[8], system[9], system[10],
                            system[0], system[1], system[11], system[12], system[13], system[14],
                            system[15], system[16], system[17], system[18], system[19])
 

@@ -63,7 +63,8 @@ class Model:
     components: tuple = ()
     actuators: tuple = ()
     max_speed: float = 1.0e3
-    skin: float = 0.4
+    skin: float = 0.4  # Verlet skin; with skin_auto, the skin of the first list build
+    skin_auto: bool = False  # `skin: auto`: each build picks the skin from the atoms' speed (neighbors.auto_skin)
     name: str = ""
     source: str = ""
     description: str = ""

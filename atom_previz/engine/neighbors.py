@@ -35,7 +35,21 @@ META_FCACHE = 4  # 1 when the integrator's cached impulses match the current pos
 META_EVALS = 5  # force evaluations done (for cost accounting)
 META_NCELLS = 6  # cells in the grid of the last build
 META_PAIRS = 7  # pairs (i < k) in the upper half of the rows (upper_pairs; serial lists only)
-META_SIZE = 8
+META_BUILT_AT = 8  # META_EVALS at the last build (auto_skin)
+META_SIZE = 9
+
+# grid array layout (float64): lo0 lo1 lo2, cell size, dims0 dims1 dims2 (bin_members), then
+GRID_CUTOFF = 7  # the cutoff (2 + skin) the next build lists pairs within
+GRID_AUTO = 8  # > 0: `skin: auto`, the cutoff is chosen at each build (auto_skin)
+GRID_SIZE = 9
+
+# `skin: auto`: skin = clamp(AUTO_SKIN_GAIN * sqrt(u), AUTO_SKIN_MIN, AUTO_SKIN_MAX), u the largest
+# displacement per step since the last build. A list build costs about as much as 60 contact pairs
+# per atom; a longer skin means rarer builds but more pairs every step. The balance of the two goes
+# as sqrt(u) (docs/performance.md: fitted on the 32,768-atom chain's best skin per phase of its run)
+AUTO_SKIN_GAIN = 4.0
+AUTO_SKIN_MIN = 0.15
+AUTO_SKIN_MAX = 0.5
 
 
 def cell_capacity(n_members: int) -> int:
@@ -107,6 +121,25 @@ def plain_rules(rule, self_gap, has_pairs):
             if rule[g, h] == RULE_NONE:
                 return False
     return True
+
+
+@njit(cache=True)
+def auto_skin(x, x_ref, members, meta, grid):
+    """`skin: auto`: set grid[GRID_CUTOFF] for the coming build from how fast the members moved since the
+    last one (the largest displacement over the steps between); keeps the cutoff when no step was taken."""
+    steps = meta[META_EVALS] - meta[META_BUILT_AT]
+    meta[META_BUILT_AT] = meta[META_EVALS]
+    if meta[META_BUILDS] == 0 or steps <= 0:
+        return
+    d2 = 0.0
+    for a in range(members.shape[0]):
+        i = members[a]
+        dx = x[i, 0] - x_ref[i, 0]
+        dy = x[i, 1] - x_ref[i, 1]
+        dz = x[i, 2] - x_ref[i, 2]
+        d2 = max(d2, dx * dx + dy * dy + dz * dz)
+    skin = AUTO_SKIN_GAIN * np.sqrt(np.sqrt(d2) / steps)
+    grid[GRID_CUTOFF] = COLLISION_DISTANCE + min(max(skin, AUTO_SKIN_MIN), AUTO_SKIN_MAX)  # (NaN: the minimum)
 
 
 @njit(cache=True)

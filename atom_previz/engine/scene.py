@@ -289,7 +289,10 @@ def build_model(data, source: str = "<scene>") -> Model:
     steps = _integer(top.at("steps"), data.get("steps", 1000), lo=0, hi=10**12)
     gravity = _vec3(top.at("gravity"), data.get("gravity", [0.0, 0.0, 0.0]))
     max_speed = _number(top.at("max_speed"), data.get("max_speed", 1.0e3), lo=0.0, lo_open=True)
-    skin = _number(top.at("skin"), data.get("skin", 0.4), lo=0.0, lo_open=True, hi=100.0)
+    skin_auto = data.get("skin") == "auto"  # each list build picks the skin (neighbors.auto_skin)
+    if isinstance(data.get("skin"), str) and not skin_auto:
+        raise top.at("skin").error(f"must be a number or auto, got {data['skin']!r}")
+    skin = 0.4 if skin_auto else _number(top.at("skin"), data.get("skin", 0.4), lo=0.0, lo_open=True, hi=100.0)
     name = _string(top.at("name"), data.get("name", Path(source).stem))
     description = _string(top.at("description"), data.get("description", ""))
 
@@ -306,7 +309,8 @@ def build_model(data, source: str = "<scene>") -> Model:
                   damping=parts["damping"], gravity=gravity, group=parts["group"],
                   group_index=parts["group_index"], rule=parts["rule"], self_gap=parts["self_gap"],
                   pairs=parts["pairs"], components=tuple(parts["components"]),
-                  actuators=tuple(parts["actuators"]), max_speed=max_speed, skin=skin, name=name,
+                  actuators=tuple(parts["actuators"]), max_speed=max_speed, skin=skin, skin_auto=skin_auto,
+                  name=name,
                   source=source, description=description)
     for arr in (model.bonds, model.bond_law, model.group, model.group_index, model.rule, model.self_gap,
                 model.pairs, model.gravity):

@@ -377,7 +377,9 @@ class World:
         self._meta = np.zeros(META_SIZE, dtype=np.int64)
         self._cell_start = np.zeros(neighbors.cell_capacity(m) + 1, dtype=np.int32)
         self._cell_atoms = np.zeros(m, dtype=np.int32)
-        self._grid = np.zeros(7)
+        self._grid = np.zeros(neighbors.GRID_SIZE)
+        self._grid[neighbors.GRID_CUTOFF] = 2.0 + float(model.skin)
+        self._grid[neighbors.GRID_AUTO] = 1.0 if model.skin_auto else 0.0
         # small scenes build their lists over all pairs (neighbors.build_small)
         small = 0 < m <= neighbors.SMALL_MEMBERS
         m8 = 8 * ((m + 7) // 8) if small else 0
@@ -483,6 +485,9 @@ class World:
         self.state.step = int(step)
         self._meta[META_VALID] = 0
         self._meta[META_FCACHE] = 0
+        if self.model.skin_auto:  # a new state: the next build starts from the scene's skin again
+            self._meta[neighbors.META_BUILT_AT] = self._meta[META_EVALS]
+            self._grid[neighbors.GRID_CUTOFF] = 2.0 + float(self.model.skin)
 
     # --- stepping ----------------------------------------------------------
     def step(self, n: int = 1) -> State:
