@@ -97,7 +97,7 @@ def build_seconds(w: World, reps: int) -> float:
     return t
 
 
-def lammps_breakdown(model, steps: int) -> dict | None:
+def lammps_breakdown(model, steps: int, skin: float) -> dict | None:
     from atom_previz.bench import peer as lmp
     from atom_previz.bench.scenes import lammps_input
 
@@ -105,7 +105,7 @@ def lammps_breakdown(model, steps: int) -> dict | None:
         return None
     twin = lmp.Twin(model)
     inp = twin.dir / "in.breakdown"
-    inp.write_text(lammps_input(twin.data.name, steps, 0.4, twin.bond_r0))
+    inp.write_text(lammps_input(twin.data.name, steps, skin, twin.bond_r0))
     out = subprocess.run([lmp.find_lmp(), "-in", inp.name, "-log", "none", "-echo", "none"], cwd=twin.dir,
                          env=lmp._env(), capture_output=True, text=True, timeout=1800).stdout
     rows = {m.group(1): float(m.group(2)) for m in re.finditer(r"^(\w+)\s+\|\s+[0-9.e+-]+\s+\|\s+([0-9.e+-]+)", out,
@@ -142,16 +142,29 @@ def chain(peer: bool) -> None:
     per = lambda sec: sec / n * 1e9  # noqa: E731
     print(f"32,768-atom chain, 1 thread: {n * steps / whole / 1e6:.1f} M atom-steps/s, "
           f"{per(whole / steps):.1f} ns/atom-step, {builds} builds in {steps} steps")
+    wa = World(model.replace(skin_auto=True))
+    wa.parallel = False
+    wa.step(2)
+
+    def prep_auto():
+        wa.reset()
+        wa.neighbor_pairs()
+        prep_auto.b0 = wa.neighbor_builds
+
+    auto = best(lambda: wa.step(steps), prep=prep_auto)
+    print(f"  with skin: auto: {n * steps / auto / 1e6:.1f} M atom-steps/s, {per(auto / steps):.1f} ns/atom-step, "
+          f"{wa.neighbor_builds - prep_auto.b0} builds")
     print(f"  serial step {per(k_all):.1f} ns/atom: contacts {per(k_all - k_nc):.1f}, bonds {per(k_all - k_nb):.1f}, "
           f"integration + zeroing {per(k_none):.1f}")
     print(f"  list build {per(b):.0f} ns/atom per build = {per(b) * builds / steps:.1f} ns/atom-step")
     if peer:
-        r = lammps_breakdown(model, steps)
-        if r:
+        for skin in (0.4, 0.6):
+            r = lammps_breakdown(model, steps, skin)
+            if not r:
+                print("  LAMMPS not installed (make bench-deps)")
+                break
             parts = ", ".join(f"{k} {v / steps / n * 1e9:.1f}" for k, v in r.items() if k != "total")
-            print(f"  LAMMPS (skin 0.4): {r['total'] / steps / n * 1e9:.1f} ns/atom-step: {parts}")
-        else:
-            print("  LAMMPS not installed (make bench-deps)")
+            print(f"  LAMMPS (skin {skin:g}): {r['total'] / steps / n * 1e9:.1f} ns/atom-step: {parts}")
 
 
 def section_4_6() -> None:
