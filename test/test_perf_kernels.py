@@ -552,3 +552,30 @@ def test_switching_between_serial_and_parallel_mid_run_changes_nothing():
         w.step(30)
     assert w._pairs.shape[1] >= w._meta[neighbors.META_PAIRS] > 0
     assert np.array_equal(w.state.x, ref.state.x) and np.array_equal(w.state.v, ref.state.v)
+
+
+@pytest.mark.parametrize("make", [lambda: random_cloud(5, n=700, box=20.0), lambda: two_strings(9)],
+                         ids=["cloud-700", "strings"])
+def test_serial_grid_build_writes_the_upper_half_of_the_parallel_rows(make, monkeypatch):
+    """The serial grid build writes each pair into the lower atom's row only (all the serial step reads);
+    its rows are exactly the parallel build's with the partners below each atom left out, its margins
+    the same, and the pairs any reader sees are the same."""
+    monkeypatch.setattr(neighbors, "SMALL_MEMBERS", 0)
+    model = make()
+    w = World(model)
+    w.step(30)
+    x = w.state.x.copy()
+    lists = []
+    for parallel in (False, True):
+        v = World(model)
+        v._pack(parallel)  # (World.parallel takes effect at the next step)
+        v.set_state(x, np.zeros_like(x))
+        pairs = v.neighbor_pairs()
+        lists.append((v._nbr.copy(), v._nbr_n.copy(), v._x_ref[:, 3].copy(), pairs, v.contacts(), v._meta.copy()))
+    (sr, sn, sm, sp, sc, smeta), (pr, pn, pm, pp, pc, pmeta) = lists
+    assert smeta[neighbors.META_HALF] == 1 and pmeta[neighbors.META_HALF] == 0
+    for i in range(model.n_atoms):
+        full = pr[i, :pn[i]]
+        assert np.array_equal(sr[i, :sn[i]], full[full > i])
+    assert np.array_equal(sm, pm) and np.array_equal(sp, pp) and sc == pc
+    assert smeta[neighbors.META_PAIRS] == len(sp) > 0

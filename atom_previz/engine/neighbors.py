@@ -12,8 +12,9 @@ Layout (no per-step allocation, a per-atom gather downstream):
     sorted by atom index. Sorted rows make every force sum independent of the
     grid, the skin, the build moment and the thread count: the contact sum of
     atom i always runs over its partners k in ascending order.
-Rows are filled per atom (each atom writes only its own row), so the parallel
-build is bit-identical to the serial one.
+The parallel build fills full rows per atom (each atom writes only its own row:
+the gather). The serial grid build writes only their upper half (partners
+k > i), which is all the serial step reads (upper_pairs, meta[META_HALF]).
 """
 from __future__ import annotations
 
@@ -36,7 +37,8 @@ META_EVALS = 5  # force evaluations done (for cost accounting)
 META_NCELLS = 6  # cells in the grid of the last build
 META_PAIRS = 7  # pairs (i < k) in the upper half of the rows (upper_pairs; serial lists only)
 META_BUILT_AT = 8  # META_EVALS at the last build (auto_skin)
-META_SIZE = 9
+META_HALF = 9  # 1: the rows hold only their upper half, partners k > i (the serial grid build); 0: full rows
+META_SIZE = 10
 
 # grid array layout (float64): lo0 lo1 lo2, cell size, dims0 dims1 dims2 (bin_members), then
 GRID_CUTOFF = 7  # the cutoff (2 + skin) the next build lists pairs within
@@ -124,6 +126,25 @@ def plain_rules(rule, self_gap, has_pairs):
 
 
 @njit(cache=True)
+def moved(x, x_ref, members):
+    """(largest squared displacement of a member since the build, smallest x_ref[:, 3] (a member's squared
+    allowance), members beyond their allowance): one pass for auto_skin, reach and the serial loop."""
+    d2 = 0.0
+    h2 = np.inf
+    beyond = 0
+    for a in range(members.shape[0]):
+        i = members[a]
+        dx = x[i, 0] - x_ref[i, 0]
+        dy = x[i, 1] - x_ref[i, 1]
+        dz = x[i, 2] - x_ref[i, 2]
+        e2 = dx * dx + dy * dy + dz * dz
+        d2 = max(d2, e2)
+        h2 = min(h2, x_ref[i, 3])
+        beyond += 0 if e2 <= x_ref[i, 3] else 1
+    return d2, h2, beyond
+
+
+@njit(cache=True)
 def auto_skin(x, x_ref, members, meta, grid):
     """`skin: auto`: set grid[GRID_CUTOFF] for the coming build from how fast the members moved since the
     last one (the largest displacement over the steps between); keeps the cutoff when no step was taken."""
@@ -131,14 +152,7 @@ def auto_skin(x, x_ref, members, meta, grid):
     meta[META_BUILT_AT] = meta[META_EVALS]
     if meta[META_BUILDS] == 0 or steps <= 0:
         return
-    d2 = 0.0
-    for a in range(members.shape[0]):
-        i = members[a]
-        dx = x[i, 0] - x_ref[i, 0]
-        dy = x[i, 1] - x_ref[i, 1]
-        dz = x[i, 2] - x_ref[i, 2]
-        d2 = max(d2, dx * dx + dy * dy + dz * dz)
-    skin = AUTO_SKIN_GAIN * np.sqrt(np.sqrt(d2) / steps)
+    skin = AUTO_SKIN_GAIN * np.sqrt(np.sqrt(moved(x, x_ref, members)[0]) / steps)
     grid[GRID_CUTOFF] = COLLISION_DISTANCE + min(max(skin, AUTO_SKIN_MIN), AUTO_SKIN_MAX)  # (NaN: the minimum)
 
 
@@ -147,34 +161,13 @@ def reach(x, v, x_ref, members):
     """(d, hmin, vmax2, xabs): the largest displacement of a member since the build, the smallest
     displacement a member may make (sqrt of min x_ref[:, 3]), the largest squared speed and the largest
     absolute coordinate of any atom (for the serial loop's displacement bound, world._run_inplace)."""
-    d2 = 0.0
-    h2 = np.inf
-    for a in range(members.shape[0]):
-        i = members[a]
-        dx = x[i, 0] - x_ref[i, 0]
-        dy = x[i, 1] - x_ref[i, 1]
-        dz = x[i, 2] - x_ref[i, 2]
-        d2 = max(d2, dx * dx + dy * dy + dz * dz)
-        h2 = min(h2, x_ref[i, 3])
+    d2, h2, _ = moved(x, x_ref, members)
     q = 0.0
     xabs = 0.0
     for i in range(x.shape[0]):
         q = max(q, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2])
         xabs = max(xabs, max(abs(x[i, 0]), max(abs(x[i, 1]), abs(x[i, 2]))))
     return np.sqrt(d2), np.sqrt(h2), q, xabs
-
-
-@njit(cache=True)
-def count_moved(x, x_ref, members):
-    """Members farther from their build position than their margin allows (the step's check, as a pass)."""
-    moved = 0
-    for a in range(members.shape[0]):
-        i = members[a]
-        dx = x[i, 0] - x_ref[i, 0]
-        dy = x[i, 1] - x_ref[i, 1]
-        dz = x[i, 2] - x_ref[i, 2]
-        moved += 0 if dx * dx + dy * dy + dz * dz <= x_ref[i, 3] else 1
-    return moved
 
 
 @njit(cache=True)
@@ -321,6 +314,7 @@ def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, b
     """
     n = x.shape[0]
     meta[META_VALID] = 0
+    meta[META_HALF] = 0  # full rows
     for i in prange(n):
         nbr_n[i] = 0
     m = members.shape[0]
@@ -495,17 +489,21 @@ def _face_bound(xi, lo, cs, c, dims, face):
 @njit(cache=True, error_model="numpy")
 def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bond_other, pair_start, pair_other,
           x_ref, nbr, nbr_n, meta, cell_start, cell_atoms, grid):
-    """build_parallel()'s result (same sorted rows, same margins), serially with half the distance tests.
+    """The upper half of build_parallel()'s rows (partners k > i; same margins), serially with half the
+    distance tests: all the serial step needs (upper_pairs), and 8 % cheaper than writing both rows.
 
     Each pair of atoms in neighbouring cells is examined once (the own cell for
-    k > i, and 13 of the 26 neighbour cells) and written into both rows; rows
-    stay sorted by insertion. Rows are sets of partners, so the result does not
-    depend on the order the pairs were found in: it equals the gather build.
+    k > i, and 13 of the 26 neighbour cells) and written into the lower atom's
+    row; rows stay sorted by insertion. Rows are sets of partners, so the result
+    does not depend on the order the pairs were found in: it is the upper half
+    of the gather build's (meta[META_HALF] = 1; rows_to_pairs and count_contacts
+    read either kind).
     x_ref[:, 3] holds each atom's nearest left-out partner (squared) while building (any partner beyond
     the cutoff in a scene of plain_rules).
     """
     n = x.shape[0]
     meta[META_VALID] = 0
+    meta[META_HALF] = 1  # the upper half of the rows only
     for i in range(n):
         nbr_n[i] = 0
     m = members.shape[0]
@@ -620,22 +618,16 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
                     near_i = min(near_i, dd)
                     x_ref[k, 3] = min(x_ref[k, 3], dd)
                     continue
-                cnt = nbr_n[i]
-                if cnt < width:  # insert k into i's sorted row
+                lo = min(i, k)  # the pair goes into the lower atom's row only (the upper half of the rows)
+                hi = max(i, k)
+                cnt = nbr_n[lo]
+                if cnt < width:  # insert, keeping the row sorted
                     q = cnt
-                    while q > 0 and nbr[i, q - 1] > k:
-                        nbr[i, q] = nbr[i, q - 1]
+                    while q > 0 and nbr[lo, q - 1] > hi:
+                        nbr[lo, q] = nbr[lo, q - 1]
                         q -= 1
-                    nbr[i, q] = k
-                nbr_n[i] = cnt + 1
-                cnt = nbr_n[k]
-                if cnt < width:  # and i into k's
-                    q = cnt
-                    while q > 0 and nbr[k, q - 1] > i:
-                        nbr[k, q] = nbr[k, q - 1]
-                        q -= 1
-                    nbr[k, q] = i
-                nbr_n[k] = cnt + 1
+                    nbr[lo, q] = hi
+                nbr_n[lo] = cnt + 1
         x_ref[i, 3] = near_i  # later atoms that find i in their forward cells lower it in place
     most = 0
     used = 0
@@ -711,6 +703,7 @@ def build_small(x, members, cutoff, allow, sbuf, hit, hidx, x_ref, nbr, nbr_n, m
     n = x.shape[0]
     m = members.shape[0]
     meta[META_VALID] = 0
+    meta[META_HALF] = 0  # full rows
     for i in range(n):
         nbr_n[i] = 0
     xs = sbuf[0]
@@ -754,12 +747,13 @@ def build_small(x, members, cutoff, allow, sbuf, hit, hidx, x_ref, nbr, nbr_n, m
 def upper_pairs(nbr, nbr_n, pairs, meta):
     """pairs[:, p] = (i, k) for every row entry k > i, by i then k (rows are sorted): the serial step's list.
 
-    meta[META_PAIRS] = their number, meta[META_USED] / 2: rows are symmetric, each pair is in both. The
+    meta[META_PAIRS] = their number: meta[META_USED], or half of it when full rows (symmetric) hold each
+    pair twice. The
     loop writes every entry and advances only past upper ones (no branch: 21 -> 7 ns per atom on the
     chain), so pairs needs one column to spare. False (pairs not written, the list marked invalid) when
     it has fewer than that number + 1 columns: the caller grows it.
     """
-    count = meta[META_USED] // 2
+    count = meta[META_USED] if meta[META_HALF] else meta[META_USED] // 2
     meta[META_PAIRS] = count
     if count >= pairs.shape[1]:
         meta[META_VALID] = 0
@@ -773,7 +767,7 @@ def upper_pairs(nbr, nbr_n, pairs, meta):
             pairs[1, p] = k
             p = min(p + (k > i), last)  # min: never past the array, even if a row broke the symmetry
     if p != count:
-        raise AssertionError("upper_pairs: the neighbour rows are not symmetric")
+        raise AssertionError("upper_pairs: the neighbour rows do not hold the pairs their build counted")
     return True
 
 

@@ -166,7 +166,7 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
                                                   vmax2, xo, collidable, x_ref, check)
             d += dt * np.sqrt(qprev if euler else qmax) * (1.0 + 1e-15) + 2.0 * eps
             if not check and d > hmin:  # the prediction was short: the check, as a pass
-                moved = neighbors.count_moved(xo, x_ref, system[4])
+                moved = neighbors.moved(xo, x_ref, system[4])[2]
             qprev = qmax
         if nbad > 0:
             _record_fault(euler, xa, va, vo, dt, vmax2, fault, done)
