@@ -61,7 +61,7 @@ def _kicks(n, x, s, b0, b1, b2, b3, n_pairs, vo, v, damping, gravity, ext, xo, c
     t = 0
     for _ in range(n):
         a, b, _ = forces.step_pairs(x, b0, b1, b2, b3, s[21], n_pairs, vo, False, v, damping, gravity, ext, 0.02,
-                                    0.01, 1e10, xo, coll, s[13], True)
+                                    0.01, 1e10, xo, coll, s[13], True, True)
         t += a + b
     return t
 

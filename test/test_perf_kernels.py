@@ -184,17 +184,19 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
         w._ensure_neighbors()
         sy = w._system
         x, v = w.state.x, w.state.v
-        args = (v, w._damping, gravity, ext, 0.7, 0.01, 1e6)
-        vg, xg = np.zeros_like(x), np.zeros_like(x)
-        ng = forces.impulses_kick(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], vg, True, euler, *args, xg,
-                                  w._collidable, sy[13])
-        assert not sy[20] and sy[16][neighbors.META_PAIRS] == len(w.neighbor_pairs())
-        vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
-        nh = forces.step_pairs(x, sy[22], sy[23], sy[24], sy[25], sy[21], sy[16][neighbors.META_PAIRS], vh, euler,
-                               *args, xh, w._collidable, sy[13], True)
-        assert ng == nh[:2] and nh[2] == (vg * vg).sum(axis=1).max()
-        assert np.array_equal(vg, vh) and np.array_equal(xg, xh)
-        assert np.array_equal(np.signbit(vg), np.signbit(vh))
+        # pushed atoms; and no push at all (ext all +0.0: the step does not read it), gravity with a -0.0
+        for e, g, push in ((ext, gravity, True), (np.zeros_like(ext), np.array([-0.0, -9.81, 0.0]), False)):
+            args = (v, w._damping, g, e, 0.7, 0.01, 1e6)
+            vg, xg = np.zeros_like(x), np.zeros_like(x)
+            ng = forces.impulses_kick(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], vg, True, euler, *args, xg,
+                                      w._collidable, sy[13])
+            assert not sy[20] and sy[16][neighbors.META_PAIRS] == len(w.neighbor_pairs())
+            vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
+            nh = forces.step_pairs(x, sy[22], sy[23], sy[24], sy[25], sy[21], sy[16][neighbors.META_PAIRS], vh,
+                                   euler, *args, xh, w._collidable, sy[13], True, push)
+            assert ng == nh[:2] and nh[2] == (vg * vg).sum(axis=1).max()
+            assert np.array_equal(vg, vh) and np.array_equal(xg, xh)
+            assert np.array_equal(np.signbit(vg), np.signbit(vh))
 
 
 def _run(model, parallel, threads, steps=80, integrator=None):
@@ -579,3 +581,25 @@ def test_serial_grid_build_writes_the_upper_half_of_the_parallel_rows(make, monk
         assert np.array_equal(sr[i, :sn[i]], full[full > i])
     assert np.array_equal(sm, pm) and np.array_equal(sp, pp) and sc == pc
     assert smeta[neighbors.META_PAIRS] == len(sp) > 0
+
+
+def test_pushes_reach_the_serial_step_and_match_the_gather():
+    """The serial step reads the control force only when some entry is not +0.0; pushed or not, it
+    gives the parallel gather's bits (gravity with a -0.0 component too)."""
+    base = random_cloud(4)
+    model = base.replace(gravity=np.array([-0.0, -1.0, 0.0]))
+    runs = {}
+    for parallel in (False, True):
+        w = World(model)
+        w.parallel = parallel
+        w.step(20)
+        w.control.force[3] = [5.0, 0.0, -2.0]
+        w.step(20)
+        w.control.force[:] = 0.0
+        w.step(20)
+        runs[parallel] = (w.state.x.copy(), w.state.v.copy())
+    unpushed = World(model)
+    unpushed.step(60)
+    assert np.array_equal(runs[False][0], runs[True][0]) and np.array_equal(runs[False][1], runs[True][1])
+    assert np.array_equal(np.signbit(runs[False][1]), np.signbit(runs[True][1]))
+    assert not np.array_equal(runs[False][0], unpushed.state.x)

@@ -190,7 +190,7 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
 
 @njit(cache=True, error_model="numpy")
 def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt,
-               vmax2, x_out, collidable, x_ref, check):
+               vmax2, x_out, collidable, x_ref, check, push):
     """impulses_kick(kick=True)'s result, bit for bit, with each pair computed once (Newton's third law).
 
     Serial only. Three flat loops, no loop per atom (whose varying trip counts
@@ -203,6 +203,9 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     order; and each term is exactly the gather's: fb(k, r, i) = -fb(i, r, k) in
     IEEE arithmetic and a + (-b) == a - b. Each atom's one sum (in vo) takes its
     bonds first, then its contacts, as the gather's does.
+
+    push=False: ext is all +0.0 (no controller pushes), so dt (gravity + ext) is the same constant for
+    every atom and ext is not read.
 
     Returns (nbad, moved, qmax): impulses_kick's counts -- moved only when check,
     else 0 (the caller knows from a bound that no atom can have left its margin,
@@ -220,6 +223,9 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     nbad = 0
     moved = 0
     qmax = 0.0
+    a0 = dt * (g0 + 0.0)  # the push of every atom when ext is all +0.0: the same bits as with ext read
+    a1 = dt * (g1 + 0.0)
+    a2 = dt * (g2 + 0.0)
     for i in range(n):
         j0 = vo[i, 0]
         j1 = vo[i, 1]
@@ -228,9 +234,13 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
         v0 = v[i, 0]
         v1 = v[i, 1]
         v2 = v[i, 2]
-        n0 = v0 + s * (j0 - m * v0) + dt * (g0 + ext[i, 0])
-        n1 = v1 + s * (j1 - m * v1) + dt * (g1 + ext[i, 1])
-        n2 = v2 + s * (j2 - m * v2) + dt * (g2 + ext[i, 2])
+        if push:
+            a0 = dt * (g0 + ext[i, 0])
+            a1 = dt * (g1 + ext[i, 1])
+            a2 = dt * (g2 + ext[i, 2])
+        n0 = v0 + s * (j0 - m * v0) + a0
+        n1 = v1 + s * (j1 - m * v1) + a1
+        n2 = v2 + s * (j2 - m * v2) + a2
         vo[i, 0] = n0
         vo[i, 1] = n1
         vo[i, 2] = n2

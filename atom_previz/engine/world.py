@@ -138,6 +138,7 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
     # the serial step skips its per-atom margin check while a bound says no atom can have left its
     # margin: d bounds every atom's displacement since the build (dt times the largest speed, summed
     # over the steps, plus the rounding of the position updates), hmin is the smallest margin
+    push = not _all_plus_zero(ext)  # no controller pushes: the serial step does not read ext
     builds = -1
     d = np.inf
     hmin = 0.0
@@ -163,7 +164,7 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
             check = d + dt * np.sqrt(qprev) * (1.0 if euler else 1.25) + 2.0 * eps > hmin
             nbad, moved, qmax = forces.step_pairs(xa, system[22], system[23], system[24], system[25], system[21],
                                                   meta[META_PAIRS], vo, euler, va, damping, gravity, ext, s, dt,
-                                                  vmax2, xo, collidable, x_ref, check)
+                                                  vmax2, xo, collidable, x_ref, check, push)
             d += dt * np.sqrt(qprev if euler else qmax) * (1.0 + 1e-15) + 2.0 * eps
             if not check and d > hmin:  # the prediction was short: the check, as a pass
                 moved = neighbors.moved(xo, x_ref, system[4])[2]
@@ -187,6 +188,16 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
         v[:, :] = va
     meta[META_FCACHE] = 0
     return done, status
+
+
+@njit(cache=True)
+def _all_plus_zero(a):
+    """True when every entry of the (n, 3) array a is +0.0 (bit for bit)."""
+    for i in range(a.shape[0]):
+        for c in range(3):
+            if a[i, c] != 0.0 or np.signbit(a[i, c]):
+                return False
+    return True
 
 
 @njit(cache=True)
