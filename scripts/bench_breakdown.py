@@ -11,7 +11,7 @@ Prints, on one thread unless said otherwise:
     one), then the step and a build at 8 states along the run, and the run at
     other skins;
   * small scenes: the all-pairs build against the grid build, on the states of
-    a run where the lists were built (where SMALL_MEMBERS comes from);
+    a run where the lists were built (where SMALL_MEMBERS and SMALL_MEMBERS_PLAIN come from);
   * a 10^5-atom block listed in random order, in scene order and reordered
     (World(reorder=...)), with the cost of the copies per step() call;
   * serial against parallel (2 threads) around PARALLEL_MIN_ATOMS;
@@ -239,17 +239,17 @@ def small_builds() -> None:
                 b = w.neighbor_builds
         snaps = np.array(snaps)
         m = model.n_atoms
-        limit = neighbors.SMALL_MEMBERS
-        neighbors.SMALL_MEMBERS = 1 << 30  # the all-pairs build above the limit too, to show the crossover
+        limit = (neighbors.SMALL_MEMBERS, neighbors.SMALL_MEMBERS_PLAIN)
+        neighbors.SMALL_MEMBERS = neighbors.SMALL_MEMBERS_PLAIN = 1 << 30  # all pairs above the limits too
         try:
             small = World(model, reorder=False)
         finally:
-            neighbors.SMALL_MEMBERS = limit
+            neighbors.SMALL_MEMBERS, neighbors.SMALL_MEMBERS_PLAIN = limit
         row = []
         for ww in (small, grid_only(World(model, reorder=False))):
             _build_all(snaps[:1], ww._system)
             row.append(best(lambda: _build_all(snaps, ww._system), 5) / len(snaps) / m * 1e9)
-        used = "all pairs" if m <= limit else "grid"
+        used = "all pairs" if World(model, reorder=False)._allow.size else "grid"
         print(f"  {label:12s} {m:4d} atoms, {len(snaps):4d} states: all pairs {row[0]:4.0f}, grid {row[1]:4.0f} "
               f"(the engine uses: {used})")
 

@@ -514,8 +514,17 @@ def test_all_pairs_build_grows_rows_and_keeps_the_simulation_bit_for_bit():
 def test_only_small_scenes_build_over_all_pairs():
     from atom_previz.bench.scenes import chain_model
 
-    assert World(chain_model(neighbors.SMALL_MEMBERS))._allow.shape == (neighbors.SMALL_MEMBERS,) * 2
-    assert World(chain_model(neighbors.SMALL_MEMBERS + 1))._allow.size == 0
+    plain = neighbors.small_limit(True)  # the chain: every pair may collide (plain_rules)
+    assert plain < neighbors.small_limit(False) == neighbors.SMALL_MEMBERS
+    assert World(chain_model(plain))._allow.shape == (plain,) * 2
+    assert World(chain_model(plain + 1))._allow.size == 0
+    ruled = load_scene("paper_4_6_nonrigid_strings")  # strings that do not collide with themselves
+    assert not neighbors.plain_rules(ruled.rule, ruled.self_gap, ruled.pairs.size > 0)
+    assert World(ruled)._allow.size > 0  # all pairs up to SMALL_MEMBERS members
+    big = build_model({"components": [  # ruled too, above the plain limit and within the ruled one
+        {"name": "s", "string": {"count": plain + 8, "start": [0, 0, 0], "step": [2.5, 0, 0]},
+         "self_collision": {"min_gap": 3}}]})
+    assert World(big)._allow.shape == (plain + 8,) * 2
 
 
 def test_plain_rules_only_where_every_pair_may_collide():

@@ -643,13 +643,20 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
 
 
 # --- small scenes: all pairs, vectorised ---------------------------------------
-# Up to SMALL_MEMBERS members, a build tests every pair: a loop over contiguous
+# Up to small_limit() members, a build tests every pair: a loop over contiguous
 # arrays that numba vectorises (no grid, no branch per candidate, the rules
-# looked up in a precomputed matrix) beats the grid's branchy candidate loop
-# up to about 450 members (`make bench-breakdown` times both on the states of a
-# run: ahead by ~30 % at 384, level or behind at 512). The matrix costs 8 m^2
-# bytes: 1.2 MB at 384.
-SMALL_MEMBERS = 384
+# looked up in a precomputed matrix). `make bench-breakdown` times both builds on
+# the states of a run: in ruled scenes the grid build tests rules for its margins
+# and the all-pairs one is ~2.6x faster at 140 members (Section 4.6); in scenes of
+# plain_rules the grid build is level at 256 members and ahead from ~200 (the
+# blocks of 216 and 343). The matrix costs 8 m^2 bytes: 1.2 MB at 384.
+SMALL_MEMBERS = 384  # ruled scenes
+SMALL_MEMBERS_PLAIN = 192  # scenes of plain_rules
+
+
+def small_limit(plain: bool) -> int:
+    """The most members a scene may have to build its list over all pairs (SMALL_MEMBERS = 0: never)."""
+    return min(SMALL_MEMBERS, SMALL_MEMBERS_PLAIN) if plain else SMALL_MEMBERS
 
 
 @njit(cache=True)

@@ -392,7 +392,8 @@ class World:
         self._grid[neighbors.GRID_CUTOFF] = 2.0 + float(model.skin)
         self._grid[neighbors.GRID_AUTO] = 1.0 if model.skin_auto else 0.0
         # small scenes build their lists over all pairs (neighbors.build_small)
-        small = 0 < m <= neighbors.SMALL_MEMBERS
+        plain = neighbors.plain_rules(model.rule, model.self_gap, self._pair_start[-1] > 0)
+        small = 0 < m <= neighbors.small_limit(plain)
         m8 = 8 * ((m + 7) // 8) if small else 0
         self._allow = (neighbors.allow_matrix(self._members, model.group, model.group_index, model.rule,
                                               model.self_gap, self._bond_start, self._bond_other, self._pair_start,
