@@ -144,6 +144,17 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, k
 impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses, error_model="numpy")
 
 
+@njit(cache=True, inline="always")
+def _scatter(out, i, k, fx, fy, fz):
+    """out[i] += f, out[k] -= f: one pair's impulse on both atoms (inlined: the same code as written out)."""
+    out[i, 0] += fx
+    out[i, 1] += fy
+    out[i, 2] += fz
+    out[k, 0] -= fx
+    out[k, 1] -= fy
+    out[k, 2] -= fz
+
+
 @njit(cache=True, error_model="numpy")
 def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
     """out[i] = atom i's sum of bond (Eq. 3), then contact (Eq. 4) impulses, each pair computed once: a flat
@@ -161,15 +172,7 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
         dy = x[k, 1] - x[i, 1]
         dz = x[k, 2] - x[i, 2]
         c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
-        fx = c * dx
-        fy = c * dy
-        fz = c * dz
-        out[i, 0] += fx
-        out[i, 1] += fy
-        out[i, 2] += fz
-        out[k, 0] -= fx
-        out[k, 1] -= fy
-        out[k, 2] -= fz
+        _scatter(out, i, k, c * dx, c * dy, c * dz)
     for p in range(n_pairs):
         i = np.uint32(pairs[0, p])
         k = np.uint32(pairs[1, p])
@@ -177,15 +180,7 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
         dy = x[k, 1] - x[i, 1]
         dz = x[k, 2] - x[i, 2]
         c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)  # as in _impulses (no branch)
-        fx = c * dx
-        fy = c * dy
-        fz = c * dz
-        out[i, 0] += fx
-        out[i, 1] += fy
-        out[i, 2] += fz
-        out[k, 0] -= fx
-        out[k, 1] -= fy
-        out[k, 2] -= fz
+        _scatter(out, i, k, c * dx, c * dy, c * dz)
 
 
 @njit(cache=True, error_model="numpy")
