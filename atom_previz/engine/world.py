@@ -382,7 +382,10 @@ class World:
         self._members = np.flatnonzero(self._collidable).astype(np.int32)  # int32: 4 B per atom less at 10^6 atoms
         m = self._members.shape[0]
         self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
-        self._nbr = np.zeros((n, 8 if m else 0), dtype=np.int32)
+        # rows: 8 wide to start; 4 for a world that steps serially with the grid build, whose rows hold only
+        # their upper half (half the partners): 16 B/atom less at 10^6 atoms. Rows grow when a build needs it.
+        width = 8 if uses_parallel(n) or m <= neighbors.SMALL_MEMBERS else 4
+        self._nbr = np.zeros((n, width if m else 0), dtype=np.int32)
         self._nbr_n = np.zeros(n, dtype=np.int32)
         self._pairs = np.zeros((2, 1), dtype=np.int32)  # the serial step's pairs (+ upper_pairs' spare column)
         self._meta = np.zeros(META_SIZE, dtype=np.int64)
