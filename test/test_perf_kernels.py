@@ -158,7 +158,7 @@ def test_impulses_match_brute_force_along_a_run(make):
         assert np.abs(j - ref).max() < TOL * max(1.0, np.abs(ref).max())
         assert np.array_equal(j, jp)
         jq = np.full_like(j, np.nan)  # each pair once (serial velocity_verlet, rk4): the same bits
-        forces.impulses_pairs(w.state.x, sy[22], sy[23], sy[24], sy[25], sy[21], sy[16][neighbors.META_PAIRS], jq)
+        forces.pair_sums(w.state.x, sy[22], sy[23], sy[24], sy[25], sy[21], sy[16][neighbors.META_PAIRS], jq)
         assert np.array_equal(j, jq) and np.array_equal(np.signbit(j), np.signbit(jq))
         # the list holds every allowed pair in contact
         listed = set(map(tuple, w.neighbor_pairs().tolist()))

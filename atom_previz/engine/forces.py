@@ -256,12 +256,6 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     return nbad, moved, qmax
 
 
-@njit(cache=True, error_model="numpy")
-def impulses_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
-    """impulses()'s result, bit for bit, from step_pairs' flat loops (each pair once); serial."""
-    pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out)
-
-
 @njit(cache=True)
 def impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
     """out[i] = J_i for every atom (Eq. 3 + 4), serial."""
@@ -303,7 +297,7 @@ def damping_impulse(v: np.ndarray, damping: np.ndarray) -> np.ndarray:
 # The "system" tuple bundles what a force evaluation needs (numba passes it as
 # one heterogeneous tuple; see world.World for how it is built):
 #   0 bond_start 1 bond_other 2 bond_rest 3 bond_law
-#   4 members 5 skin 6 cutoff 7 group 8 group_index 9 rule 10 self_gap
+#   4 members 5 skin 6 cutoff (the scene's; builds read grid[GRID_CUTOFF], which skin: auto moves) 7 group 8 group_index 9 rule 10 self_gap
 #   11 pair_start 12 pair_other 13 x_ref 14 nbr 15 nbr_n 16 meta
 #   17 cell_start 18 cell_atoms 19 grid 20 parallel (bool)
 #   21 pairs: (2, capacity) int32, the upper half of the rows as (i, k) pairs, i < k (serial lists only;
@@ -350,8 +344,8 @@ def evaluate(x, system, out):
         return False
     if system[20]:
         impulses_parallel(x, system[0], system[1], system[2], system[3], system[14], system[15], out)
-    else:  # each pair once, from the pairs ensure_list wrote
-        impulses_pairs(x, system[22], system[23], system[24], system[25], system[21],
-                       system[16][neighbors.META_PAIRS], out)
+    else:  # impulses()'s result, bit for bit, each pair once, from the pairs ensure_list wrote
+        pair_sums(x, system[22], system[23], system[24], system[25], system[21], system[16][neighbors.META_PAIRS],
+                  out)
     system[16][neighbors.META_EVALS] += 1
     return True

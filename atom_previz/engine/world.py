@@ -382,9 +382,12 @@ class World:
         self._members = np.flatnonzero(self._collidable).astype(np.int32)  # int32: 4 B per atom less at 10^6 atoms
         m = self._members.shape[0]
         self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
+        # small scenes build their lists over all pairs (neighbors.build_small)
+        plain = neighbors.plain_rules(model.rule, model.self_gap, self._pair_start[-1] > 0)
+        small = 0 < m <= neighbors.small_limit(plain)
         # rows: 8 wide to start; 4 for a world that steps serially with the grid build, whose rows hold only
         # their upper half (half the partners): 16 B/atom less at 10^6 atoms. Rows grow when a build needs it.
-        width = 8 if uses_parallel(n) or m <= neighbors.SMALL_MEMBERS else 4
+        width = 8 if uses_parallel(n) or small else 4
         self._nbr = np.zeros((n, width if m else 0), dtype=np.int32)
         self._nbr_n = np.zeros(n, dtype=np.int32)
         self._pairs = np.zeros((2, 1), dtype=np.int32)  # the serial step's pairs (+ upper_pairs' spare column)
@@ -394,9 +397,6 @@ class World:
         self._grid = np.zeros(neighbors.GRID_SIZE)
         self._grid[neighbors.GRID_CUTOFF] = 2.0 + float(model.skin)
         self._grid[neighbors.GRID_AUTO] = 1.0 if model.skin_auto else 0.0
-        # small scenes build their lists over all pairs (neighbors.build_small)
-        plain = neighbors.plain_rules(model.rule, model.self_gap, self._pair_start[-1] > 0)
-        small = 0 < m <= neighbors.small_limit(plain)
         m8 = 8 * ((m + 7) // 8) if small else 0
         self._allow = (neighbors.allow_matrix(self._members, model.group, model.group_index, model.rule,
                                               model.self_gap, self._bond_start, self._bond_other, self._pair_start,
