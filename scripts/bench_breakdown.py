@@ -57,12 +57,15 @@ def best(fn, reps: int = 3, prep=None) -> float:
 
 
 @njit
-def _kicks(n, x, s, b0, b1, b2, b3, n_pairs, vo, v, damping, gravity, ext, xo, coll):
+def _kicks(n, x, s, b0, b1, b2, b3, n_pairs, vo, v, damping, gravity, ext, xo, check):
+    """n serial steps at x as the run takes them (no control forces), with the margin pass when check."""
     t = 0
     for _ in range(n):
         a, b, _ = forces.step_pairs(x, b0, b1, b2, b3, s[21], n_pairs, vo, False, v, damping, gravity, ext, 0.02,
-                                    0.01, 1e10, xo, coll, s[13], True, True)
+                                    0.01, 1e10, xo, False, 1e10, 1e9)
         t += a + b
+        if check:
+            t += neighbors.moved(xo, s[13], s[4])[2]
     return t
 
 
@@ -73,8 +76,9 @@ def _builds(n, x, s):
         forces.ensure_list(x, s)
 
 
-def kernel_seconds(w: World, reps: int, bonds: bool = True, contacts: bool = True) -> float:
-    """One serial step (forces.step_pairs) at the world's state, optionally without its bonds or its contacts."""
+def kernel_seconds(w: World, reps: int, bonds: bool = True, contacts: bool = True, check: bool = False) -> float:
+    """One serial step (forces.step_pairs) at the world's state, optionally without its bonds or its contacts,
+    or with the margin pass the run adds on steps where its bound says an atom may have left its margin."""
     s = w._system
     x = w.state.x
     n = x.shape[0]
@@ -84,7 +88,7 @@ def kernel_seconds(w: World, reps: int, bonds: bool = True, contacts: bool = Tru
         b = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int8))
     n_pairs = s[16][neighbors.META_PAIRS] if contacts else 0
     args = (x, s, *b, n_pairs, w._vb.copy(), w.state.v, w._damping, w._gravity, w.control.force, w._xb.copy(),
-            w._collidable)
+            check)
     _kicks(2, *args)
     return best(lambda: _kicks(reps, *args)) / reps
 
@@ -138,6 +142,7 @@ def chain(peer: bool) -> None:
     k_nc = kernel_seconds(w, 300, contacts=False)
     k_nb = kernel_seconds(w, 300, bonds=False)
     k_none = kernel_seconds(w, 300, bonds=False, contacts=False)
+    k_check = kernel_seconds(w, 300, check=True)
     b = build_seconds(w, 20)
     per = lambda sec: sec / n * 1e9  # noqa: E731
     print(f"32,768-atom chain, 1 thread: {n * steps / whole / 1e6:.1f} M atom-steps/s, "
@@ -155,7 +160,8 @@ def chain(peer: bool) -> None:
     print(f"  with skin: auto: {n * steps / auto / 1e6:.1f} M atom-steps/s, {per(auto / steps):.1f} ns/atom-step, "
           f"{wa.neighbor_builds - prep_auto.b0} builds")
     print(f"  serial step {per(k_all):.1f} ns/atom: contacts {per(k_all - k_nc):.1f}, bonds {per(k_all - k_nb):.1f}, "
-          f"integration + zeroing {per(k_none):.1f}")
+          f"integration + zeroing {per(k_none):.1f}; the margin pass, on steps that take it, "
+          f"{per(k_check - k_all):.1f}")
     print(f"  list build {per(b):.0f} ns/atom per build = {per(b) * builds / steps:.1f} ns/atom-step")
     if peer:
         for skin in (0.4, 0.6):

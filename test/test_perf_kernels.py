@@ -192,9 +192,12 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
                                       w._collidable, sy[13])
             assert not sy[20] and sy[16][neighbors.META_PAIRS] == len(w.neighbor_pairs())
             vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
+            q = (vg * vg).sum(axis=1)
+            qhi, qlo = np.quantile(q, 0.9), np.quantile(q, 0.5)  # thresholds some new speeds exceed
             nh = forces.step_pairs(x, sy[22], sy[23], sy[24], sy[25], sy[21], sy[16][neighbors.META_PAIRS], vh,
-                                   euler, *args, xh, w._collidable, sy[13], True, push)
-            assert ng == nh[:2] and nh[2] == (vg * vg).sum(axis=1).max()
+                                   euler, *args, xh, push, qhi, qlo)
+            assert nh == (ng[0], (q > qhi).sum(), (q > qlo).sum()) and forces.max_speed2(vh) == q.max()
+            assert neighbors.moved(xh, sy[13], sy[4])[2] == ng[1]  # the margin check, as the loop's pass
             assert np.array_equal(vg, vh) and np.array_equal(xg, xh)
             assert np.array_equal(np.signbit(vg), np.signbit(vh))
 

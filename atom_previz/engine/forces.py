@@ -146,47 +146,50 @@ impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses,
 
 @njit(cache=True, inline="always")
 def _scatter(out, i, k, fx, fy, fz):
-    """out[i] += f, out[k] -= f: one pair's impulse on both atoms (inlined: the same code as written out)."""
-    out[i, 0] += fx
-    out[i, 1] += fy
-    out[i, 2] += fz
-    out[k, 0] -= fx
-    out[k, 1] -= fy
-    out[k, 2] -= fz
+    """out[i:i+3] += f, out[k:k+3] -= f on a flat (3n) view: one pair's impulse on both atoms (inlined)."""
+    out[i] += fx
+    out[i + 1] += fy
+    out[i + 2] += fz
+    out[k] -= fx
+    out[k + 1] -= fy
+    out[k + 2] -= fz
 
 
 @njit(cache=True, error_model="numpy")
 def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
     """out[i] = atom i's sum of bond (Eq. 3), then contact (Eq. 4) impulses, each pair computed once: a flat
-    loop over the bonds, then one over the contact pairs (see step_pairs)."""
+    loop over the bonds, then one over the contact pairs (see step_pairs).
+
+    The (n, 3) arrays are read through flat views, atom i at 3 i: a constant stride (numba indexes x[i, c]
+    by the array's runtime row length), which lets the zeroing and step_pairs' kick vectorise."""
     lim = COLLISION_DISTANCE * COLLISION_DISTANCE
-    n = x.shape[0]
-    for i in range(n):
-        out[i, 0] = 0.0
-        out[i, 1] = 0.0
-        out[i, 2] = 0.0
+    xf = x.reshape(-1)
+    of = out.reshape(-1)
+    for j in range(of.shape[0]):
+        of[j] = 0.0
     for e in range(bond_i.shape[0]):
-        i = np.uint32(bond_i[e])  # unsigned: no negative-index wrap-around code (4.5 % of the step with numpy's
-        k = np.uint32(bond_k[e])  # error model below: no zero-division branch; a division by zero gives inf / nan)
-        dx = x[k, 0] - x[i, 0]
-        dy = x[k, 1] - x[i, 1]
-        dz = x[k, 2] - x[i, 2]
+        i = np.uint32(3 * bond_i[e])  # unsigned: no negative-index wrap-around code (4.5 % of the step with numpy's
+        k = np.uint32(3 * bond_k[e])  # error model below: no zero-division branch; a division by zero gives inf / nan)
+        dx = xf[k] - xf[i]
+        dy = xf[k + 1] - xf[i + 1]
+        dz = xf[k + 2] - xf[i + 2]
         c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
-        _scatter(out, i, k, c * dx, c * dy, c * dz)
+        _scatter(of, i, k, c * dx, c * dy, c * dz)
     for p in range(n_pairs):
-        i = np.uint32(pairs[0, p])
-        k = np.uint32(pairs[1, p])
-        dx = x[k, 0] - x[i, 0]
-        dy = x[k, 1] - x[i, 1]
-        dz = x[k, 2] - x[i, 2]
+        i = np.uint32(3 * pairs[0, p])
+        k = np.uint32(3 * pairs[1, p])
+        dx = xf[k] - xf[i]
+        dy = xf[k + 1] - xf[i + 1]
+        dz = xf[k + 2] - xf[i + 2]
         c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)  # as in _impulses (no branch)
-        _scatter(out, i, k, c * dx, c * dy, c * dz)
+        _scatter(of, i, k, c * dx, c * dy, c * dz)
 
 
 @njit(cache=True, error_model="numpy")
 def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt,
-               vmax2, x_out, collidable, x_ref, check, push):
-    """impulses_kick(kick=True)'s result, bit for bit, with each pair computed once (Newton's third law).
+               vmax2, x_out, push, qhi, qlo):
+    """impulses_kick(kick=True)'s new velocities (in vo) and positions, bit for bit, with each pair computed
+    once (Newton's third law).
 
     Serial only. Three flat loops, no loop per atom (whose varying trip counts
     mispredict): over the bonds (bond_i[e] < bond_k[e], system[22:26]), over the
@@ -199,15 +202,21 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     IEEE arithmetic and a + (-b) == a - b. Each atom's one sum (in vo) takes its
     bonds first, then its contacts, as the gather's does.
 
+    The kick vectorises: flat views, and no margin check and no float maximum in it (either keeps it
+    scalar: 3.2 against 1.7 ns/atom). The caller checks margins in a pass of its own when a bound says an
+    atom may have left its margin (world._run_inplace); for that bound it gets, instead of the largest new
+    squared speed, how many atoms exceed two thresholds: (nbad, above qhi, above qlo).
+
     push=False: ext is all +0.0 (no controller pushes), so dt (gravity + ext) is the same constant for
     every atom and ext is not read.
-
-    Returns (nbad, moved, qmax): impulses_kick's counts -- moved only when check,
-    else 0 (the caller knows from a bound that no atom can have left its margin,
-    see world._run_inplace) -- and the largest new squared speed.
     """
     pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo)
     n = x.shape[0]
+    xf = x.reshape(-1)
+    vf = v.reshape(-1)
+    of = vo.reshape(-1)
+    yf = x_out.reshape(-1)
+    ef = ext.reshape(-1)
     # the kick: impulses_kick's (kick=True) arithmetic, term for term, written out again. An
     # inline="always" helper shared by both kernels made the steps 7-10 % slower in the per-atom
     # design, and this serial step 12 % slower (chain 31.4-32.0 -> 27.3-28.1 M atom-steps/s, 4.6
@@ -216,44 +225,64 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     g1 = gravity[1]
     g2 = gravity[2]
     nbad = 0
-    moved = 0
-    qmax = 0.0
+    nhi = 0
+    nlo = 0
+    if push:  # a loop of its own: reading ext in the loop below would keep it scalar
+        for i in range(n):
+            b = 3 * i
+            m = damping[i]
+            v0 = vf[b]
+            v1 = vf[b + 1]
+            v2 = vf[b + 2]
+            n0 = v0 + s * (of[b] - m * v0) + dt * (g0 + ef[b])
+            n1 = v1 + s * (of[b + 1] - m * v1) + dt * (g1 + ef[b + 1])
+            n2 = v2 + s * (of[b + 2] - m * v2) + dt * (g2 + ef[b + 2])
+            of[b] = n0
+            of[b + 1] = n1
+            of[b + 2] = n2
+            q = n0 * n0 + n1 * n1 + n2 * n2
+            nbad += 0 if q <= vmax2 else 1  # (NaN counts)
+            nhi += 0 if q <= qhi else 1
+            nlo += 0 if q <= qlo else 1
+            yf[b] = xf[b] + dt * (v0 if euler else n0)
+            yf[b + 1] = xf[b + 1] + dt * (v1 if euler else n1)
+            yf[b + 2] = xf[b + 2] + dt * (v2 if euler else n2)
+        return nbad, nhi, nlo
     a0 = dt * (g0 + 0.0)  # the push of every atom when ext is all +0.0: the same bits as with ext read
     a1 = dt * (g1 + 0.0)
     a2 = dt * (g2 + 0.0)
     for i in range(n):
-        j0 = vo[i, 0]
-        j1 = vo[i, 1]
-        j2 = vo[i, 2]
+        b = 3 * i
         m = damping[i]
-        v0 = v[i, 0]
-        v1 = v[i, 1]
-        v2 = v[i, 2]
-        if push:
-            a0 = dt * (g0 + ext[i, 0])
-            a1 = dt * (g1 + ext[i, 1])
-            a2 = dt * (g2 + ext[i, 2])
-        n0 = v0 + s * (j0 - m * v0) + a0
-        n1 = v1 + s * (j1 - m * v1) + a1
-        n2 = v2 + s * (j2 - m * v2) + a2
-        vo[i, 0] = n0
-        vo[i, 1] = n1
-        vo[i, 2] = n2
+        v0 = vf[b]
+        v1 = vf[b + 1]
+        v2 = vf[b + 2]
+        n0 = v0 + s * (of[b] - m * v0) + a0
+        n1 = v1 + s * (of[b + 1] - m * v1) + a1
+        n2 = v2 + s * (of[b + 2] - m * v2) + a2
+        of[b] = n0
+        of[b + 1] = n1
+        of[b + 2] = n2
         q = n0 * n0 + n1 * n1 + n2 * n2
         nbad += 0 if q <= vmax2 else 1
-        qmax = q if q > qmax else qmax  # (a NaN is never taken: nbad counts it)
-        y0 = x[i, 0] + dt * (v0 if euler else n0)
-        y1 = x[i, 1] + dt * (v1 if euler else n1)
-        y2 = x[i, 2] + dt * (v2 if euler else n2)
-        x_out[i, 0] = y0
-        x_out[i, 1] = y1
-        x_out[i, 2] = y2
-        if check and collidable[i]:
-            e0 = y0 - x_ref[i, 0]
-            e1 = y1 - x_ref[i, 1]
-            e2 = y2 - x_ref[i, 2]
-            moved += 0 if e0 * e0 + e1 * e1 + e2 * e2 <= x_ref[i, 3] else 1
-    return nbad, moved, qmax
+        nhi += 0 if q <= qhi else 1
+        nlo += 0 if q <= qlo else 1
+        yf[b] = xf[b] + dt * (v0 if euler else n0)
+        yf[b + 1] = xf[b + 1] + dt * (v1 if euler else n1)
+        yf[b + 2] = xf[b + 2] + dt * (v2 if euler else n2)
+    return nbad, nhi, nlo
+
+
+@njit(cache=True)
+def max_speed2(v):
+    """The largest squared speed in v (NaN ignored: the run's speed check counts it)."""
+    vf = v.reshape(-1)
+    q = 0.0
+    for i in range(v.shape[0]):
+        b = 3 * i
+        s = vf[b] * vf[b] + vf[b + 1] * vf[b + 1] + vf[b + 2] * vf[b + 2]
+        q = s if s > q else q
+    return q
 
 
 @njit(cache=True)

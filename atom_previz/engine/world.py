@@ -99,6 +99,9 @@ def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, ta
     return done, status
 
 
+QBOUND_STEP = 1.21  # the thresholds of the serial loop's speed bound: qlo = qhi / 1.21 (speeds 10 % apart)
+
+
 # --- the one-pass loop for euler and symplectic_euler -------------------------
 # Per step, one pass over atoms: each atom gathers its impulse (bonds, then its
 # Verlet row), takes its euler / symplectic_euler step into the second state
@@ -135,14 +138,15 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
     va = v
     xo = xb
     vo = vb
-    # the serial step skips its per-atom margin check while a bound says no atom can have left its
-    # margin: d bounds every atom's displacement since the build (dt times the largest speed, summed
-    # over the steps, plus the rounding of the position updates), hmin is the smallest margin
+    # the serial step checks margins only when a bound says an atom may have left its margin: d bounds
+    # every atom's displacement since the build (dt times a bound on the largest speed, summed over the
+    # steps, plus the rounding of the position updates), hmin is the smallest margin
     push = not _all_plus_zero(ext)  # no controller pushes: the serial step does not read ext
     builds = -1
     d = np.inf
     hmin = 0.0
     qprev = np.inf
+    qhi = np.inf
     xabs = 0.0
     while done < n_steps:
         if meta[META_VALID] == 0:
@@ -158,15 +162,27 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
                 builds = meta[META_BUILDS]
                 d, hmin, qprev, xabs = neighbors.reach(xa, va, x_ref, system[4])
                 hmin *= 1.0 - 1e-9
-            # this step moves an atom by at most dt * sqrt(qmax): the old speeds for euler (qprev),
-            # the new ones for symplectic_euler, predicted from the last step's and checked below
+                qhi = qprev * QBOUND_STEP
+            # the step reports how many new squared speeds exceed qhi and qlo: the smallest of
+            # qlo, qhi and the exact maximum (a pass of its own, when some exceed qhi) that bounds them
+            qlo = qhi / QBOUND_STEP
+            nbad, nhi, nlo = forces.step_pairs(xa, system[22], system[23], system[24], system[25], system[21],
+                                               meta[META_PAIRS], vo, euler, va, damping, gravity, ext, s, dt, vmax2,
+                                               xo, push, qhi, qlo)
+            if nlo == 0:
+                qmax = qlo
+                qhi = qlo  # speeds fell: a tighter bound next step
+            elif nhi == 0:
+                qmax = qhi
+            else:
+                qmax = forces.max_speed2(vo)
+                qhi = qmax * QBOUND_STEP
+            # this step moved an atom by at most dt * sqrt(qmax): the old speeds for euler, the new ones
+            # for symplectic_euler
             eps = 4e-16 * (xabs + d) + 1e-300  # the rounding of x + dt v, per coordinate, bounded
-            check = d + dt * np.sqrt(qprev) * (1.0 if euler else 1.25) + 2.0 * eps > hmin
-            nbad, moved, qmax = forces.step_pairs(xa, system[22], system[23], system[24], system[25], system[21],
-                                                  meta[META_PAIRS], vo, euler, va, damping, gravity, ext, s, dt,
-                                                  vmax2, xo, collidable, x_ref, check, push)
             d += dt * np.sqrt(qprev if euler else qmax) * (1.0 + 1e-15) + 2.0 * eps
-            if not check and d > hmin:  # the prediction was short: the check, as a pass
+            moved = 0
+            if d > hmin:  # an atom may have left its margin: the check, as a pass
                 moved = neighbors.moved(xo, x_ref, system[4])[2]
             qprev = qmax
         if nbad > 0:
