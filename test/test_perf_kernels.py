@@ -171,7 +171,8 @@ def test_impulses_match_brute_force_along_a_run(make):
 def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
     """The serial step computes each pair once, in flat loops over the bonds and the contact pairs,
     and scatters the opposite impulse; the parallel gather computes it from both sides. Same new
-    state to the last bit (signs of zero included), at many states."""
+    state to the last bit (signs of zero included), at many states, and the same as the integrator's
+    formulas written in numpy on the gather's sums."""
     from atom_previz.engine import forces
 
     model = make()
@@ -179,27 +180,34 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
     rng = np.random.default_rng(3)
     ext = rng.normal(0.0, 1.0, size=w.state.x.shape)
     gravity = np.array([0.0, -9.81, 0.5])
+    s, dt = 0.7, 0.01
     for _ in range(12):
         w.step(5)
         w._ensure_neighbors()
         sy = w._system
         x, v = w.state.x, w.state.v
-        # pushed atoms; and no push at all (ext all +0.0: the step does not read it), gravity with a -0.0
+        assert not sy[20] and sy[16][neighbors.META_PAIRS] == len(w.neighbor_pairs())
+        j = np.zeros_like(x)
+        forces.impulses(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], j)
+        # pushed atoms; and no push at all (ext all +0.0: the kick does not read it), gravity with a -0.0
         for e, g, push in ((ext, gravity, True), (np.zeros_like(ext), np.array([-0.0, -9.81, 0.0]), False)):
-            args = (v, w._damping, g, e, 0.7, 0.01, 1e6)
-            vg, xg = np.zeros_like(x), np.zeros_like(x)
-            ng = forces.impulses_kick(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], vg, True, euler, *args, xg,
-                                      w._collidable, sy[13])
-            assert not sy[20] and sy[16][neighbors.META_PAIRS] == len(w.neighbor_pairs())
-            vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
-            q = (vg * vg).sum(axis=1)
+            vr = v + s * (j - w._damping[:, None] * v) + dt * (g + e)  # numpy: each operation rounded once
+            xr = x + dt * (v if euler else vr)
+            q = (vr * vr).sum(axis=1)
             qhi, qlo = np.quantile(q, 0.9), np.quantile(q, 0.5)  # thresholds some new speeds exceed
+            counts = (0, (q > qhi).sum(), (q > qlo).sum())
+            args = (euler, v, w._damping, g, e, s, dt, 1e6)
+            vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
             nh = forces.step_pairs(x, sy[22], sy[23], sy[24], sy[25], sy[21], sy[16][neighbors.META_PAIRS], vh,
-                                   euler, *args, xh, push, qhi, qlo)
-            assert nh == (ng[0], (q > qhi).sum(), (q > qlo).sum()) and forces.max_speed2(vh) == q.max()
-            assert neighbors.moved(xh, sy[13], sy[4])[2] == ng[1]  # the margin check, as the loop's pass
-            assert np.array_equal(vg, vh) and np.array_equal(xg, xh)
-            assert np.array_equal(np.signbit(vg), np.signbit(vh))
+                                   *args, xh, push, qhi, qlo)
+            vg, xg = np.full_like(x, np.nan), np.full_like(x, np.nan)
+            forces.impulses_parallel(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], vg)
+            ng = forces.kick_parallel(x, vg, v, w._damping, g, e, s, dt, 1e6, xg, euler, push, qhi, qlo)
+            assert nh == ng == counts and forces.max_speed2(vh) == q.max()
+            for a, b in ((vh, vr), (xh, xr), (vg, vr), (xg, xr)):
+                assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+        vh[0, 1] = np.nan
+        assert forces.kick(x, vh, v, w._damping, g, e, s, dt, 1e6, xh, euler, False, np.inf, np.inf)[0] == 1
 
 
 def _run(model, parallel, threads, steps=80, integrator=None):

@@ -54,94 +54,129 @@ def add_bond_impulses(x, bond_start, bond_other, bond_rest, bond_law, out):
         out[i, 2] += az
 
 
-def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, kick, euler, v, damping, gravity,
-              ext, s, dt, vmax2, x_out, collidable, x_ref):
+def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
     """out[i] = J_i, the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
 
     A gather: atom i sums its own bonds (CSR order, partners ascending) and
     then, into the same sum, its own Verlet-list partners (ascending; only
     pairs closer than 2 push), so the sum runs in the same order whatever the
     thread count, the skin or the moment the list was built. Written out, with no helper calls
-    inside the loop (numba's per-call array bookkeeping would dominate).
-
-    kick=True fuses the velocity update of euler / symplectic_euler into the
-    same pass (one read of the state instead of two): out[i] is then atom i's
-    new velocity v + s (J - m v) + dt (gravity + ext), and the return value
-    counts atoms whose new velocity fails the run's check (speed above
-    sqrt(vmax2), or non-finite). kick=False
-    ignores v .. vmax2 and returns 0.
+    inside the loop (numba's per-call array bookkeeping would dominate); flat views as in pair_sums.
     """
     lim = COLLISION_DISTANCE * COLLISION_DISTANCE
-    g0 = gravity[0]
-    g1 = gravity[1]
-    g2 = gravity[2]
-    nbad = 0
-    moved = 0
+    xf = x.reshape(-1)
+    of = out.reshape(-1)
     for i in prange(x.shape[0]):
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
+        b = 3 * i
+        xi0 = xf[b]
+        xi1 = xf[b + 1]
+        xi2 = xf[b + 2]
         j0 = 0.0  # one sum per atom: its bonds, then its contacts (step_pairs adds in this order too)
         j1 = 0.0
         j2 = 0.0
         for e in range(bond_start[i], bond_start[i + 1]):
-            k = bond_other[e]
-            dx = x[k, 0] - xi0
-            dy = x[k, 1] - xi1
-            dz = x[k, 2] - xi2
+            k = 3 * bond_other[e]
+            dx = xf[k] - xi0
+            dy = xf[k + 1] - xi1
+            dz = xf[k + 2] - xi2
             d2 = dx * dx + dy * dy + dz * dz
             c = bond_coefficient(d2, bond_rest[e], bond_law[e])
             j0 += c * dx
             j1 += c * dy
             j2 += c * dz
         for p in range(nbr_n[i]):
-            k = nbr[i, p]
-            dx = x[k, 0] - xi0
-            dy = x[k, 1] - xi1
-            dz = x[k, 2] - xi2
+            k = 3 * nbr[i, p]
+            dx = xf[k] - xi0
+            dy = xf[k + 1] - xi1
+            dz = xf[k + 2] - xi2
             # min{0, 1 - 4/|d|^2}: no branch (half the partners touch: a branch would mispredict);
             # a partner not touching adds an exact zero
             c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
             j0 += c * dx
             j1 += c * dy
             j2 += c * dz
-        if kick:
+        of[b] = j0
+        of[b + 1] = j1
+        of[b + 2] = j2
+
+
+def _kick(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo):
+    """The velocity and position update of euler / symplectic_euler, from the impulse sums in vo.
+
+    vo[i] becomes atom i's new velocity v + s (J - m v) + dt (gravity + ext), x_out[i] its new position
+    x + dt w (w the old velocity for euler, the new one otherwise), the integrators' arithmetic term
+    for term. Returns (nbad, above qhi, above qlo): how many new squared speeds fail the run's check
+    (above vmax2, or NaN), and exceed qhi and qlo (the run loop's bound on the largest speed,
+    world._run_inplace). Flat views, and no float maximum or margin check inside: the loops
+    vectorise (1.7 against 3.2 ns/atom with either inside).
+
+    push=False: ext is all +0.0 (no controller pushes), so dt (gravity + ext) is the same constant for
+    every atom and ext is not read.
+    """
+    n = x.shape[0]
+    xf = x.reshape(-1)
+    vf = v.reshape(-1)
+    of = vo.reshape(-1)
+    yf = x_out.reshape(-1)
+    ef = ext.reshape(-1)
+    g0 = gravity[0]
+    g1 = gravity[1]
+    g2 = gravity[2]
+    nbad = 0
+    nhi = 0
+    nlo = 0
+    if push:  # a loop of its own: reading ext in the loop below would keep it scalar
+        for i in prange(n):
+            b = 3 * i
             m = damping[i]
-            v0 = v[i, 0]
-            v1 = v[i, 1]
-            v2 = v[i, 2]
-            n0 = v0 + s * (j0 - m * v0) + dt * (g0 + ext[i, 0])
-            n1 = v1 + s * (j1 - m * v1) + dt * (g1 + ext[i, 1])
-            n2 = v2 + s * (j2 - m * v2) + dt * (g2 + ext[i, 2])
-            out[i, 0] = n0
-            out[i, 1] = n1
-            out[i, 2] = n2
-            # the run's check: the new speed (False for NaN). The new position x + dt w (w the old
-            # velocity for euler, the new one otherwise) is then finite too: x is (checked on entry
-            # to the run, then each step), w is, and |x| < 1e300 (checked on entry) cannot
-            # overflow in fewer than ~1e300 / (dt max_speed) steps.
-            nbad += 0 if n0 * n0 + n1 * n1 + n2 * n2 <= vmax2 else 1
-            y0 = xi0 + dt * (v0 if euler else n0)
-            y1 = xi1 + dt * (v1 if euler else n1)
-            y2 = xi2 + dt * (v2 if euler else n2)
-            x_out[i, 0] = y0
-            x_out[i, 1] = y1
-            x_out[i, 2] = y2
-            if collidable[i]:
-                e0 = y0 - x_ref[i, 0]
-                e1 = y1 - x_ref[i, 1]
-                e2 = y2 - x_ref[i, 2]
-                moved += 0 if e0 * e0 + e1 * e1 + e2 * e2 <= x_ref[i, 3] else 1
-        else:
-            out[i, 0] = j0
-            out[i, 1] = j1
-            out[i, 2] = j2
-    return nbad, moved
+            v0 = vf[b]
+            v1 = vf[b + 1]
+            v2 = vf[b + 2]
+            n0 = v0 + s * (of[b] - m * v0) + dt * (g0 + ef[b])
+            n1 = v1 + s * (of[b + 1] - m * v1) + dt * (g1 + ef[b + 1])
+            n2 = v2 + s * (of[b + 2] - m * v2) + dt * (g2 + ef[b + 2])
+            of[b] = n0
+            of[b + 1] = n1
+            of[b + 2] = n2
+            q = n0 * n0 + n1 * n1 + n2 * n2
+            nbad += 0 if q <= vmax2 else 1  # (NaN counts)
+            nhi += 0 if q <= qhi else 1
+            nlo += 0 if q <= qlo else 1
+            # x_out is then finite too: x is (checked on entry to the run, then each step), w is, and
+            # |x| < 1e300 (checked on entry) cannot overflow in fewer than ~1e300 / (dt max_speed) steps
+            yf[b] = xf[b] + dt * (v0 if euler else n0)
+            yf[b + 1] = xf[b + 1] + dt * (v1 if euler else n1)
+            yf[b + 2] = xf[b + 2] + dt * (v2 if euler else n2)
+        return nbad, nhi, nlo
+    a0 = dt * (g0 + 0.0)  # the push of every atom when ext is all +0.0: the same bits as with ext read
+    a1 = dt * (g1 + 0.0)
+    a2 = dt * (g2 + 0.0)
+    for i in prange(n):
+        b = 3 * i
+        m = damping[i]
+        v0 = vf[b]
+        v1 = vf[b + 1]
+        v2 = vf[b + 2]
+        n0 = v0 + s * (of[b] - m * v0) + a0
+        n1 = v1 + s * (of[b + 1] - m * v1) + a1
+        n2 = v2 + s * (of[b + 2] - m * v2) + a2
+        of[b] = n0
+        of[b + 1] = n1
+        of[b + 2] = n2
+        q = n0 * n0 + n1 * n1 + n2 * n2
+        nbad += 0 if q <= vmax2 else 1
+        nhi += 0 if q <= qhi else 1
+        nlo += 0 if q <= qlo else 1
+        yf[b] = xf[b] + dt * (v0 if euler else n0)
+        yf[b + 1] = xf[b + 1] + dt * (v1 if euler else n1)
+        yf[b + 2] = xf[b + 2] + dt * (v2 if euler else n2)
+    return nbad, nhi, nlo
 
 
 # numpy's error model, as in step_pairs: a division by zero (atoms that coincide mid-run) gives inf / nan, which
 # the run's speed check reports as a SimulationError in both kernels alike (python's model raised ZeroDivisionError)
-impulses_kick, impulses_kick_parallel = neighbors.serial_and_parallel(_impulses, error_model="numpy")
+impulses, impulses_parallel = neighbors.serial_and_parallel(_impulses, error_model="numpy")
+kick, kick_parallel = neighbors.serial_and_parallel(_kick, error_model="numpy")
 
 
 @njit(cache=True, inline="always")
@@ -188,8 +223,8 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
 @njit(cache=True, error_model="numpy")
 def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt,
                vmax2, x_out, push, qhi, qlo):
-    """impulses_kick(kick=True)'s new velocities (in vo) and positions, bit for bit, with each pair computed
-    once (Newton's third law).
+    """One euler / symplectic_euler step from the Verlet pairs: the gather's impulse sums (impulses), bit for
+    bit, with each pair computed once (Newton's third law), then kick (its result returned).
 
     Serial only. Three flat loops, no loop per atom (whose varying trip counts
     mispredict): over the bonds (bond_i[e] < bond_k[e], system[22:26]), over the
@@ -201,76 +236,9 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     order; and each term is exactly the gather's: fb(k, r, i) = -fb(i, r, k) in
     IEEE arithmetic and a + (-b) == a - b. Each atom's one sum (in vo) takes its
     bonds first, then its contacts, as the gather's does.
-
-    The kick vectorises: flat views, and no margin check and no float maximum in it (either keeps it
-    scalar: 3.2 against 1.7 ns/atom). The caller checks margins in a pass of its own when a bound says an
-    atom may have left its margin (world._run_inplace); for that bound it gets, instead of the largest new
-    squared speed, how many atoms exceed two thresholds: (nbad, above qhi, above qlo).
-
-    push=False: ext is all +0.0 (no controller pushes), so dt (gravity + ext) is the same constant for
-    every atom and ext is not read.
     """
     pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo)
-    n = x.shape[0]
-    xf = x.reshape(-1)
-    vf = v.reshape(-1)
-    of = vo.reshape(-1)
-    yf = x_out.reshape(-1)
-    ef = ext.reshape(-1)
-    # the kick: impulses_kick's (kick=True) arithmetic, term for term, written out again. An
-    # inline="always" helper shared by both kernels made the steps 7-10 % slower in the per-atom
-    # design, and this serial step 12 % slower (chain 31.4-32.0 -> 27.3-28.1 M atom-steps/s, 4.6
-    # 16.7-17.7 -> 19.8-20.6 ms; same bits), measured twice.
-    g0 = gravity[0]
-    g1 = gravity[1]
-    g2 = gravity[2]
-    nbad = 0
-    nhi = 0
-    nlo = 0
-    if push:  # a loop of its own: reading ext in the loop below would keep it scalar
-        for i in range(n):
-            b = 3 * i
-            m = damping[i]
-            v0 = vf[b]
-            v1 = vf[b + 1]
-            v2 = vf[b + 2]
-            n0 = v0 + s * (of[b] - m * v0) + dt * (g0 + ef[b])
-            n1 = v1 + s * (of[b + 1] - m * v1) + dt * (g1 + ef[b + 1])
-            n2 = v2 + s * (of[b + 2] - m * v2) + dt * (g2 + ef[b + 2])
-            of[b] = n0
-            of[b + 1] = n1
-            of[b + 2] = n2
-            q = n0 * n0 + n1 * n1 + n2 * n2
-            nbad += 0 if q <= vmax2 else 1  # (NaN counts)
-            nhi += 0 if q <= qhi else 1
-            nlo += 0 if q <= qlo else 1
-            yf[b] = xf[b] + dt * (v0 if euler else n0)
-            yf[b + 1] = xf[b + 1] + dt * (v1 if euler else n1)
-            yf[b + 2] = xf[b + 2] + dt * (v2 if euler else n2)
-        return nbad, nhi, nlo
-    a0 = dt * (g0 + 0.0)  # the push of every atom when ext is all +0.0: the same bits as with ext read
-    a1 = dt * (g1 + 0.0)
-    a2 = dt * (g2 + 0.0)
-    for i in range(n):
-        b = 3 * i
-        m = damping[i]
-        v0 = vf[b]
-        v1 = vf[b + 1]
-        v2 = vf[b + 2]
-        n0 = v0 + s * (of[b] - m * v0) + a0
-        n1 = v1 + s * (of[b + 1] - m * v1) + a1
-        n2 = v2 + s * (of[b + 2] - m * v2) + a2
-        of[b] = n0
-        of[b + 1] = n1
-        of[b + 2] = n2
-        q = n0 * n0 + n1 * n1 + n2 * n2
-        nbad += 0 if q <= vmax2 else 1
-        nhi += 0 if q <= qhi else 1
-        nlo += 0 if q <= qlo else 1
-        yf[b] = xf[b] + dt * (v0 if euler else n0)
-        yf[b + 1] = xf[b + 1] + dt * (v1 if euler else n1)
-        yf[b + 2] = xf[b + 2] + dt * (v2 if euler else n2)
-    return nbad, nhi, nlo
+    return kick(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo)
 
 
 @njit(cache=True)
@@ -283,21 +251,6 @@ def max_speed2(v):
         s = vf[b] * vf[b] + vf[b + 1] * vf[b + 1] + vf[b + 2] * vf[b + 2]
         q = s if s > q else q
     return q
-
-
-@njit(cache=True)
-def impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
-    """out[i] = J_i for every atom (Eq. 3 + 4), serial."""
-    # kick=False reads none of v .. x_ref: pass arrays at hand (no allocation per evaluation)
-    impulses_kick(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, False, False, out,
-                  bond_rest, bond_rest, out, 0.0, 0.0, 0.0, out, nbr_n, out)
-
-
-@njit(cache=True)
-def impulses_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
-    """impulses(), in parallel over atoms (bit-identical: each atom gathers its own sum)."""
-    impulses_kick_parallel(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, False, False, out,
-                           bond_rest, bond_rest, out, 0.0, 0.0, 0.0, out, nbr_n, out)
 
 
 @njit(cache=True)

@@ -524,6 +524,8 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
     d1 = np.int64(grid[5])
     d2 = np.int64(grid[6])
     width = nbr.shape[1]
+    xf = x.reshape(-1)  # flat views: a constant stride (see forces.pair_sums)
+    rf = x_ref.reshape(-1)
     for a in range(m):
         i = members[a]
         face = _face_bound(x[i, 0], lo0, cs, cell_coord(x[i, 0], lo0, cs, d0), d0, np.inf)
@@ -564,14 +566,14 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
                 k = np.uint32(cell_atoms[p])
                 if col == 0 and p < own_end and k <= i:
                     continue  # the own cell: each pair once
-                dx = x[k, 0] - xi0
-                dy = x[k, 1] - xi1
-                dz = x[k, 2] - xi2
+                dx = xf[3 * k] - xi0
+                dy = xf[3 * k + 1] - xi1
+                dz = xf[3 * k + 2] - xi2
                 dd = dx * dx + dy * dy + dz * dz
                 if plain:  # both margins, without a branch (see plain_rules)
                     far = dd if dd > cutoff2 else np.inf
                     near_i = min(near_i, far)
-                    x_ref[k, 3] = min(x_ref[k, 3], far)
+                    rf[4 * k + 3] = min(rf[4 * k + 3], far)
                     if dd > cutoff2:
                         continue
                 elif dd > cutoff2 and dd >= near_i and dd >= x_ref[k, 3]:
@@ -616,7 +618,7 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
                     continue
                 if dd > cutoff2:  # the nearest allowed partners left out set the margins
                     near_i = min(near_i, dd)
-                    x_ref[k, 3] = min(x_ref[k, 3], dd)
+                    rf[4 * k + 3] = min(rf[4 * k + 3], dd)
                     continue
                 lo = min(i, k)  # the pair goes into the lower atom's row only (the upper half of the rows)
                 hi = max(i, k)

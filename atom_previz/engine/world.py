@@ -102,15 +102,14 @@ def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, ta
 QBOUND_STEP = 1.21  # the thresholds of the serial loop's speed bound: qlo = qhi / 1.21 (speeds 10 % apart)
 
 
-# --- the one-pass loop for euler and symplectic_euler -------------------------
-# Per step, one pass over atoms: each atom gathers its impulse (bonds, then its
-# Verlet row), takes its euler / symplectic_euler step into the second state
-# buffer, is checked, and flags a list rebuild if it moved past its margin.
-# The buffers swap only when every atom checked out, so a blow-up keeps the
-# last good state. Same arithmetic, term for term, as integrators.euler /
-# integrators.symplectic_euler.
-def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, gravity, ext, tau, dt, max_speed,
-                 fault):
+# --- the in-place loop for euler and symplectic_euler -------------------------
+# Per step: the impulse sums (serially each pair once, step_pairs; in parallel a
+# gather per atom), then the kick into the second state buffer, counted against
+# the speed check; a margin pass only when the displacement bound says an atom
+# may have left its margin (a list rebuild if one did). The buffers swap only
+# when every atom checked out, so a blow-up keeps the last good state. Same
+# arithmetic, term for term, as integrators.euler / integrators.symplectic_euler.
+def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, tau, dt, max_speed, fault):
     """Take up to n_steps euler (euler=True) or symplectic_euler steps on (x, v), (xb, vb) the second buffer.
 
     Returns (steps_taken, status) like run_steps; (x, v) hold the result.
@@ -138,10 +137,10 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
     va = v
     xo = xb
     vo = vb
-    # the serial step checks margins only when a bound says an atom may have left its margin: d bounds
+    # the loop checks margins only when a bound says an atom may have left its margin: d bounds
     # every atom's displacement since the build (dt times a bound on the largest speed, summed over the
     # steps, plus the rounding of the position updates), hmin is the smallest margin
-    push = not _all_plus_zero(ext)  # no controller pushes: the serial step does not read ext
+    push = not _all_plus_zero(ext)  # no controller pushes: the kick does not read ext
     builds = -1
     d = np.inf
     hmin = 0.0
@@ -153,38 +152,38 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, collidable, damping, grav
             if not forces.ensure_list(xa, system):
                 status = STATUS_GROW
                 break
-        if par:
-            nbad, moved = forces.impulses_kick_parallel(xa, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n,
-                                                        vo, True, euler, va, damping, gravity, ext, s, dt, vmax2, xo,
-                                                        collidable, x_ref)
+        if meta[META_BUILDS] != builds:  # a new list, or the first step of this call
+            builds = meta[META_BUILDS]
+            d, hmin, qprev, xabs = neighbors.reach(xa, va, x_ref, system[4])
+            hmin *= 1.0 - 1e-9
+            qhi = qprev * QBOUND_STEP
+        # the step reports how many new squared speeds exceed qhi and qlo: the smallest of qlo, qhi and
+        # the exact maximum (a pass of its own, when some exceed qhi) bounds them
+        qlo = qhi / QBOUND_STEP
+        if par:  # the gather, then the kick: both in parallel over atoms
+            forces.impulses_parallel(xa, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo)
+            nbad, nhi, nlo = forces.kick_parallel(xa, vo, va, damping, gravity, ext, s, dt, vmax2, xo, euler, push,
+                                                  qhi, qlo)
         else:
-            if meta[META_BUILDS] != builds:  # a new list, or the first step of this call
-                builds = meta[META_BUILDS]
-                d, hmin, qprev, xabs = neighbors.reach(xa, va, x_ref, system[4])
-                hmin *= 1.0 - 1e-9
-                qhi = qprev * QBOUND_STEP
-            # the step reports how many new squared speeds exceed qhi and qlo: the smallest of
-            # qlo, qhi and the exact maximum (a pass of its own, when some exceed qhi) that bounds them
-            qlo = qhi / QBOUND_STEP
             nbad, nhi, nlo = forces.step_pairs(xa, system[22], system[23], system[24], system[25], system[21],
                                                meta[META_PAIRS], vo, euler, va, damping, gravity, ext, s, dt, vmax2,
                                                xo, push, qhi, qlo)
-            if nlo == 0:
-                qmax = qlo
-                qhi = qlo  # speeds fell: a tighter bound next step
-            elif nhi == 0:
-                qmax = qhi
-            else:
-                qmax = forces.max_speed2(vo)
-                qhi = qmax * QBOUND_STEP
-            # this step moved an atom by at most dt * sqrt(qmax): the old speeds for euler, the new ones
-            # for symplectic_euler
-            eps = 4e-16 * (xabs + d) + 1e-300  # the rounding of x + dt v, per coordinate, bounded
-            d += dt * np.sqrt(qprev if euler else qmax) * (1.0 + 1e-15) + 2.0 * eps
-            moved = 0
-            if d > hmin:  # an atom may have left its margin: the check, as a pass
-                moved = neighbors.moved(xo, x_ref, system[4])[2]
-            qprev = qmax
+        if nlo == 0:
+            qmax = qlo
+            qhi = qlo  # speeds fell: a tighter bound next step
+        elif nhi == 0:
+            qmax = qhi
+        else:
+            qmax = forces.max_speed2(vo)
+            qhi = qmax * QBOUND_STEP
+        # this step moved an atom by at most dt * sqrt(qmax): the old speeds for euler, the new ones for
+        # symplectic_euler
+        eps = 4e-16 * (xabs + d) + 1e-300  # the rounding of x + dt v, per coordinate, bounded
+        d += dt * np.sqrt(qprev if euler else qmax) * (1.0 + 1e-15) + 2.0 * eps
+        moved = 0
+        if d > hmin:  # an atom may have left its margin: the check, as a pass
+            moved = neighbors.moved(xo, x_ref, system[4])[2]
+        qprev = qmax
         if nbad > 0:
             _record_fault(euler, xa, va, vo, dt, vmax2, fault, done)
             status = STATUS_FAULT
@@ -394,8 +393,7 @@ class World:
         p = model.pairs
         self._pair_start, self._pair_other = _csr(
             n, np.concatenate([p[:, 0], p[:, 1]]).astype(np.int64), np.concatenate([p[:, 1], p[:, 0]]).astype(np.int64))
-        self._collidable = np.ascontiguousarray(model.collidable, dtype=np.bool_)
-        self._members = np.flatnonzero(self._collidable).astype(np.int32)  # int32: 4 B per atom less at 10^6 atoms
+        self._members = np.flatnonzero(model.collidable).astype(np.int32)  # int32: 4 B per atom less at 10^6 atoms
         m = self._members.shape[0]
         self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
         # small scenes build their lists over all pairs (neighbors.build_small)
@@ -533,9 +531,8 @@ class World:
         while left > 0:
             if code in _FUSED:
                 done, status = run_inplace(left, code == integrators.EULER, x, v, self._xb, self._vb,
-                                           self._system, self._collidable, self._damping, self._gravity,
-                                           force, self.model.tau, self.model.dt, self.model.max_speed,
-                                           self._fault)
+                                           self._system, self._damping, self._gravity, force, self.model.tau,
+                                           self.model.dt, self.model.max_speed, self._fault)
             else:
                 done, status = run_steps(left, code, x, v, self._xb, self._vb, self._system, self._ws,
                                          self._damping, self._gravity, force, self.model.tau,
