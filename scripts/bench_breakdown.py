@@ -65,7 +65,7 @@ def _kicks(n, x, s, b0, b1, b2, b3, n_pairs, vo, v, damping, gravity, ext, xo, c
                                     0.01, 1e10, xo, False, 1e10, 1e9)
         t += a + b
         if check:
-            t += neighbors.moved(xo, s[13], s[4])[2]
+            t += neighbors.beyond(xo, s[13])
     return t
 
 

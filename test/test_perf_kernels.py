@@ -250,11 +250,31 @@ def test_serial_loop_skips_margin_checks_only_while_no_atom_can_have_left_its_ma
             d = w.state.x - w._x_ref[:, :3]
             assert ((d * d).sum(axis=1) <= w._x_ref[:, 3])[model.collidable].all()
     x_skip = w.state.x.copy()
+    # the loop's margin check (a vectorised count over all atoms) counts what moved() counts over the members
+    rng = np.random.default_rng(5)
+    for scale in (0.3, 1.0, 3.0):
+        x = w._x_ref[:, :3] + rng.normal(0.0, scale * np.sqrt(np.minimum(w._x_ref[:, 3], 1.0))[:, None] / 1.7,
+                                         size=w.state.x.shape)
+        count = neighbors.beyond(x, w._x_ref)
+        assert count == neighbors.moved(x, w._x_ref, w._members)[2]
+        assert 0 < count < len(x) or scale == 0.3
     w = World(model, integrator=integrator)
     w.parallel = False
     for _ in range(140):
         w.step(1)  # one step per call: the bound starts afresh from the exact displacements
     assert np.array_equal(w.state.x, x_skip)
+
+
+def test_margin_check_never_counts_atoms_outside_every_rule():
+    """Atoms that collide with nothing hold an infinite allowance: the run loop's check counts members only."""
+    model = random_cloud(3, collisions=[[0, 1], [2, 3], [1, 5]])
+    w = World(model)
+    w.step(3)
+    assert int(model.collidable.sum()) == 5
+    x = w.state.x + 100.0  # every atom far from where the list was built
+    finite = np.isfinite(w._x_ref[:, 3])  # members with an allowed partner left out of the list
+    assert 0 < finite.sum() and not finite[~model.collidable].any()
+    assert neighbors.beyond(x, w._x_ref) == neighbors.moved(x, w._x_ref, w._members)[2] == finite.sum()
 
 
 def test_results_do_not_depend_on_skin():

@@ -145,6 +145,23 @@ def moved(x, x_ref, members):
 
 
 @njit(cache=True)
+def beyond(x, x_ref):
+    """How many atoms moved farther than their allowance x_ref[:, 3] since the build: the run loop's margin
+    check (world._run_inplace). Over all atoms, through flat views: a loop that vectorises (moved's float
+    maximum and member indices keep it scalar: 2.2 against 0.8 ns/atom). Atoms outside every collision
+    rule hold inf there (World sets it; builds write members only), so they never count."""
+    xf = x.reshape(-1)
+    rf = x_ref.reshape(-1)
+    c = 0
+    for i in range(x.shape[0]):
+        dx = xf[3 * i] - rf[4 * i]
+        dy = xf[3 * i + 1] - rf[4 * i + 1]
+        dz = xf[3 * i + 2] - rf[4 * i + 2]
+        c += 0 if dx * dx + dy * dy + dz * dz <= rf[4 * i + 3] else 1
+    return c
+
+
+@njit(cache=True)
 def auto_skin(x, x_ref, members, meta, grid):
     """`skin: auto`: set grid[GRID_CUTOFF] for the coming build from how fast the members moved since the
     last one (the largest displacement over the steps between); keeps the cutoff when no step was taken."""

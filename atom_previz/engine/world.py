@@ -182,7 +182,7 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
         d += dt * np.sqrt(qprev if euler else qmax) * (1.0 + 1e-15) + 2.0 * eps
         moved = 0
         if d > hmin:  # an atom may have left its margin: the check, as a pass
-            moved = neighbors.moved(xo, x_ref, system[4])[2]
+            moved = neighbors.beyond(xo, x_ref)
         qprev = qmax
         if nbad > 0:
             _record_fault(euler, xa, va, vo, dt, vmax2, fault, done)
@@ -396,6 +396,7 @@ class World:
         self._members = np.flatnonzero(model.collidable).astype(np.int32)  # int32: 4 B per atom less at 10^6 atoms
         m = self._members.shape[0]
         self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
+        self._x_ref[:, 3] = np.where(model.collidable, 0.0, np.inf)  # never beyond it outside every rule
         # small scenes build their lists over all pairs (neighbors.build_small)
         plain = neighbors.plain_rules(model.rule, model.self_gap, self._pair_start[-1] > 0)
         small = 0 < m <= neighbors.small_limit(plain)
