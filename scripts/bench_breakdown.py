@@ -42,6 +42,7 @@ import numba  # noqa: E402
 from numba import njit  # noqa: E402
 
 from atom_previz.engine import World, forces, load_scene, neighbors  # noqa: E402
+from atom_previz.engine.world import PARALLEL_MIN_ATOMS  # noqa: E402
 
 
 def best(fn, reps: int = 3, prep=None) -> float:
@@ -286,24 +287,29 @@ def reorder() -> None:
 
 
 def crossover() -> None:
-    from atom_previz.bench.scenes import block_model
+    from atom_previz.bench.scenes import block_model, chain_model
 
-    print("\nserial (1 thread) against parallel (2 threads), lattice block:")
-    for n in (4096, 10648, 103823):
+    print("\nserial (1 thread) against parallel (2 threads), around PARALLEL_MIN_ATOMS "
+          f"({PARALLEL_MIN_ATOMS}), OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}:")
+    for kind, n in (("block", 10648), ("block", 17576), ("block", 103823), ("chain", 17576), ("chain", 32768)):
         row = []
         for par, th in ((False, 1), (True, 2)):
             numba.set_num_threads(min(th, numba.config.NUMBA_NUM_THREADS))
-            w = World(block_model(n, steps=100))
+            if kind == "block":
+                w = World(block_model(n, steps=100))
+                steps = max(20, int(3e6 // n))
+            else:
+                w = World(chain_model(n, steps=1000).replace(skin_auto=True))
+                steps = 1000
             w.parallel = par
             w.step(2)
-            steps = max(20, int(3e6 // n))
 
             def prep():
                 w.reset()
                 w.neighbor_pairs()
 
             row.append(best(lambda: w.step(steps), prep=prep) / steps / n * 1e9)
-        print(f"  {n:>7} atoms: serial {row[0]:.1f}, parallel {row[1]:.1f} ns/atom-step")
+        print(f"  {kind} {n:>7} atoms: serial {row[0]:.1f}, parallel {row[1]:.1f} ns/atom-step")
 
 
 def node_scene() -> None:

@@ -203,8 +203,11 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
             vg, xg = np.full_like(x, np.nan), np.full_like(x, np.nan)
             forces.impulses_parallel(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], vg)
             ng = forces.kick_parallel(x, vg, v, w._damping, g, e, s, dt, 1e6, xg, euler, push, qhi, qlo)
-            assert nh == ng == counts and forces.max_speed2(vh) == q.max()
-            for a, b in ((vh, vr), (xh, xr), (vg, vr), (xg, xr)):
+            vf, xf = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the parallel loop's fused region
+            nf = forces.gather_kick_parallel(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], vf, v, w._damping, g, e,
+                                             s, dt, 1e6, xf, euler, push, qhi, qlo)
+            assert nh == ng == nf == counts and forces.max_speed2(vh) == q.max()
+            for a, b in ((vh, vr), (xh, xr), (vg, vr), (xg, xr), (vf, vr), (xf, xr)):
                 assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
         vh[0, 1] = np.nan
         assert forces.kick(x, vh, v, w._damping, g, e, s, dt, 1e6, xh, euler, False, np.inf, np.inf)[0] == 1

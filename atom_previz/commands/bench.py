@@ -20,7 +20,7 @@ import time
 
 CHAIN_N = 32768
 BLOCK_N = 1_000_000
-BLOCK_WARM_N = 10648  # above PARALLEL_MIN_ATOMS: the warm-up compiles what the big block runs
+BLOCK_WARM_N = 17576  # 26^3, above PARALLEL_MIN_ATOMS: the warm-up compiles what the big block runs
 SWEEP = (100, 1000, 10648, 103823, 1_000_000)  # full lattice blocks: 5x5x4, 10^3, 22^3, 47^3, 100^3
 SKINS = (0.4, 0.6, 1.0)  # LAMMPS' neighbour skins (0.6 was its best here in session 4; 1.0 the issue's)
 OUR_SKINS = (0.4, "auto")  # the engine's: the scene's fixed skin and `skin: auto`

@@ -54,8 +54,9 @@ def add_bond_impulses(x, bond_start, bond_other, bond_rest, bond_law, out):
         out[i, 2] += az
 
 
-def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
-    """out[i] = J_i, the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
+@njit(cache=True, error_model="numpy")
+def gather_range(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, lo, hi):
+    """out[i] = J_i for lo <= i < hi: the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
 
     A gather: atom i sums its own bonds (CSR order, partners ascending) and
     then, into the same sum, its own Verlet-list partners (ascending; only
@@ -66,7 +67,7 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
     lim = COLLISION_DISTANCE * COLLISION_DISTANCE
     xf = x.reshape(-1)
     of = out.reshape(-1)
-    for i in prange(x.shape[0]):
+    for i in range(lo, hi):
         b = 3 * i
         xi0 = xf[b]
         xi1 = xf[b + 1]
@@ -100,8 +101,10 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
         of[b + 2] = j2
 
 
-def _kick(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo):
-    """The velocity and position update of euler / symplectic_euler, from the impulse sums in vo.
+@njit(cache=True, error_model="numpy")
+def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, lo, hi):
+    """The velocity and position update of euler / symplectic_euler of atoms lo <= i < hi, from the impulse
+    sums in vo.
 
     vo[i] becomes atom i's new velocity v + s (J - m v) + dt (gravity + ext), x_out[i] its new position
     x + dt w (w the old velocity for euler, the new one otherwise), the integrators' arithmetic term
@@ -113,7 +116,6 @@ def _kick(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi
     push=False: ext is all +0.0 (no controller pushes), so dt (gravity + ext) is the same constant for
     every atom and ext is not read.
     """
-    n = x.shape[0]
     xf = x.reshape(-1)
     vf = v.reshape(-1)
     of = vo.reshape(-1)
@@ -126,7 +128,7 @@ def _kick(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi
     nhi = 0
     nlo = 0
     if push:  # a loop of its own: reading ext in the loop below would keep it scalar
-        for i in prange(n):
+        for i in range(lo, hi):
             b = 3 * i
             m = damping[i]
             v0 = vf[b]
@@ -151,7 +153,7 @@ def _kick(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi
     a0 = dt * (g0 + 0.0)  # the push of every atom when ext is all +0.0: the same bits as with ext read
     a1 = dt * (g1 + 0.0)
     a2 = dt * (g2 + 0.0)
-    for i in prange(n):
+    for i in range(lo, hi):
         b = 3 * i
         m = damping[i]
         v0 = vf[b]
@@ -173,10 +175,57 @@ def _kick(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi
     return nbad, nhi, nlo
 
 
+CHUNK = 1024  # atoms per task of the parallel loops (a task: gather, then kick, while the chunk is in cache)
+
+
+def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
+    """out[i] = J_i for every atom (gather_range), in chunks of atoms (prange in the parallel copy)."""
+    n = x.shape[0]
+    for c in prange((n + CHUNK - 1) // CHUNK):
+        gather_range(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, c * CHUNK,
+                     min(c * CHUNK + CHUNK, n))
+
+
+def _kick(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo):
+    """kick_range over every atom, in chunks; returns the summed counts."""
+    n = x.shape[0]
+    nbad = 0
+    nhi = 0
+    nlo = 0
+    for c in prange((n + CHUNK - 1) // CHUNK):
+        r = kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, c * CHUNK,
+                       min(c * CHUNK + CHUNK, n))
+        nbad += r[0]
+        nhi += r[1]
+        nlo += r[2]
+    return nbad, nhi, nlo
+
+
+def _gather_kick(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo, v, damping, gravity, ext, s, dt,
+                 vmax2, x_out, euler, push, qhi, qlo):
+    """One euler / symplectic_euler step from the gather: per chunk of atoms their sums, then their kick, in one
+    parallel region per step (a second region costs a wake-up of the sleeping threads per step with
+    OMP_WAIT_POLICY=PASSIVE). The same bits as impulses, then kick."""
+    n = x.shape[0]
+    nbad = 0
+    nhi = 0
+    nlo = 0
+    for c in prange((n + CHUNK - 1) // CHUNK):
+        lo = c * CHUNK
+        hi = min(lo + CHUNK, n)
+        gather_range(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo, lo, hi)
+        r = kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, lo, hi)
+        nbad += r[0]
+        nhi += r[1]
+        nlo += r[2]
+    return nbad, nhi, nlo
+
+
 # numpy's error model, as in step_pairs: a division by zero (atoms that coincide mid-run) gives inf / nan, which
 # the run's speed check reports as a SimulationError in both kernels alike (python's model raised ZeroDivisionError)
 impulses, impulses_parallel = neighbors.serial_and_parallel(_impulses, error_model="numpy")
 kick, kick_parallel = neighbors.serial_and_parallel(_kick, error_model="numpy")
+gather_kick, gather_kick_parallel = neighbors.serial_and_parallel(_gather_kick, error_model="numpy")
 
 
 @njit(cache=True, inline="always")
@@ -224,7 +273,7 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
 def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt,
                vmax2, x_out, push, qhi, qlo):
     """One euler / symplectic_euler step from the Verlet pairs: the gather's impulse sums (impulses), bit for
-    bit, with each pair computed once (Newton's third law), then kick (its result returned).
+    bit, with each pair computed once (Newton's third law), then the kick (kick_range; its result returned).
 
     Serial only. Three flat loops, no loop per atom (whose varying trip counts
     mispredict): over the bonds (bond_i[e] < bond_k[e], system[22:26]), over the
@@ -238,7 +287,7 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     bonds first, then its contacts, as the gather's does.
     """
     pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo)
-    return kick(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo)
+    return kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, 0, x.shape[0])
 
 
 @njit(cache=True)

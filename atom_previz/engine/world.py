@@ -160,10 +160,10 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
         # the step reports how many new squared speeds exceed qhi and qlo: the smallest of qlo, qhi and
         # the exact maximum (a pass of its own, when some exceed qhi) bounds them
         qlo = qhi / QBOUND_STEP
-        if par:  # the gather, then the kick: both in parallel over atoms
-            forces.impulses_parallel(xa, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo)
-            nbad, nhi, nlo = forces.kick_parallel(xa, vo, va, damping, gravity, ext, s, dt, vmax2, xo, euler, push,
-                                                  qhi, qlo)
+        if par:  # per chunk of atoms the gather, then the kick, in parallel over chunks
+            nbad, nhi, nlo = forces.gather_kick_parallel(xa, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n,
+                                                         vo, va, damping, gravity, ext, s, dt, vmax2, xo, euler,
+                                                         push, qhi, qlo)
         else:
             nbad, nhi, nlo = forces.step_pairs(xa, system[22], system[23], system[24], system[25], system[21],
                                                meta[META_PAIRS], vo, euler, va, damping, gravity, ext, s, dt, vmax2,
@@ -274,12 +274,15 @@ def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
 
 
 # Scenes with at least this many atoms step in parallel when numba has more than
-# one thread (a prange region costs a few microseconds per launch, and the serial
-# step computes each pair once while the parallel gather computes it twice: on this
-# 2-core machine the crossover lies between 4096 and 10648 atoms of the bench block on a quiet
-# machine; under load from other sessions the serial step can win at 10648).
+# one thread (a prange region costs a few microseconds per launch, a thread's
+# wake-up more with OMP_WAIT_POLICY=PASSIVE, and the serial step computes each pair
+# once while the parallel gather computes it twice). On this 2-core machine, since
+# the serial kick vectorises (session 5): the bench block level at 10,648 atoms
+# (13.7-13.9 against 13.9-14.0 ns/atom-step; 17.3 against 13.8 with passive
+# threads), parallel ahead from 17,576 (11.8 against 13.9); the chain level at
+# 17,576, parallel ahead at 32,768 (21.2-21.8 against 22.8-23.3).
 # Results are bit-identical either way.
-PARALLEL_MIN_ATOMS = 8192
+PARALLEL_MIN_ATOMS = 16384
 
 
 def uses_parallel(n_atoms: int) -> bool:
