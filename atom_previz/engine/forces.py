@@ -127,6 +127,8 @@ def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push
     nbad = 0
     nhi = 0
     nlo = 0
+    # the two loops below are one written twice: with the atom's update in an inline helper the second
+    # one no longer vectorises (checked in the assembly)
     if push:  # a loop of its own: reading ext in the loop below would keep it scalar
         for i in range(lo, hi):
             b = 3 * i
