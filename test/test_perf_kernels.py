@@ -170,9 +170,10 @@ def test_impulses_match_brute_force_along_a_run(make):
 @pytest.mark.parametrize("euler", [False, True], ids=["symplectic_euler", "euler"])
 def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
     """The serial step computes each pair once, in flat loops over the bonds and the contact pairs,
-    and scatters the opposite impulse; the parallel gather computes it from both sides. Same new
-    state to the last bit (signs of zero included), at many states, and the same as the integrator's
-    formulas written in numpy on the gather's sums."""
+    and scatters the opposite impulse; the parallel step does the same in blocks of atoms; the gather
+    computes each pair from both sides. Same new state to the last bit (signs of zero included), at many
+    states, any number of blocks, and the same as the integrator's formulas written in numpy on the
+    gather's sums."""
     from atom_previz.engine import forces
 
     model = make()
@@ -200,17 +201,28 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
             vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
             nh = forces.step_pairs(x, sy[22], sy[23], sy[24], sy[25], sy[21], sy[16][neighbors.META_PAIRS], vh,
                                    *args, xh, push, qhi, qlo)
-            vg, xg = np.full_like(x, np.nan), np.full_like(x, np.nan)
+            n = len(x)
+            vg, xg = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the parallel gather, then the kick
             forces.impulses_parallel(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], vg)
-            ng = forces.kick_parallel(x, vg, v, w._damping, g, e, s, dt, 1e6, xg, euler, push, qhi, qlo)
-            vf, xf = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the parallel loop's fused region
-            nf = forces.gather_kick_parallel(x, sy[0], sy[1], sy[2], sy[3], sy[14], sy[15], vf, v, w._damping, g, e,
-                                             s, dt, 1e6, xf, euler, push, qhi, qlo)
-            assert nh == ng == nf == counts and forces.max_speed2(vh) == q.max()
-            for a, b in ((vh, vr), (xh, xr), (vg, vr), (xg, xr), (vf, vr), (xf, xr)):
+            ng = forces.kick_range(x, vg, v, w._damping, g, e, s, dt, 1e6, xg, euler, push, qhi, qlo, 0, n)
+            assert nh == ng == counts and forces.max_speed2(vh) == q.max()
+            outs = [(vh, vr), (xh, xr), (vg, vr), (xg, xr)]
+            # the parallel step: blocks of atoms, each adding the pairs from earlier blocks first; any number
+            # of blocks (empty ones too) gives the same sums
+            for blocks, kernel in ((1, forces.block_step), (2, forces.block_step_parallel), (3, forces.block_step),
+                                   (7, forces.block_step_parallel), (n + 2, forces.block_step)):
+                bounds = (np.arange(blocks + 1) * n) // blocks
+                vb, xb = np.full_like(x, np.nan), np.full_like(x, np.nan)
+                nb = kernel(x, sy[22], sy[23], sy[24], sy[25], sy[31], sy[21], sy[16][neighbors.META_PAIRS],
+                            sy[16][neighbors.META_GAP], bounds, vb, True, v, w._damping, g, e, s, dt, 1e6, xb, euler,
+                            push, qhi, qlo)
+                assert nb == counts
+                outs += [(vb, vr), (xb, xr)]
+            for a, b in outs:
                 assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
         vh[0, 1] = np.nan
-        assert forces.kick(x, vh, v, w._damping, g, e, s, dt, 1e6, xh, euler, False, np.inf, np.inf)[0] == 1
+        assert forces.kick_range(x, vh, v, w._damping, g, e, s, dt, 1e6, xh, euler, False, np.inf, np.inf, 0,
+                                 len(x))[0] == 1
 
 
 def _run(model, parallel, threads, steps=80, integrator=None):
@@ -599,31 +611,51 @@ def test_switching_between_serial_and_parallel_mid_run_changes_nothing():
     assert np.array_equal(w.state.x, ref.state.x) and np.array_equal(w.state.v, ref.state.v)
 
 
+def _parallel_rows(w: World, x: np.ndarray, upper: bool = False):
+    """neighbors.build_parallel's rows for x (full rows, or their upper halves: what parallel worlds build),
+    with the world's scene arrays."""
+    from atom_previz.engine import forces
+
+    s = w._system
+    n = x.shape[0]
+    width = 2 * w._nbr.shape[1] + 8
+    while True:
+        nbr, nbr_n = np.zeros((n, width), dtype=np.int32), np.zeros(n, dtype=np.int32)
+        meta, x_ref, grid = np.zeros(neighbors.META_SIZE, dtype=np.int64), w._x_ref.copy(), w._grid.copy()
+        if neighbors.build_parallel(x, s[4], grid[neighbors.GRID_CUTOFF], s[7], s[8], s[9], s[10], s[0], s[1],
+                                    s[11], s[12], x_ref, nbr, nbr_n, meta, s[17].copy(), s[18].copy(), grid, upper):
+            return nbr, nbr_n, x_ref[:, 3], neighbors.rows_to_pairs(nbr, nbr_n), \
+                forces.count_contacts(x, nbr, nbr_n), meta
+        width = int(meta[neighbors.META_NEED]) + 4
+
+
 @pytest.mark.parametrize("make", [lambda: random_cloud(5, n=700, box=20.0), lambda: two_strings(9)],
                          ids=["cloud-700", "strings"])
 def test_serial_grid_build_writes_the_upper_half_of_the_parallel_rows(make, monkeypatch):
-    """The serial grid build writes each pair into the lower atom's row only (all the serial step reads);
-    its rows are exactly the parallel build's with the partners below each atom left out, its margins
+    """The serial grid build writes each pair into the lower atom's row only (all the steps read); its rows
+    are exactly the gather build's (build_parallel) with the partners below each atom left out, its margins
     the same, and the pairs any reader sees are the same."""
     monkeypatch.setattr(neighbors, "SMALL_MEMBERS", 0)
     model = make()
     w = World(model)
     w.step(30)
     x = w.state.x.copy()
-    lists = []
-    for parallel in (False, True):
-        v = World(model)
-        v._pack(parallel)  # (World.parallel takes effect at the next step)
-        v.set_state(x, np.zeros_like(x))
-        pairs = v.neighbor_pairs()
-        lists.append((v._nbr.copy(), v._nbr_n.copy(), v._x_ref[:, 3].copy(), pairs, v.contacts(), v._meta.copy()))
-    (sr, sn, sm, sp, sc, smeta), (pr, pn, pm, pp, pc, pmeta) = lists
+    v = World(model)
+    v.set_state(x, np.zeros_like(x))
+    sp = v.neighbor_pairs()
+    sr, sn, sm, sc, smeta = v._nbr.copy(), v._nbr_n.copy(), v._x_ref[:, 3].copy(), v.contacts(), v._meta.copy()
+    pr, pn, pm, pp, pc, pmeta = _parallel_rows(v, x)
     assert smeta[neighbors.META_HALF] == 1 and pmeta[neighbors.META_HALF] == 0
     for i in range(model.n_atoms):
         full = pr[i, :pn[i]]
         assert np.array_equal(sr[i, :sn[i]], full[full > i])
-    assert np.array_equal(sm, pm) and np.array_equal(sp, pp) and sc == pc
+    members = model.collidable
+    assert np.array_equal(sm[members], pm[members]) and np.array_equal(sp, pp) and sc == pc
     assert smeta[neighbors.META_PAIRS] == len(sp) > 0
+    ur, un, um, up, uc, umeta = _parallel_rows(v, x, upper=True)  # the parallel worlds' build
+    assert umeta[neighbors.META_HALF] == 1 and np.array_equal(un, sn) and np.array_equal(um[members], sm[members])
+    assert all(np.array_equal(ur[i, :un[i]], sr[i, :sn[i]]) for i in range(model.n_atoms))
+    assert np.array_equal(up, sp) and uc == sc
 
 
 def test_pushes_reach_the_serial_step_and_match_the_gather():

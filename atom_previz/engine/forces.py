@@ -1,12 +1,15 @@
 """The force laws of the paper as numba kernels (Eq. 2-4), one kernel per law.
 
 Every kernel returns *impulses per tick tau* as the paper defines them; the
-integrators turn them into accelerations (impulse / tau). The parallel kernels
-gather: each atom sums its own bonds and contacts, so the result does not
-depend on thread count, and fb(i, r, k) = -fb(k, r, i) holds bit for bit
-(c_i - c_k is exactly -(c_k - c_i) in IEEE arithmetic). The serial step
-(step_pairs) computes each pair once and hands the opposite impulse to the
-partner, in an order that reproduces the gather's sums bit for bit.
+integrators turn them into accelerations (impulse / tau). The gather
+(impulses) defines the order of every sum: each atom sums its own bonds, then
+its own contacts, partners ascending, so the result does not depend on the
+thread count, and fb(i, r, k) = -fb(k, r, i) holds bit for bit (c_i - c_k is
+exactly -(c_k - c_i) in IEEE arithmetic). The steps compute each pair once and
+hand the opposite impulse to the partner, in an order that reproduces the
+gather's sums bit for bit: serially in flat loops (step_pairs, pair_sums), in
+parallel over blocks of atoms (block_step). Both then take the same vectorised
+velocity and position update (kick_range).
 """
 from __future__ import annotations
 
@@ -177,57 +180,133 @@ def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push
     return nbad, nhi, nlo
 
 
-CHUNK = 1024  # atoms per task of the parallel loops (a task: gather, then kick, while the chunk is in cache)
-
-
 def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
-    """out[i] = J_i for every atom (gather_range), in chunks of atoms (prange in the parallel copy)."""
+    """out[i] = J_i for every atom (gather_range), from full rows (both directions: the all-pairs build of
+    small scenes, or build_parallel with upper=False). The reference order of every sum: the steps
+    (step_pairs, block_step) and pair_sums give its bits (tested); prange in the parallel copy."""
     n = x.shape[0]
-    for c in prange((n + CHUNK - 1) // CHUNK):
-        gather_range(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, c * CHUNK,
-                     min(c * CHUNK + CHUNK, n))
+    for c in prange((n + 1023) // 1024):
+        gather_range(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, c * 1024,
+                     min(c * 1024 + 1024, n))
 
 
-def _kick(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo):
-    """kick_range over every atom, in chunks; returns the summed counts."""
-    n = x.shape[0]
+@njit(cache=True, inline="always")
+def _first_at_least(a, n, v):
+    """The first index p < n with a[p] >= v (a[:n] ascending), n if none."""
+    lo = 0
+    hi = n
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+def _block_step(x, bond_i, bond_k, bond_rest, bond_law, bond_gap, pairs, n_pairs, pair_gap, bounds, vo, kick, v,
+                damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo):
+    """step_pairs' result, bit for bit, in parallel over contiguous blocks of atoms, each pair still computed
+    once (but for the few between blocks). kick=False: vo gets the impulse sums only (pair_sums' result),
+    v .. qlo are not read, and the counts are 0.
+
+    Block t (atoms bounds[t] <= a < bounds[t + 1]) adds to its own atoms only, in
+    this order: the bonds from earlier blocks (their upper side: each such bond
+    computed a second time, here), its own bonds (the upper side only when the
+    upper atom is its own), the contact pairs from earlier blocks likewise, its
+    own pairs; then it takes its atoms' kick. An atom's partners in earlier
+    blocks are all below those in its own block, and those in later blocks all
+    above, so every atom still receives its terms in ascending partner order,
+    bonds first: the order of step_pairs and of the gather, whatever the number
+    of blocks. Pairs from earlier blocks are looked for among the lower atoms
+    within bond_gap / pair_gap (the largest k - i, META_GAP) below the block:
+    a boundary layer in a scene whose atom order is spatially local.
+    """
+    xf = x.reshape(-1)
+    of = vo.reshape(-1)
+    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
+    nb = bond_i.shape[0]
+    pi = pairs[0]
     nbad = 0
     nhi = 0
     nlo = 0
-    for c in prange((n + CHUNK - 1) // CHUNK):
-        r = kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, c * CHUNK,
-                       min(c * CHUNK + CHUNK, n))
-        nbad += r[0]
-        nhi += r[1]
-        nlo += r[2]
-    return nbad, nhi, nlo
-
-
-def _gather_kick(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo, v, damping, gravity, ext, s, dt,
-                 vmax2, x_out, euler, push, qhi, qlo):
-    """One euler / symplectic_euler step from the gather: per chunk of atoms their sums, then their kick, in one
-    parallel region per step (a second region costs a wake-up of the sleeping threads per step with
-    OMP_WAIT_POLICY=PASSIVE). The same bits as impulses, then kick."""
-    n = x.shape[0]
-    nbad = 0
-    nhi = 0
-    nlo = 0
-    for c in prange((n + CHUNK - 1) // CHUNK):
-        lo = c * CHUNK
-        hi = min(lo + CHUNK, n)
-        gather_range(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, vo, lo, hi)
-        r = kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, lo, hi)
-        nbad += r[0]
-        nhi += r[1]
-        nlo += r[2]
+    for t in prange(bounds.shape[0] - 1):
+        lo = bounds[t]
+        hi = bounds[t + 1]
+        for j in range(3 * lo, 3 * hi):
+            of[j] = 0.0
+        e0 = _first_at_least(bond_i, nb, lo - bond_gap)
+        e1 = _first_at_least(bond_i, nb, lo)
+        e2 = _first_at_least(bond_i, nb, hi)
+        for e in range(e0, e1):  # bonds from earlier blocks: their upper atoms of this block
+            k = np.uint32(bond_k[e])
+            if k >= lo and k < hi:
+                i = np.uint32(3 * bond_i[e])
+                k3 = np.uint32(3 * k)
+                dx = xf[k3] - xf[i]
+                dy = xf[k3 + 1] - xf[i + 1]
+                dz = xf[k3 + 2] - xf[i + 2]
+                c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
+                of[k3] -= c * dx
+                of[k3 + 1] -= c * dy
+                of[k3 + 2] -= c * dz
+        for e in range(e1, e2):  # this block's bonds
+            i = np.uint32(3 * bond_i[e])
+            k = np.uint32(bond_k[e])
+            k3 = np.uint32(3 * k)
+            dx = xf[k3] - xf[i]
+            dy = xf[k3 + 1] - xf[i + 1]
+            dz = xf[k3 + 2] - xf[i + 2]
+            c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
+            of[i] += c * dx
+            of[i + 1] += c * dy
+            of[i + 2] += c * dz
+            if k < hi:  # a later block's atom: its block adds this term
+                of[k3] -= c * dx
+                of[k3 + 1] -= c * dy
+                of[k3 + 2] -= c * dz
+        p0 = _first_at_least(pi, n_pairs, lo - pair_gap)
+        p1 = _first_at_least(pi, n_pairs, lo)
+        p2 = _first_at_least(pi, n_pairs, hi)
+        for p in range(p0, p1):  # contact pairs from earlier blocks
+            k = np.uint32(pairs[1, p])
+            if k >= lo and k < hi:
+                i = np.uint32(3 * pairs[0, p])
+                k3 = np.uint32(3 * k)
+                dx = xf[k3] - xf[i]
+                dy = xf[k3 + 1] - xf[i + 1]
+                dz = xf[k3 + 2] - xf[i + 2]
+                c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
+                of[k3] -= c * dx
+                of[k3 + 1] -= c * dy
+                of[k3 + 2] -= c * dz
+        for p in range(p1, p2):  # this block's pairs
+            i = np.uint32(3 * pairs[0, p])
+            k = np.uint32(pairs[1, p])
+            k3 = np.uint32(3 * k)
+            dx = xf[k3] - xf[i]
+            dy = xf[k3 + 1] - xf[i + 1]
+            dz = xf[k3 + 2] - xf[i + 2]
+            c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
+            of[i] += c * dx
+            of[i + 1] += c * dy
+            of[i + 2] += c * dz
+            if k < hi:
+                of[k3] -= c * dx
+                of[k3 + 1] -= c * dy
+                of[k3 + 2] -= c * dz
+        if kick:
+            r = kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, lo, hi)
+            nbad += r[0]
+            nhi += r[1]
+            nlo += r[2]
     return nbad, nhi, nlo
 
 
 # numpy's error model, as in step_pairs: a division by zero (atoms that coincide mid-run) gives inf / nan, which
 # the run's speed check reports as a SimulationError in both kernels alike (python's model raised ZeroDivisionError)
 impulses, impulses_parallel = neighbors.serial_and_parallel(_impulses, error_model="numpy")
-kick, kick_parallel = neighbors.serial_and_parallel(_kick, error_model="numpy")
-gather_kick, gather_kick_parallel = neighbors.serial_and_parallel(_gather_kick, error_model="numpy")
+block_step, block_step_parallel = neighbors.serial_and_parallel(_block_step, error_model="numpy")
 
 
 @njit(cache=True, inline="always")
@@ -330,13 +409,16 @@ def damping_impulse(v: np.ndarray, damping: np.ndarray) -> np.ndarray:
 # The "system" tuple bundles what a force evaluation needs (numba passes it as
 # one heterogeneous tuple; see world.World for how it is built):
 #   0 bond_start 1 bond_other 2 bond_rest 3 bond_law
-#   4 members 5 skin 6 cutoff (the scene's; builds read grid[GRID_CUTOFF], which skin: auto moves) 7 group 8 group_index 9 rule 10 self_gap
+#   4 members 5 skin 6 cutoff (the scene's; builds read grid[GRID_CUTOFF], which skin: auto moves)
+#   7 group 8 group_index 9 rule 10 self_gap
 #   11 pair_start 12 pair_other 13 x_ref 14 nbr 15 nbr_n 16 meta
-#   17 cell_start 18 cell_atoms 19 grid 20 parallel (bool)
-#   21 pairs: (2, capacity) int32, the upper half of the rows as (i, k) pairs, i < k (serial lists only;
-#      meta[META_PAIRS] of them; neighbors.upper_pairs)
+#   17 cell_start 18 cell_atoms 19 grid 20 parallel (bool: build_parallel's upper rows, block_step_parallel)
+#   21 pairs: (2, capacity) int32, the upper half of the rows as (i, k) pairs, i < k (meta[META_PAIRS]
+#      of them; neighbors.upper_pairs, after every build)
 #   22 .. 25 each bond once as (i, k, rest, law), i < k, sorted by (i, k) (step_pairs)
 #   26 allow matrix of a small scene ((0, 0) otherwise) 27 28 29 its work arrays (neighbors.build_small)
+#   30 bounds: the atom blocks of the parallel step (block_step), T + 1 ascending atom indices (T = 1 serially)
+#   31 the largest k - i of the bonds 22, 23 (0 without bonds)
 @njit(cache=True)
 def ensure_list(x, system):
     """Keep the Verlet list valid for x; False if it needs wider rows or more pairs (the caller grows them)."""
@@ -345,14 +427,16 @@ def ensure_list(x, system):
             neighbors.auto_skin(x, system[13], system[4], system[16], system[19])
         if not _build(x, system):
             return False
-        if not system[20] and not neighbors.upper_pairs(system[14], system[15], system[21], system[16]):
+        if not neighbors.upper_pairs(system[14], system[15], system[21], system[16]):
             return False
     return True
 
 
 @njit(cache=True)
 def _build(x, system):
-    """One list build: all pairs for a small scene (system[26] non-empty), else serial or parallel by system[20]."""
+    """One list build: all pairs for a small scene (system[26] non-empty), else the grid build: in parallel
+    (system[20]) the gather build of the rows' upper halves, serially the build that examines each pair once
+    (the same rows and margins)."""
     cutoff = system[19][neighbors.GRID_CUTOFF]
     if system[26].shape[0] > 0:
         return neighbors.build_small(x, system[4], cutoff, system[26], system[27], system[28], system[29],
@@ -360,7 +444,7 @@ def _build(x, system):
     if system[20]:
         return neighbors.build_parallel(x, system[4], cutoff, system[7], system[8], system[9], system[10],
                                         system[0], system[1], system[11], system[12], system[13], system[14],
-                                        system[15], system[16], system[17], system[18], system[19])
+                                        system[15], system[16], system[17], system[18], system[19], True)
     return neighbors.build(x, system[4], cutoff, system[7], system[8], system[9], system[10],
                            system[0], system[1], system[11], system[12], system[13], system[14],
                            system[15], system[16], system[17], system[18], system[19])
@@ -375,8 +459,11 @@ def evaluate(x, system, out):
     """
     if not ensure_list(x, system):
         return False
-    if system[20]:
-        impulses_parallel(x, system[0], system[1], system[2], system[3], system[14], system[15], out)
+    if system[20]:  # pair_sums' result, in parallel over blocks of atoms
+        meta = system[16]
+        block_step_parallel(x, system[22], system[23], system[24], system[25], system[31], system[21],
+                            meta[neighbors.META_PAIRS], meta[neighbors.META_GAP], system[30], out, False, out,
+                            system[2], system[2], out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0)
     else:  # impulses()'s result, bit for bit, each pair once, from the pairs ensure_list wrote
         pair_sums(x, system[22], system[23], system[24], system[25], system[21], system[16][neighbors.META_PAIRS],
                   out)

@@ -38,7 +38,8 @@ META_NCELLS = 6  # cells in the grid of the last build
 META_PAIRS = 7  # pairs (i < k) in the upper half of the rows (upper_pairs; serial lists only)
 META_BUILT_AT = 8  # META_EVALS at the last build (auto_skin)
 META_HALF = 9  # 1: the rows hold only their upper half, partners k > i (the serial grid build); 0: full rows
-META_SIZE = 10
+META_GAP = 10  # the largest k - i of the pairs upper_pairs wrote (how far back a block's incoming pairs start)
+META_SIZE = 11
 
 # grid array layout (float64): lo0 lo1 lo2, cell size, dims0 dims1 dims2 (bin_members), then
 GRID_CUTOFF = 7  # the cutoff (2 + skin) the next build lists pairs within
@@ -321,17 +322,19 @@ def serial_and_parallel(py_func, **options):
 
 
 def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bond_other, pair_start,
-           pair_other, x_ref, nbr, nbr_n, meta, cell_start, cell_atoms, grid):
-    """Build the full (both directions) Verlet list of the member atoms.
+           pair_other, x_ref, nbr, nbr_n, meta, cell_start, cell_atoms, grid, upper):
+    """Build the Verlet list of the member atoms, each atom from its whole neighbourhood (a gather: every pair
+    examined from both sides, each atom writing only its own row and margin, so it runs in parallel).
 
-    Each member's row: its allowed partners within the cutoff, ascending.
+    Each member's row: its allowed partners within the cutoff, ascending; upper=True keeps only the
+    partners k > i, the serial build's rows (what the steps read), with the same margins.
     Returns False when the rows are too narrow (meta[META_NEED] tells the width needed).
     The loop body is written out (no helper calls): numba's per-call array
     bookkeeping would cost more than the distance test.
     """
     n = x.shape[0]
     meta[META_VALID] = 0
-    meta[META_HALF] = 0  # full rows
+    meta[META_HALF] = 1 if upper else 0
     for i in prange(n):
         nbr_n[i] = 0
     m = members.shape[0]
@@ -439,6 +442,8 @@ def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, b
                         continue
                     if dd > cutoff2:  # the nearest allowed partner left out sets the margin
                         near2 = dd
+                        continue
+                    if upper and k < i:
                         continue
                     if cnt < width:  # insert into the sorted row
                         q = cnt
@@ -773,8 +778,8 @@ def build_small(x, members, cutoff, allow, sbuf, hit, hidx, x_ref, nbr, nbr_n, m
 def upper_pairs(nbr, nbr_n, pairs, meta):
     """pairs[:, p] = (i, k) for every row entry k > i, by i then k (rows are sorted): the serial step's list.
 
-    meta[META_PAIRS] = their number: meta[META_USED], or half of it when full rows (symmetric) hold each
-    pair twice. The
+    meta[META_GAP] = the largest k - i among them; meta[META_PAIRS] = their number: meta[META_USED], or
+    half of it when full rows (symmetric) hold each pair twice. The
     loop writes every entry and advances only past upper ones (no branch: 21 -> 7 ns per atom on the
     chain), so pairs needs one column to spare. False (pairs not written, the list marked invalid) when
     it has fewer than that number + 1 columns: the caller grows it.
@@ -786,12 +791,15 @@ def upper_pairs(nbr, nbr_n, pairs, meta):
         return False
     last = pairs.shape[1] - 1
     p = 0
+    gap = 0
     for i in range(nbr_n.shape[0]):
         for q in range(nbr_n[i]):
             k = nbr[i, q]
             pairs[0, p] = i
             pairs[1, p] = k
             p = min(p + (k > i), last)  # min: never past the array, even if a row broke the symmetry
+            gap = max(gap, k - i)
+    meta[META_GAP] = gap
     if p != count:
         raise AssertionError("upper_pairs: the neighbour rows do not hold the pairs their build counted")
     return True

@@ -117,12 +117,6 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
     meta = system[16]
     x_ref = system[13]
     skin = system[5]
-    bond_start = system[0]
-    bond_other = system[1]
-    bond_rest = system[2]
-    bond_law = system[3]
-    nbr = system[14]
-    nbr_n = system[15]
     par = system[20]
     s = dt / tau
     vmax2 = max_speed * max_speed
@@ -160,10 +154,11 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
         # the step reports how many new squared speeds exceed qhi and qlo: the smallest of qlo, qhi and
         # the exact maximum (a pass of its own, when some exceed qhi) bounds them
         qlo = qhi / QBOUND_STEP
-        if par:  # per chunk of atoms the gather, then the kick, in parallel over chunks
-            nbad, nhi, nlo = forces.gather_kick_parallel(xa, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n,
-                                                         vo, va, damping, gravity, ext, s, dt, vmax2, xo, euler,
-                                                         push, qhi, qlo)
+        if par:  # the same step in parallel over blocks of atoms
+            nbad, nhi, nlo = forces.block_step_parallel(xa, system[22], system[23], system[24], system[25], system[31],
+                                                        system[21], meta[META_PAIRS], meta[neighbors.META_GAP],
+                                                        system[30], vo, True, va, damping, gravity, ext, s, dt, vmax2,
+                                                        xo, euler, push, qhi, qlo)
         else:
             nbad, nhi, nlo = forces.step_pairs(xa, system[22], system[23], system[24], system[25], system[21],
                                                meta[META_PAIRS], vo, euler, va, damping, gravity, ext, s, dt, vmax2,
@@ -391,6 +386,7 @@ class World:
         up = rows < cols  # each bond once, as (i, k) with i < k, sorted (the serial step's Newton half)
         bup_start, self._bup_other, self._bup_rest, self._bup_law = _csr(n, rows[up], cols[up], rest[up], law[up])
         self._bup_i = np.repeat(np.arange(n, dtype=np.int64), np.diff(bup_start))
+        self._bond_gap = int((self._bup_other - self._bup_i).max()) if self._bup_i.size else 0
         del up, bup_start
         del rows, cols, rest, law
         p = model.pairs
@@ -403,9 +399,9 @@ class World:
         # small scenes build their lists over all pairs (neighbors.build_small)
         plain = neighbors.plain_rules(model.rule, model.self_gap, self._pair_start[-1] > 0)
         small = 0 < m <= neighbors.small_limit(plain)
-        # rows: 8 wide to start; 4 for a world that steps serially with the grid build, whose rows hold only
-        # their upper half (half the partners): 16 B/atom less at 10^6 atoms. Rows grow when a build needs it.
-        width = 8 if uses_parallel(n) or small else 4
+        # rows: 4 wide to start with the grid build, whose rows hold only their upper half (half the partners):
+        # 16 B/atom less at 10^6 atoms; 8 with the all-pairs build (full rows). Rows grow when a build needs it.
+        width = 8 if small else 4
         self._nbr = np.zeros((n, width if m else 0), dtype=np.int32)
         self._nbr_n = np.zeros(n, dtype=np.int32)
         self._pairs = np.zeros((2, 1), dtype=np.int32)  # the serial step's pairs (+ upper_pairs' spare column)
@@ -465,14 +461,14 @@ class World:
 
     def _pack(self, parallel: bool) -> None:
         m = self._m
-        if self._system is not None and self._system[20] != parallel:
-            self._meta[META_VALID] = 0  # a parallel build does not write the serial step's pairs
+        blocks = max(1, min(numba.get_num_threads(), m.n_atoms)) if parallel else 1
+        bounds = (np.arange(blocks + 1, dtype=np.int64) * m.n_atoms) // blocks  # the parallel step's atom blocks
         self._system = (self._bond_start, self._bond_other, self._bond_rest, self._bond_law,
                         self._members, float(m.skin), 2.0 + float(m.skin), m.group, m.group_index, m.rule,
                         m.self_gap, self._pair_start, self._pair_other, self._x_ref, self._nbr,
                         self._nbr_n, self._meta, self._cell_start, self._cell_atoms, self._grid, bool(parallel),
                         self._pairs, self._bup_i, self._bup_other, self._bup_rest, self._bup_law,
-                        self._allow, self._sbuf, self._hit, self._hidx)
+                        self._allow, self._sbuf, self._hit, self._hidx, bounds, self._bond_gap)
 
     def _use_parallel(self) -> bool:
         if self.parallel is not None:
