@@ -270,14 +270,13 @@ def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
 
 # Scenes with at least this many atoms step in parallel when numba has more than
 # one thread (a prange region costs a few microseconds per launch, a thread's
-# wake-up more with OMP_WAIT_POLICY=PASSIVE, and the serial step computes each pair
-# once while the parallel gather computes it twice). On this 2-core machine, since
-# the serial kick vectorises (session 5): the bench block level at 10,648 atoms
-# (13.7-13.9 against 13.9-14.0 ns/atom-step; 17.3 against 13.8 with passive
-# threads), parallel ahead from 17,576 (11.8 against 13.9); the chain level at
-# 17,576, parallel ahead at 32,768 (21.2-21.8 against 22.8-23.3).
+# wake-up more with OMP_WAIT_POLICY=PASSIVE). On this 2-core machine, with the
+# parallel step in blocks (session 5, numba's default waiting, best of 3): the
+# bench block 13.5-13.7 against 10.7-17.3 ns/atom-step at 4096-8000 atoms,
+# 13.8 against 11.3 at 10,648; the chain 20.7 against 17.4-22.3 at 4096-8000,
+# 21.2 against 16.5 at 10,648. With passive threads parallel pays from ~17,576.
 # Results are bit-identical either way.
-PARALLEL_MIN_ATOMS = 16384
+PARALLEL_MIN_ATOMS = 10000
 
 
 def uses_parallel(n_atoms: int) -> bool:
