@@ -237,6 +237,42 @@ def _run(model, parallel, threads, steps=80, integrator=None):
         numba.set_num_threads(before)
 
 
+def _touching_blocks(side: int = 9):
+    """Two lattice blocks (spacing 1.9: every neighbour in contact) where the second block's last atoms
+    touch the first block's first: contact pairs between atoms ~n apart in index (the block step's
+    largest index gap), beside the pairs within each block."""
+    from atom_previz.bench.scenes import _with_atoms
+
+    g = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), axis=-1).reshape(-1, 3) * 1.9
+    b = g.copy()
+    b[:, 0] -= side * 1.9 - 0.1
+    x = np.concatenate([g, b])
+    v = np.random.default_rng(2).normal(0.0, 0.5, size=x.shape)
+    base = build_model({"tau": 0.5, "dt": 0.01, "atoms": {"positions": [[0.0, 0.0, 0.0]],
+                        "velocities": [[0.0, 0.0, 0.0]]}, "collisions": "all", "damping": 0.1}, source="<blocks>")
+    return _with_atoms(base, x, v, np.zeros((0, 2), dtype=np.int64), np.zeros(0), law=1)
+
+
+@pytest.mark.parametrize("scene", ["chain", "touching-blocks"])
+@pytest.mark.parametrize("integrator", ["symplectic_euler", "velocity_verlet"])
+def test_grid_scenes_step_the_same_serially_and_in_blocks(scene, integrator):
+    """Scenes above the all-pairs build's size: the serial build and step against the parallel build of
+    upper rows and the block step (2 threads when numba has them, else the same blocks serially), with
+    rebuilds, and pairs between blocks (near the boundary on the chain; ~n apart in index on the blocks)."""
+    from atom_previz.bench.scenes import chain_model
+
+    model = chain_model(2744, steps=200) if scene == "chain" else _touching_blocks()
+    assert model.n_atoms > neighbors.small_limit(True)
+    ref = _run(model, False, 1, steps=150, integrator=integrator)
+    w = World(model, integrator=integrator)
+    w.parallel = True
+    w.step(150)
+    assert w.neighbor_builds > 1 and w._system[30].shape[0] - 1 == numba.get_num_threads()
+    gap = w._meta[neighbors.META_GAP]
+    assert gap > (model.n_atoms // 2 if scene == "touching-blocks" else 0)
+    assert np.array_equal(w.state.x, ref[0]) and np.array_equal(w.state.v, ref[1])
+
+
 @pytest.mark.parametrize("integrator", ["symplectic_euler", "euler", "velocity_verlet", "rk4"])
 def test_bit_identical_across_runs_threads_and_kernels(integrator, build):
     model = two_strings(5)
