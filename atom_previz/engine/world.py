@@ -99,12 +99,12 @@ def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, ta
     return done, status
 
 
-QBOUND_STEP = 1.21  # the thresholds of the serial loop's speed bound: qlo = qhi / 1.21 (speeds 10 % apart)
+QBOUND_STEP = 1.21  # the thresholds of the in-place loop's speed bound: qlo = qhi / 1.21 (speeds 10 % apart)
 
 
 # --- the in-place loop for euler and symplectic_euler -------------------------
-# Per step: the impulse sums (serially each pair once, step_pairs; in parallel a
-# gather per atom), then the kick into the second state buffer, counted against
+# Per step: the impulse sums, each pair once (serially step_pairs; in parallel
+# block_step, over blocks of atoms), then the kick into the second state buffer, counted against
 # the speed check; a margin pass only when the displacement bound says an atom
 # may have left its margin (a list rebuild if one did). The buffers swap only
 # when every atom checked out, so a blow-up keeps the last good state. Same
