@@ -58,53 +58,6 @@ def add_bond_impulses(x, bond_start, bond_other, bond_rest, bond_law, out):
 
 
 @njit(cache=True, error_model="numpy")
-def gather_range(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, lo, hi):
-    """out[i] = J_i for lo <= i < hi: the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
-
-    A gather: atom i sums its own bonds (CSR order, partners ascending) and
-    then, into the same sum, its own Verlet-list partners (ascending; only
-    pairs closer than 2 push), so the sum runs in the same order whatever the
-    thread count, the skin or the moment the list was built. Written out, with no helper calls
-    inside the loop (numba's per-call array bookkeeping would dominate); flat views as in pair_sums.
-    """
-    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
-    xf = x.reshape(-1)
-    of = out.reshape(-1)
-    for i in range(lo, hi):
-        b = 3 * i
-        xi0 = xf[b]
-        xi1 = xf[b + 1]
-        xi2 = xf[b + 2]
-        j0 = 0.0  # one sum per atom: its bonds, then its contacts (step_pairs adds in this order too)
-        j1 = 0.0
-        j2 = 0.0
-        for e in range(bond_start[i], bond_start[i + 1]):
-            k = 3 * bond_other[e]
-            dx = xf[k] - xi0
-            dy = xf[k + 1] - xi1
-            dz = xf[k + 2] - xi2
-            d2 = dx * dx + dy * dy + dz * dz
-            c = bond_coefficient(d2, bond_rest[e], bond_law[e])
-            j0 += c * dx
-            j1 += c * dy
-            j2 += c * dz
-        for p in range(nbr_n[i]):
-            k = 3 * nbr[i, p]
-            dx = xf[k] - xi0
-            dy = xf[k + 1] - xi1
-            dz = xf[k + 2] - xi2
-            # min{0, 1 - 4/|d|^2}: no branch (half the partners touch: a branch would mispredict);
-            # a partner not touching adds an exact zero
-            c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
-            j0 += c * dx
-            j1 += c * dy
-            j2 += c * dz
-        of[b] = j0
-        of[b + 1] = j1
-        of[b + 2] = j2
-
-
-@njit(cache=True, error_model="numpy")
 def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, lo, hi):
     """The velocity and position update of euler / symplectic_euler of atoms lo <= i < hi, from the impulse
     sums in vo.
@@ -181,13 +134,53 @@ def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push
 
 
 def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
-    """out[i] = J_i for every atom (gather_range), from full rows (both directions: the all-pairs build of
-    small scenes, or build_parallel with upper=False). The reference order of every sum: the steps
-    (step_pairs, block_step) and pair_sums give its bits (tested); prange in the parallel copy."""
-    n = x.shape[0]
-    for c in prange((n + 1023) // 1024):
-        gather_range(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out, c * 1024,
-                     min(c * 1024 + 1024, n))
+    """out[i] = J_i, the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
+
+    A gather: atom i sums its own bonds (CSR order, partners ascending) and
+    then, into the same sum, its own Verlet-list partners (ascending; only
+    pairs closer than 2 push), so the sum runs in the same order whatever the
+    thread count, the skin or the moment the list was built. Written out, with no helper calls
+    inside the loop (numba's per-call array bookkeeping would dominate); flat views as in pair_sums.
+
+    It reads full rows (both directions: the all-pairs build of small scenes, or build_parallel with
+    upper=False) and defines the order of every sum: the steps (step_pairs, block_step) and pair_sums give
+    its bits (tested). prange over atoms in the parallel copy.
+    """
+    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
+    xf = x.reshape(-1)
+    of = out.reshape(-1)
+    for i in prange(x.shape[0]):
+        b = 3 * i
+        xi0 = xf[b]
+        xi1 = xf[b + 1]
+        xi2 = xf[b + 2]
+        j0 = 0.0  # one sum per atom: its bonds, then its contacts (step_pairs adds in this order too)
+        j1 = 0.0
+        j2 = 0.0
+        for e in range(bond_start[i], bond_start[i + 1]):
+            k = 3 * bond_other[e]
+            dx = xf[k] - xi0
+            dy = xf[k + 1] - xi1
+            dz = xf[k + 2] - xi2
+            d2 = dx * dx + dy * dy + dz * dz
+            c = bond_coefficient(d2, bond_rest[e], bond_law[e])
+            j0 += c * dx
+            j1 += c * dy
+            j2 += c * dz
+        for p in range(nbr_n[i]):
+            k = 3 * nbr[i, p]
+            dx = xf[k] - xi0
+            dy = xf[k + 1] - xi1
+            dz = xf[k + 2] - xi2
+            # min{0, 1 - 4/|d|^2}: no branch (half the partners touch: a branch would mispredict);
+            # a partner not touching adds an exact zero
+            c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
+            j0 += c * dx
+            j1 += c * dy
+            j2 += c * dz
+        of[b] = j0
+        of[b + 1] = j1
+        of[b + 2] = j2
 
 
 @njit(cache=True, inline="always")
@@ -221,6 +214,10 @@ def _block_step(x, bond_i, bond_k, bond_rest, bond_law, bond_gap, pairs, n_pairs
     of blocks. Pairs from earlier blocks are looked for among the lower atoms
     within bond_gap / pair_gap (the largest k - i, META_GAP) below the block:
     a boundary layer in a scene whose atom order is spatially local.
+
+    One block, [0, n), gives step_pairs' bits too, but serial worlds keep step_pairs: this kernel with
+    one block measured 26-33 against 21-24 ns/atom-step on the chain, 17-26 against 14-16 ms on 4.6
+    (session 5, interleaved A/B).
     """
     xf = x.reshape(-1)
     of = vo.reshape(-1)

@@ -35,9 +35,9 @@ META_NEED = 3  # row width a failed build needed (capacity overflow)
 META_FCACHE = 4  # 1 when the integrator's cached impulses match the current positions
 META_EVALS = 5  # force evaluations done (for cost accounting)
 META_NCELLS = 6  # cells in the grid of the last build
-META_PAIRS = 7  # pairs (i < k) in the upper half of the rows (upper_pairs; serial lists only)
+META_PAIRS = 7  # pairs (i < k) in the upper half of the rows (upper_pairs, after every build)
 META_BUILT_AT = 8  # META_EVALS at the last build (auto_skin)
-META_HALF = 9  # 1: the rows hold only their upper half, partners k > i (the serial grid build); 0: full rows
+META_HALF = 9  # 1: the rows hold only their upper half, partners k > i (the grid builds); 0: full rows
 META_GAP = 10  # the largest k - i of the pairs upper_pairs wrote (how far back a block's incoming pairs start)
 META_SIZE = 11
 
@@ -598,7 +598,7 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
                     rf[4 * k + 3] = min(rf[4 * k + 3], far)
                     if dd > cutoff2:
                         continue
-                elif dd > cutoff2 and dd >= near_i and dd >= x_ref[k, 3]:
+                elif dd > cutoff2 and dd >= near_i and dd >= rf[4 * k + 3]:
                     continue
                 # the collision rules (pair_allowed), written out
                 gk = group[k]
