@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from atom_previz.engine import SimulationError, World, build_model, load_scene
+from atom_previz.engine import SimulationError, World, load_scene
 
 ROOT = Path(__file__).resolve().parent.parent
 

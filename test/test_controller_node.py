@@ -3,7 +3,6 @@ import json
 import subprocess
 import sys
 
-import pytest
 from ros_helpers import ROOT, Client, domain_id, ros_env, start_sim, stop
 
 

@@ -220,7 +220,7 @@ def main(args) -> int:
         result["machine"]["threading_layer"] = numba.threading_layer()
     except ValueError:
         pass
-    _log(args, f"32,768-atom bonded chain ...")
+    _log(args, "32,768-atom bonded chain ...")
     result["chain"] = bench_chain(args, reps, peer)
     _log(args, f"the same chain packed closer (spacing {DENSE_SPACING:g}: several times the contacts per atom) ...")
     result["chain_dense"] = bench_chain(args, reps, peer, spacing=DENSE_SPACING, two_cores=False)

@@ -20,7 +20,7 @@ from atom_previz.engine.integrators import EVALS_PER_STEP, ORDER
 
 from . import sweep as sw
 from .runner import ENERGY_GROSS, ENERGY_SECULAR, scene_model
-from .scenes import approach_scene, bond_omega, small_bond_scene
+from .scenes import approach_scene, bond_omega
 
 LONG_SCENE = "paper_4_1_bond"
 

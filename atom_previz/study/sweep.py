@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .runner import n_steps, run, scene_model
+from .runner import run, scene_model
 from .scenes import K_MAX, QUICK_SCENES, STUDY_SCENES
 
 INTEGRATOR_NAMES = ("euler", "symplectic_euler", "velocity_verlet", "rk4")

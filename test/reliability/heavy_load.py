@@ -25,7 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
-from ros_helpers import ROOT, Client, domain_id, ros_env, start_sim, stop  # noqa: E402
+from ros_helpers import Client, domain_id, ros_env, start_sim, stop  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 FLOOD_ATOMS = int(os.environ.get("FLOOD_ATOMS", 1000))  # e.g. FLOOD_ATOMS=10000 make reliability
