@@ -391,17 +391,6 @@ def test_colcon_build_installs_a_working_sim(tmp_path):
     assert str(share) in err + out  # it ran the installed package, on the installed default scene
 
 
-def test_sim_yaml_matches_the_node_defaults():
-    import yaml
-
-    from atom_previz.ros.node import DEFAULTS, find_sim_yaml
-
-    path = find_sim_yaml()
-    assert path is not None and path.name == "sim.yaml"
-    params = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
-    assert params == {k: d for k, (d, _, _) in DEFAULTS.items()}
-
-
 def test_package_xml_and_setup_cfg_for_ros2_run():
     import configparser
     import xml.etree.ElementTree as ET

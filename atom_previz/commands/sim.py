@@ -5,29 +5,30 @@ import argparse
 
 
 def add_arguments(p) -> None:
-    # no rclpy here: `python -m atom_previz --help` must work without ROS
-    p.add_argument("scene", metavar="SCENE", nargs="?",
-                   help="a scene file or a packaged scene's name (parameter `scene`; default from config/sim.yaml)")
-    p.add_argument("--integrator", help="parameter `integrator` (default: the scene's)")
-    p.add_argument("--dt", type=float, help="parameter `dt` (default: the scene's)")
-    p.add_argument("--real-time-factor", "--rtf", dest="real_time_factor", type=float,
-                   help="parameter `real_time_factor` (1 = real time, 0 = as fast as possible)")
-    p.add_argument("--publish-rate", dest="publish_rate", type=float, help="parameter `publish_rate` (Hz)")
-    p.add_argument("--frame-id", dest="frame_id", help="parameter `frame_id`")
-    p.add_argument("--command-timeout", dest="command_timeout", type=float, help="parameter `command_timeout`")
-    p.add_argument("--max-force", dest="max_force", type=float, help="parameter `max_force`")
-    p.add_argument("--no-markers", dest="markers", action="store_false", default=None, help="do not publish ~/markers")
-    p.add_argument("--no-cloud", dest="cloud", action="store_false", default=None, help="do not publish ~/cloud")
-    p.add_argument("--bonds", dest="bonds", action="store_true", default=None, help="add bonds to ~/markers")
-    p.add_argument("--paused", dest="paused", action="store_true", default=None, help="start paused")
-    p.add_argument("--record", metavar="DIR", help="parameter `record`: record a bag into DIR")
-    p.add_argument("--record-rate", dest="record_rate", type=float, help="parameter `record_rate` (Hz of sim time)")
+    """One flag per node parameter, from its table (atom_previz.ros.params, no rclpy: --help works without ROS)."""
+    from atom_previz.ros.params import PARAMETERS
+
+    for prm in PARAMETERS:
+        if prm.name == "scene":
+            p.add_argument("scene", metavar="SCENE", nargs="?",
+                           help=f"parameter `scene`: {prm.description} (default from config/sim.yaml)")
+        elif prm.type is bool:
+            p.add_argument(prm.flag, *prm.flags, dest=prm.name, action="store_false" if prm.default else "store_true",
+                           default=None, help=f"parameter `{prm.name}` := {str(not prm.default).lower()} "
+                                              f"(true: {prm.description})")
+        else:
+            values = f" ({prm.range_text})" if prm.range_text else ""
+            p.add_argument(prm.flag, *prm.flags, dest=prm.name, type=prm.type,
+                           help=f"parameter `{prm.name}`: {prm.description}{values}")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None,
                    help="ROS arguments (remapping, -p name:=value, --params-file FILE), as for any node")
 
 
-FLAG_PARAMS = ("scene", "integrator", "dt", "real_time_factor", "publish_rate", "frame_id", "command_timeout",
-               "max_force", "markers", "cloud", "bonds", "paused", "record", "record_rate")
+def overrides(args) -> dict:
+    """The parameters given as flags (flags win over --ros-args -p)."""
+    from atom_previz.ros.params import NAMES
+
+    return {k: getattr(args, k) for k in NAMES if getattr(args, k, None) is not None}
 
 
 def main(args) -> int:

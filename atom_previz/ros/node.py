@@ -14,11 +14,9 @@ from __future__ import annotations
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from rclpy.exceptions import ParameterException
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -33,34 +31,15 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
-from atom_previz.engine import INTEGRATORS, SceneError, SimulationError, World, load_scene
+from atom_previz.engine import SceneError, SimulationError, World, load_scene
 from atom_previz.ros import messages
 from atom_previz.ros.commands import CommandError, Commands
+from atom_previz.ros.params import PARAMETERS, ParamError, check, load_defaults, validate
 from atom_previz.ros.schedule import RateMeter, Schedule
 
 NODE_NAME = "atom_previz"
 
-# name -> (default, description, read_only). config/sim.yaml holds the same defaults
-# (a test keeps them equal); the file wins where it is found.
-DEFAULTS = {
-    "scene": ("paper_4_6_nonrigid_strings", "a scene file or a packaged scene's name", True),
-    "integrator": ("", "euler | symplectic_euler | velocity_verlet | rk4; empty = the scene's", True),
-    "dt": (0.0, "integration step (scene time units); 0 = the scene's", True),
-    "real_time_factor": (1.0, "simulation seconds per wall second; 0 = as fast as possible", False),
-    "publish_rate": (30.0, "Hz (wall time) of ~/markers and ~/cloud", False),
-    "frame_id": ("world", "frame of every published header", False),
-    "markers": (True, "publish ~/markers", False),
-    "cloud": (True, "publish ~/cloud", False),
-    "bonds": (False, "add a LINE_LIST of bonds to ~/markers", False),
-    "command_timeout": (0.5, "simulation seconds a force command holds; 0 = until replaced", False),
-    "max_force": (100.0, "force/torque magnitudes are clamped to this; 0 = no clamp", False),
-    "paused": (False, "simulation paused (also the ~/pause service)", False),
-    "record": ("", "bag directory to record into (rosbag2, MCAP); empty = no recording", True),
-    "record_rate": (30.0, "Hz of simulation time at which states are recorded", True),
-}
-
 MIN_LOOP_RATE = 100.0  # Hz: the stepping granularity when publish_rate is lower
-MAX_PUBLISH_RATE = 1000.0
 DIAGNOSTICS_PERIOD = 1.0  # s wall
 RTF_WINDOW = 2.0  # s wall over which the achieved real-time factor is measured
 WARN_PERIOD = 2.0  # s wall between two warnings of one kind
@@ -74,80 +53,8 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=
                          durability=DurabilityPolicy.VOLATILE)
 
 
-class ParamError(ValueError):
-    """A bad parameter value: one line naming the parameter."""
-
-
 class StartupError(RuntimeError):
     """The node cannot start (bad scene, bad parameter): one line."""
-
-
-# --- parameters ---------------------------------------------------------------------------------
-def find_sim_yaml() -> Path | None:
-    """config/sim.yaml in the source tree, else share/atom_previz/config/sim.yaml of an install."""
-    from atom_previz.engine.scene import packaged_file
-
-    return packaged_file("sim.yaml")
-
-
-def load_defaults() -> dict:
-    """Parameter defaults: DEFAULTS, updated from config/sim.yaml when found."""
-    values = {k: d for k, (d, _, _) in DEFAULTS.items()}
-    path = find_sim_yaml()
-    if path is None:
-        return values
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-        params = next(iter(data.values()))["ros__parameters"]
-    except Exception as e:  # noqa: BLE001 - a broken defaults file is a one-line startup error
-        raise StartupError(f"{path}: cannot read parameter defaults: {' '.join(str(e).split())}")
-    for k, v in params.items():
-        if k in values:
-            values[k] = v
-    return values
-
-
-def _number(name, value, lo=None, lo_open=False, hi=None):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParamError(f"parameter {name}: must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParamError(f"parameter {name}: must be finite, got {value!r}")
-    if lo is not None and (v < lo or (lo_open and v == lo)):
-        raise ParamError(f"parameter {name}: must be {'>' if lo_open else '>='} {lo:g}, got {value!r}")
-    if hi is not None and v > hi:
-        raise ParamError(f"parameter {name}: must be <= {hi:g}, got {value!r}")
-    return v
-
-
-def validate(name: str, value):
-    """A parameter value -> its checked, normalised value; ParamError naming it otherwise."""
-    if name in ("scene", "frame_id", "integrator", "record"):
-        if not isinstance(value, str):
-            raise ParamError(f"parameter {name}: must be a string, got {value!r}")
-        if name == "scene" and not value:
-            raise ParamError("parameter scene: must name a scene file or packaged scene")
-        if name == "frame_id" and not value:
-            raise ParamError("parameter frame_id: must not be empty")
-        if name == "integrator" and value and value not in INTEGRATORS:
-            raise ParamError(f"parameter integrator: {value!r} is not one of {', '.join(INTEGRATORS)} "
-                             "(or empty for the scene's)")
-        return value
-    if name in ("markers", "cloud", "bonds", "paused"):
-        if not isinstance(value, bool):
-            raise ParamError(f"parameter {name}: must be true or false, got {value!r}")
-        return value
-    if name == "dt":
-        return _number(name, value, lo=0.0)
-    if name == "real_time_factor":
-        return _number(name, value, lo=0.0, hi=1e6)
-    if name == "record_rate":
-        return _number(name, value, lo=0.0, lo_open=True, hi=1e6)
-    if name == "publish_rate":
-        return _number(name, value, lo=0.0, lo_open=True, hi=MAX_PUBLISH_RATE)
-    if name in ("command_timeout", "max_force"):
-        return _number(name, value, lo=0.0)
-    raise ParamError(f"unknown parameter {name}")
 
 
 # --- the node -------------------------------------------------------------------------------------
@@ -159,16 +66,17 @@ class SimNode(Node):
         super().__init__(NODE_NAME, parameter_overrides=[Parameter(k, value=v) for k, v in (overrides or {}).items()],
                          **node_kwargs)
         self.p = {}
-        for name, (_, desc, ro) in DEFAULTS.items():
-            d = ParameterDescriptor(description=desc, read_only=ro, dynamic_typing=True)
-            value = self.declare_parameter(name, defaults[name], d).value
-            self.p[name] = validate(name, value)  # ParamError -> caller (startup)
-        known = set(DEFAULTS) | {"use_sim_time", "start_type_description_service"}
+        for prm in PARAMETERS:
+            d = ParameterDescriptor(description=prm.description, read_only=not prm.run_time, dynamic_typing=True,
+                                    additional_constraints=prm.range_text)
+            value = self.declare_parameter(prm.name, defaults[prm.name], d).value
+            self.p[prm.name] = validate(prm.name, value)  # ParamError -> caller (startup)
+        known = {prm.name for prm in PARAMETERS} | {"use_sim_time", "start_type_description_service"}
         unknown = sorted(n for n in getattr(self, "_parameter_overrides", {})
                          if n not in known and not n.startswith("qos_overrides."))
         if unknown:
             self.get_logger().warning(f"ignoring unknown parameter(s) {', '.join(unknown)} "
-                                      f"(parameters: {', '.join(DEFAULTS)})")
+                                      f"(parameters: {', '.join(prm.name for prm in PARAMETERS)})")
         try:
             model = load_scene(self.p["scene"])
         except SceneError as e:
@@ -218,7 +126,8 @@ class SimNode(Node):
         self._episode = 0
         self._open_recorder()
         self._make_timer()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self.get_logger().info(
             f"scene {self.model.name} ({self.model.source}): {self.model.n_atoms} atoms in "
             f"{len(self.model.components)} component(s), {len(self.model.actuators)} actuator(s); "
@@ -505,18 +414,25 @@ class SimNode(Node):
         return super().destroy_node()
 
     # --- parameters at run time -----------------------------------------------------------------
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        new = {}
+
+    def _check_parameters(self, params) -> SetParametersResult:
+        """On-set callback: accept or refuse the whole set (params.check); changes nothing."""
         for prm in params:
-            if prm.name not in DEFAULTS:
+            if prm.name not in self.p:
                 continue  # e.g. use_sim_time: rclpy's own
-            try:
-                new[prm.name] = validate(prm.name, prm.value)
-            except ParamError as e:
-                self._warn("param", f"rejected: {e}")
-                return SetParametersResult(successful=False, reason=str(e))
+            error = check(prm.name, prm.value)
+            if error is not None:
+                self._warn("param", f"rejected: {error}")
+                return SetParametersResult(successful=False, reason=error)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params) -> None:
+        """Post-set callback: the accepted values take effect."""
         now = time.monotonic()
-        for name, value in new.items():
+        for prm in params:
+            if prm.name not in self.p:
+                continue
+            name, value = prm.name, validate(prm.name, prm.value)
             old = self.p[name]
             self.p[name] = value
             if name == "real_time_factor" and value != old:
@@ -532,14 +448,13 @@ class SimNode(Node):
                 self.commands.timeout = value
             elif name == "max_force":
                 self.commands.max_force = value
-        return SetParametersResult(successful=True)
 
 
 # --- entry points -------------------------------------------------------------------------------------
 def _overrides(args) -> dict:
-    from atom_previz.commands.sim import FLAG_PARAMS
+    from atom_previz.commands.sim import overrides
 
-    return {k: getattr(args, k) for k in FLAG_PARAMS if getattr(args, k, None) is not None}
+    return overrides(args)
 
 
 def _make_node(overrides: dict) -> "SimNode":
