@@ -24,8 +24,8 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "sim = atom_previz.ros.node:main",
-            "controller = atom_previz.ros.controller:main",
+            "sim = atom_previz.commands.sim:console",
+            "controller = atom_previz.commands.controller:console",
             "play = atom_previz.commands.play:console",
         ],
     },

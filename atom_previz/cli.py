@@ -9,6 +9,8 @@ import argparse
 import importlib
 import sys
 
+from atom_previz.console import OneLineParser
+
 # command -> (module, one-line help)
 COMMANDS = {
     "run": ("atom_previz.commands.run", "run a scene headless and print a summary or the final state"),
@@ -25,13 +27,6 @@ COMMANDS = {
     "advise": ("atom_previz.commands.advise", "the cheapest integrator and dt for a scene under an error tolerance"),
     "bench": ("atom_previz.commands.bench", "benchmark the engine (and LAMMPS if installed) on the same scenes"),
 }
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse that reports a bad flag as one line, never a usage dump."""
-
-    def error(self, message):  # noqa: D401 - argparse API
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -61,8 +56,3 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     return int(importlib.import_module(args._module).main(args) or 0)
 
-
-def fail(message: str, code: int = 2) -> int:
-    """Print a user error as one line on stderr; return the exit code."""
-    print(f"atom_previz: error: {message}", file=sys.stderr)
-    return code

@@ -407,4 +407,4 @@ def test_package_xml_and_setup_cfg_for_ros2_run():
     cfg.read(ROOT / "setup.cfg")
     assert cfg["develop"]["script_dir"] == "$base/lib/atom_previz"
     assert cfg["install"]["install_scripts"] == "$base/lib/atom_previz"
-    assert "sim = atom_previz.ros.node:main" in (ROOT / "setup.py").read_text()
+    assert "sim = atom_previz.commands.sim:console" in (ROOT / "setup.py").read_text()

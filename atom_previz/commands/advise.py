@@ -18,7 +18,7 @@ def main(args) -> int:
     import json
     import math
 
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.engine import SceneError
     from atom_previz.study.advise import advise
     from atom_previz.study.executors import make_executor

@@ -199,7 +199,7 @@ def write_chart(rows: list[dict], path: str) -> None:
 def main(args) -> int:
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # threads sleep, not spin, between steps (shared cores)
     from atom_previz.bench import peer as lmp
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
 
     if args.reps < 1:
         return fail(f"--reps must be >= 1, got {args.reps}")

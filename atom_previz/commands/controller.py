@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def add_arguments(p) -> None:
@@ -12,8 +13,26 @@ def add_arguments(p) -> None:
                    help="ROS arguments (remapping, -p name:=value), as for any node")
 
 
-def main(args) -> int:
-    from atom_previz.ros.controller import run
+def run(args, ros_argv) -> int:
+    from atom_previz.ros.controller import ControllerNode, StartupError
+    from atom_previz.ros.spin import spin
 
+    return spin(lambda: ControllerNode(args.weights, args.rate, args.sim), ros_argv, (StartupError,))
+
+
+def main(args) -> int:
     ros_argv = ["controller"] + (["--ros-args", *args.ros_args] if args.ros_args is not None else [])
     return run(args, ros_argv)
+
+
+def console(argv=None) -> int:
+    """Console script `controller` (what `ros2 run atom_previz controller` executes)."""
+    from rclpy.utilities import remove_ros_args
+
+    from atom_previz.console import OneLineParser
+
+    argv = list(sys.argv if argv is None else argv)
+    parser = OneLineParser(prog="controller", description="the atom_previz MLP controller node")
+    add_arguments(parser)
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    return run(args, argv)

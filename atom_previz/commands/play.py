@@ -14,7 +14,7 @@ def add_arguments(p) -> None:
 def main(args) -> int:
     import math
 
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.record.reader import Bag, BagError
 
     if not (math.isfinite(args.rate) and args.rate > 0):
@@ -59,7 +59,7 @@ def console() -> int:
     """Console script `play` (`ros2 run atom_previz play BAG [--ros-args ...]`)."""
     from rclpy.utilities import remove_ros_args
 
-    from atom_previz.cli import OneLineParser
+    from atom_previz.console import OneLineParser
 
     argv = list(sys.argv)
     parser = OneLineParser(prog="play", description=__doc__.split(":", 1)[1].strip())

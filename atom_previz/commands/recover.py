@@ -7,7 +7,7 @@ def add_arguments(p) -> None:
 
 
 def main(args) -> int:
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.record.reader import BagError, recover
 
     try:

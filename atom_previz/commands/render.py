@@ -7,7 +7,8 @@ from pathlib import Path
 def add_arguments(p) -> None:
     p.add_argument("source", metavar="BAG_OR_SCENE",
                    help="a bag directory / .mcap file, or a scene file or packaged scene name (run headless)")
-    p.add_argument("-o", "--output", required=True, metavar="FILE", help="the picture to write (.png, .svg, .pdf, .gif)")
+    p.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="the picture to write (.png, .svg, .pdf, .gif)")
     p.add_argument("--plot", choices=("x", "y", "z"), help="plot this coordinate of atoms against the iteration")
     p.add_argument("--gif", action="store_true", help="write an animation (GIF) instead of a filmstrip")
     p.add_argument("--view", choices=("auto", "xy", "xz", "yz", "iso"), default="auto",
@@ -22,7 +23,7 @@ def add_arguments(p) -> None:
 
 
 def main(args) -> int:
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.record import render as r
 
     out = Path(args.output)

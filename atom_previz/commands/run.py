@@ -28,7 +28,7 @@ def add_arguments(p) -> None:
 def main(args) -> int:
     import numpy as np
 
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.engine import SceneError, SimulationError, World, load_scene
 
     if args.steps is not None and args.steps < 0:
@@ -100,7 +100,7 @@ def _run_recorded(world, steps, args):
     """Step the world, writing a state at every record tick; None when it ran to the end."""
     import signal
 
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.engine import SimulationError
 
     stopped = []

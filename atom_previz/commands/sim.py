@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def add_arguments(p) -> None:
@@ -31,8 +32,40 @@ def overrides(args) -> dict:
     return {k: getattr(args, k) for k in NAMES if getattr(args, k, None) is not None}
 
 
-def main(args) -> int:
-    from atom_previz.ros.node import run
+def run(args, ros_argv: list[str]) -> int:
+    """Start the node with CLI flags `args` (override parameters) and ROS arguments; spin until stopped."""
+    from atom_previz.console import fail
+    from atom_previz.ros.node import StartupError, make_node
+    from atom_previz.ros.params import ParamError, check
+    from atom_previz.ros.spin import spin
 
+    given = overrides(args)
+    for name, value in given.items():
+        error = check(name, value)
+        if error is not None:
+            return fail(error)
+    return spin(lambda: make_node(given), ros_argv, (ParamError, StartupError))
+
+
+def main(args) -> int:
     ros_argv = ["atom_previz"] + (["--ros-args", *args.ros_args] if args.ros_args is not None else [])
     return run(args, ros_argv)
+
+
+def console(argv: list[str] | None = None) -> int:
+    """Console script `sim` (what `ros2 run atom_previz sim` executes): flags, then --ros-args."""
+    from rclpy.utilities import remove_ros_args
+
+    from atom_previz.console import OneLineParser
+
+    argv = list(sys.argv if argv is None else argv)
+    parser = OneLineParser(prog="sim", description="the atom_previz ROS 2 node")
+    add_arguments(parser)
+    try:
+        user = remove_ros_args(argv)[1:]
+    except Exception as e:  # noqa: BLE001 - a malformed --ros-args: one line
+        print(f"sim: error: --ros-args: {e}", file=sys.stderr)
+        return 2
+    args = parser.parse_args(user)
+    args.ros_args = None
+    return run(args, argv)

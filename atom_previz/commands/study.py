@@ -6,7 +6,8 @@ def add_arguments(p) -> None:
     p.add_argument("--scenes", nargs="+", metavar="SCENE",
                    help="study scene names (default: all; --quick: a small set); see atom_previz.study.scenes")
     p.add_argument("--quick", action="store_true", help="a small sweep that finishes in under a minute")
-    p.add_argument("--out", default="docs/study", help="output folder for PNG charts, results.md/csv (default docs/study)")
+    p.add_argument("--out", default="docs/study",
+                   help="output folder for PNG charts, results.md/csv (default docs/study)")
     p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask distributed scheduler, e.g. tcp://host:8786")
     p.add_argument("--serial", action="store_true", help="run everything in this process")
@@ -14,7 +15,7 @@ def add_arguments(p) -> None:
 
 
 def main(args) -> int:
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.engine import SceneError
     from atom_previz.study.executors import make_executor
     from atom_previz.study.study import run_study

@@ -15,7 +15,7 @@ def main(args) -> int:
     import shlex
     import sys
 
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.control.train import train
 
     if args.generations < 1 or args.seeds_per_eval < 1:

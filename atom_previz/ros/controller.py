@@ -1,7 +1,7 @@
 """The `controller` node: a trained MLP policy in the loop over ROS 2.
 
     ros2 run atom_previz controller [--weights FILE] [--rate HZ] [--sim /atom_previz]
-    python -m atom_previz controller ...
+    python -m atom_previz controller ...          (both start in atom_previz/commands/controller.py)
 
 Subscribes the sim's `~/cloud` (atom positions and velocities, component
 index per point), computes the task's features, and publishes one force
@@ -12,7 +12,6 @@ sim is reset (its time goes backwards) it simply carries on from the new state.
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
 from rclpy.node import Node
@@ -91,27 +90,3 @@ class ControllerNode(Node):
         self.pub.publish(Float64MultiArray(data=[float(c) for c in forces.ravel()]))
         self.last = t
         self.sent += 1
-
-
-def run(args, ros_argv) -> int:
-    from atom_previz.ros.spin import spin
-
-    return spin(lambda: ControllerNode(args.weights, args.rate, args.sim), ros_argv, (StartupError,))
-
-
-def main(argv=None) -> int:
-    """Console script `controller` (what `ros2 run atom_previz controller` executes)."""
-    from rclpy.utilities import remove_ros_args
-
-    from atom_previz.cli import OneLineParser
-    from atom_previz.commands.controller import add_arguments
-
-    argv = list(sys.argv if argv is None else argv)
-    parser = OneLineParser(prog="controller", description="the atom_previz MLP controller node")
-    add_arguments(parser)
-    args = parser.parse_args(remove_ros_args(argv)[1:])
-    return run(args, argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

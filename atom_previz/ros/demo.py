@@ -40,7 +40,7 @@ def run(args) -> int:
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import Float64MultiArray
 
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.engine import load_scene
     from atom_previz.ros import messages
 

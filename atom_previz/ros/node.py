@@ -1,5 +1,6 @@
 """The `sim` node: runs a World on an absolute wall-clock schedule, takes force
-commands, publishes the atoms. Interface in docs/node.md (and ARCHITECTURE.md).
+commands, publishes the atoms. Interface in docs/node.md; its parameters in
+atom_previz/ros/params.py; started by atom_previz/commands/sim.py:
 
     ros2 run atom_previz sim [SCENE] [flags] [--ros-args ...]
     python -m atom_previz sim [SCENE] [flags] [--ros-args ...]
@@ -80,11 +81,11 @@ class SimNode(Node):
         try:
             model = load_scene(self.p["scene"])
         except SceneError as e:
-            raise StartupError(f"parameter scene: {e}")
+            raise StartupError(f"parameter scene: {e}") from None
         try:
             self.world = World(model, integrator=self.p["integrator"] or None, dt=self.p["dt"] or None)
         except ValueError as e:
-            raise StartupError(f"parameter dt/integrator: {e}")
+            raise StartupError(f"parameter dt/integrator: {e}") from None
         self.model = self.world.model
 
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", VIS_QOS)
@@ -373,7 +374,8 @@ class SimNode(Node):
         from atom_previz.record.session import WorldRecorder
 
         directory = self.p["record"] + (f".reset{self._episode}" if self._episode else "")
-        rec = WorldRecorder(self.world, directory, rate=self.p["record_rate"], namespace=self.get_fully_qualified_name(),
+        rec = WorldRecorder(self.world, directory, rate=self.p["record_rate"],
+                            namespace=self.get_fully_qualified_name(),
                             frame_id=self.p["frame_id"], bonds=self.p["bonds"],
                             on_error=lambda text: self.get_logger().error(f"recording: {text}"),
                             info={"node": self.get_fully_qualified_name(),
@@ -450,53 +452,10 @@ class SimNode(Node):
                 self.commands.max_force = value
 
 
-# --- entry points -------------------------------------------------------------------------------------
-def _overrides(args) -> dict:
-    from atom_previz.commands.sim import overrides
-
-    return overrides(args)
-
-
-def _make_node(overrides: dict) -> "SimNode":
+# --- start-up ---------------------------------------------------------------------------------------
+def make_node(overrides: dict) -> SimNode:
+    """SimNode with parameter overrides; rclpy's refusal of a value is a one-line ParamError."""
     try:
         return SimNode(overrides)
     except ParameterException as e:
         raise ParamError(f"parameter: {' '.join(str(e).split())}") from None
-
-
-def run(args, ros_argv: list[str]) -> int:
-    """Start the node with CLI flags `args` (override parameters) and ROS arguments; spin until stopped."""
-    from atom_previz.cli import fail
-    from atom_previz.ros.spin import spin
-
-    overrides = _overrides(args)
-    for name, value in overrides.items():
-        try:
-            validate(name, value)
-        except ParamError as e:
-            return fail(str(e))
-    return spin(lambda: _make_node(overrides), ros_argv, (ParamError, StartupError))
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Console script `sim` (what `ros2 run atom_previz sim` executes)."""
-    from rclpy.utilities import remove_ros_args
-
-    from atom_previz.cli import OneLineParser
-    from atom_previz.commands import sim
-
-    argv = list(sys.argv if argv is None else argv)
-    parser = OneLineParser(prog="sim", description="the atom_previz ROS 2 node")
-    sim.add_arguments(parser)
-    try:
-        user = remove_ros_args(argv)[1:]
-    except Exception as e:  # noqa: BLE001
-        print(f"sim: error: --ros-args: {e}", file=sys.stderr)
-        return 2
-    args = parser.parse_args(user)
-    args.ros_args = None
-    return run(args, argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -18,7 +18,7 @@ def ros_error(e: Exception) -> str:
 
 def spin(make_node, ros_argv: list[str], user_errors: tuple = ()) -> int:
     """rclpy.init(ros_argv); node = make_node(); spin. A user error while starting is one line (exit 2)."""
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
 
     try:
         rclpy.init(args=ros_argv)

@@ -176,7 +176,7 @@ def _legend(fig):
 
 def slip_map(results, path):
     plt = _plt()
-    from .study import linear_slip_speed
+    from .scenes import linear_slip_speed
 
     cfg = results["config"]
     speeds = sorted({k[3] for k in results["slip"]})

@@ -7,6 +7,8 @@ smooth, so the integrators' classical orders apply).
 """
 from __future__ import annotations
 
+import math
+
 # omega of a single nonlinear bond at its rest length (see small_bond_scene)
 TAU = 0.01
 
@@ -30,6 +32,11 @@ def small_bond_scene(amplitude: float = 0.01, rest: float = 2.0, tau: float = TA
 def bond_omega(tau: float = TAU) -> float:
     """Angular frequency of a nonlinear bond's small oscillation: 2 / sqrt(tau)."""
     return 2.0 / tau ** 0.5
+
+
+def linear_slip_speed(rest: float, tau: float = TAU) -> float:
+    """Continuous-time threshold for a linear bond: relative KE u^2/4 > barrier r^2 / (2 tau)."""
+    return rest * math.sqrt(2.0 / tau)
 
 
 def approach_scene(u: float, rest: float | None, law: str = "nonlinear", tau: float = TAU,

@@ -20,7 +20,7 @@ from atom_previz.engine.integrators import EVALS_PER_STEP, ORDER
 
 from . import sweep as sw
 from .runner import ENERGY_GROSS, ENERGY_SECULAR, scene_model
-from .scenes import approach_scene, bond_omega
+from .scenes import approach_scene, bond_omega, linear_slip_speed
 
 LONG_SCENE = "paper_4_1_bond"
 
@@ -172,11 +172,6 @@ def map_thresholds(results) -> dict:
         if r["status"] != "ok" and (key not in th or u < th[key][0]):
             th[key] = (u, r["status"])
     return th
-
-
-def linear_slip_speed(rest: float, tau: float = 0.01) -> float:
-    """Continuous-time threshold for a linear bond: relative KE u^2/4 > barrier r^2 / (2 tau)."""
-    return rest * math.sqrt(2.0 / tau)
 
 
 # --------------------------------------------------------------------------- outputs
