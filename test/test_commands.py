@@ -121,3 +121,15 @@ def test_commands_drive_the_world(model):
     v = w.state.v
     np.testing.assert_allclose(v[12:].mean(axis=0), [0, 1.0 * 100 * model.dt, 0], rtol=1e-9, atol=1e-12)
     np.testing.assert_array_equal(v[:12], 0.0)
+
+
+def test_actuator_forces_spread_as_the_in_process_control_does(model):
+    """One rule (engine.state.spread_force): ~/actuators and Control.set_actuators give the same bits."""
+    from atom_previz.engine.state import Control
+
+    forces = np.array([[0.3, -1.7, 2.9], [1e-3, 7.0, -0.1]])
+    cmd = Commands(model)
+    cmd.set_actuators(forces.ravel(), now=0.0)
+    ctl = Control(model.n_atoms)
+    ctl.set_actuators(model.actuators, forces)
+    np.testing.assert_array_equal(field(cmd, model), ctl.force)

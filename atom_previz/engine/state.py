@@ -19,6 +19,15 @@ class State:
         return State(self.x.copy(), self.v.copy(), self.time, self.step)
 
 
+def spread_force(out: np.ndarray, atoms, force) -> None:
+    """Add a total force 3-vector to `out` spread evenly over `atoms` (an index array or a slice):
+    F / n on each of the n atoms, so their centroid accelerates at F / n (unit masses)."""
+    if isinstance(atoms, slice):
+        out[atoms] += force / (atoms.stop - atoms.start)
+    else:
+        np.add.at(out, atoms, force / len(atoms))
+
+
 class Control:
     """External forces on atoms, in the scene's units: the acceleration of a
     unit-mass atom (length / time^2). They add to gravity and hold until changed.
@@ -39,7 +48,7 @@ class Control:
         for a in actuators:
             self.force[a.atoms] = 0.0
         for a, f in zip(actuators, forces):
-            np.add.at(self.force, a.atoms, f / len(a.atoms))
+            spread_force(self.force, a.atoms, f)
 
     def set_atoms(self, atoms, force) -> None:
         """Set the same force (3-vector) on each of the given atoms."""

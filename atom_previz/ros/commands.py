@@ -5,7 +5,8 @@ atom, i.e. atom radii per time unit squared):
 
 * a wrench on a *target* (a component, or an actuator ``component/actuator``):
   the force F (world frame) is the total force on the target's n atoms, spread
-  evenly (F / n each, so the centroid accelerates at F / n); the torque T acts
+  evenly (F / n each, so the centroid accelerates at F / n: engine.state.spread_force,
+  the rule the in-process Control.set_actuators uses too); the torque T acts
   about the target's centroid and becomes per-atom forces f_i = w x r_i with
   I w = T (I = sum |r_i|^2 1 - r_i r_i^T, unit masses), which sum to zero
   force and give torque T. Components of T about an axis the target cannot turn
@@ -24,10 +25,11 @@ import math
 
 import numpy as np
 
+from atom_previz.engine.state import spread_force
 
 # Axes about which the target's inertia is below this fraction of its largest are dropped: a torque about a
-# nearly straight string's own axis would otherwise need unbounded per-atom forces (found by fuzzing:
-# 25 about a slightly bent 5-atom string gave 22,000 per atom, max_force notwithstanding, and a blow-up).
+# nearly straight string's own axis would otherwise need unbounded per-atom forces, max_force notwithstanding
+# (docs/reliability.md).
 TORQUE_RCOND = 1e-3
 
 
@@ -202,12 +204,8 @@ class Commands:
         for name, (f, tq, _) in self.wrenches.items():
             target = self.targets[name]
             idx = target.index()
-            n = target.count
             if f.any():
-                if target.sl is not None:
-                    out[idx] += f / n
-                else:
-                    np.add.at(out, idx, f / n)
+                spread_force(out, idx, f)
             if tq.any():
                 r = x[idx] - x[idx].mean(axis=0)
                 inertia = np.eye(3) * np.einsum("ij,ij->", r, r) - r.T @ r
@@ -221,5 +219,5 @@ class Commands:
             forces = self.actuator_forces[0]
             for act, f in zip(self.actuators, forces):
                 if f.any():
-                    np.add.at(out, act.atoms, f / act.count)
+                    spread_force(out, act.atoms, f)
         return True
