@@ -13,7 +13,9 @@ $(STAMP): requirements.txt constraints.txt
 	$(PY) -m pip install -q -r requirements.txt -c constraints.txt
 	touch $(STAMP)
 
+# lint first (ruff.toml), then the tests
 test: $(STAMP)
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest
 
 # the ROS 2 node on the default scene (config/sim.yaml); extra flags: make sim ARGS="--rtf 0.5"

@@ -66,10 +66,10 @@ def bench_messages(sizes) -> None:
         w = World(m)
         st = w.state
         rep = 30 if m.n_atoms <= 20000 else 15
-        c = time_it(lambda: M.point_cloud_cdr(m, st, 1.0), rep)
-        k = time_it(lambda: M.marker_array_cdr(m, st, 1.0), rep)
-        co = time_it(lambda: M.point_cloud(m, st, 1.0), 5)
-        ko = time_it(lambda: M.marker_array(m, st, 1.0), 3)
+        c = time_it(lambda m=m, st=st: M.point_cloud_cdr(m, st, 1.0), rep)
+        k = time_it(lambda m=m, st=st: M.marker_array_cdr(m, st, 1.0), rep)
+        co = time_it(lambda m=m, st=st: M.point_cloud(m, st, 1.0), 5)
+        ko = time_it(lambda m=m, st=st: M.marker_array(m, st, 1.0), 3)
         print(f"{m.n_atoms:>8} {c * 1e3:>8.2f}ms {k * 1e3:>10.2f}ms {co * 1e3:>8.1f}ms {ko * 1e3:>10.1f}ms")
 
 
@@ -100,8 +100,10 @@ def bench_node(sizes, seconds: float) -> None:
                     client.subscribe(MarkerArray, "/atom_previz/markers", raw=True)
                     client.subscribe(Clock, "/clock")
                     client.subscribe(DiagnosticArray, "/diagnostics")
-                    client.spin_until(lambda: proc.poll() is not None or client.count["/diagnostics"] >= 2, 180,
-                                      "the node to warm up")
+                    def warm(proc=proc, client=client):
+                        return proc.poll() is not None or client.count["/diagnostics"] >= 2
+
+                    client.spin_until(warm, 180, "the node to warm up")
                     if proc.poll() is not None:
                         print(f"{m.n_atoms:>8} node failed: {stop(proc)[2].strip()[-300:]}")
                         continue

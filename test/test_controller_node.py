@@ -61,5 +61,6 @@ def test_controller_bad_weights_is_one_line(tmp_path):
     bad = tmp_path / "w.json"
     bad.write_text("not json")
     r = subprocess.run([sys.executable, "-m", "atom_previz", "controller", "--weights", str(bad)], cwd=ROOT,
-                       capture_output=True, text=True, timeout=60, env=ros_env(domain_id(109), {"PYTHONPATH": str(ROOT)}))
+                       capture_output=True, text=True, timeout=60,
+                       env=ros_env(domain_id(109), {"PYTHONPATH": str(ROOT)}))
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "not a controller weights file" in r.stderr

@@ -312,8 +312,8 @@ def test_sigterm_in_the_middle_of_publishing_stops_cleanly(tmp_path):
             proc = start_sim([str(path), "--real-time-factor", "0", "--publish-rate", "200", "--record", str(bag)],
                              dom)
             n0 = client.count.get("/atom_previz/cloud", 0)
-            client.spin_until(lambda: proc.poll() is not None or client.count.get("/atom_previz/cloud", 0) > n0 + 5,
-                              120, "clouds from the busy node")
+            client.spin_until(lambda proc=proc, n0=n0: proc.poll() is not None
+                              or client.count.get("/atom_previz/cloud", 0) > n0 + 5, 120, "clouds from the busy node")
             assert proc.poll() is None, stop(proc)
             client.spin_for(random.Random(it).uniform(0.05, 0.4))
             code, out, err = stop(proc)
@@ -328,7 +328,7 @@ def test_bad_startup_is_one_line():
                  ["--integrator", "leapfrog"], ["--ros-args", "--bogus"], ["--dt", "abc"]):
         proc = start_sim(args, domain_id(1))
         proc.wait(timeout=60)
-        code, (out, err) = proc.returncode, output(proc)
+        code, (_, err) = proc.returncode, output(proc)
         lines = [ln for ln in err.splitlines() if ln.strip()]
         assert code == 2 and len(lines) == 1 and "error" in lines[0], (args, err)
         assert "Traceback" not in err

@@ -88,7 +88,7 @@ def test_mcap_records_as_rosbag2_writes_them(bag_dir):
         records = [(m.name, m.metadata) for m in r.iter_metadata()]
         metas = dict(records)  # the last of each name
         by_topic = {}
-        for sch, ch, msg in r.iter_messages():
+        for _sch, ch, msg in r.iter_messages():
             by_topic.setdefault(ch.topic, []).append(msg.log_time)
     assert s.statistics.message_count == sum(len(v) for v in by_topic.values())
     assert s.statistics.chunk_count == len(s.chunk_indexes) > 1

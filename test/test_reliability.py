@@ -371,7 +371,8 @@ def test_garbage_over_dds_is_counted_and_the_node_stays_up(tmp_path):
             v = client.spin_until(counted, 20, "all commands counted in /diagnostics")
         except AssertionError:
             d = client.last.get("/diagnostics")
-            raise AssertionError(f"{bad} bad of {len(payloads)}: {[(kv.key, kv.value) for kv in d.status[0].values]}")
+            raise AssertionError(f"{bad} bad of {len(payloads)}: "
+                                 f"{[(kv.key, kv.value) for kv in d.status[0].values]}") from None
         assert (int(v["commands_rejected"]), int(v["commands_accepted"])) == (bad, len(payloads) - bad)
         assert 50 < bad < 350
         t0 = client.fresh("/clock").clock

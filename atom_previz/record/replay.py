@@ -72,7 +72,7 @@ def bag_commands_and_states(bag_path, dt: float):
     commands, states = [], {}
     with open(find_mcap(bag_path), "rb") as f:
         # file order = the order the node received them (log_time_order could reorder equal times)
-        for sch, ch, msg in make_reader(f).iter_messages(log_time_order=False):
+        for _sch, ch, msg in make_reader(f).iter_messages(log_time_order=False):
             step = _step_of(msg.log_time, dt)
             if ch.topic.endswith("/wrench"):
                 m = deserialize_message(msg.data, WrenchStamped)

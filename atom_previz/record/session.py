@@ -22,7 +22,7 @@ NAMESPACE = "/atom_previz"
 
 
 def topic_types(namespace: str = NAMESPACE) -> dict:
-    """topic -> message class of everything a bag holds (the node's interface, ARCHITECTURE.md)."""
+    """topic -> message class of everything a bag holds (the node's interface, docs/node.md)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
     from rosgraph_msgs.msg import Clock
@@ -58,7 +58,8 @@ def scene_info(model, rate: float, extra: dict | None = None) -> dict:
     from atom_previz import __version__
 
     info = {
-        "atom_previz": __version__, "scene": model.name, "scene_source": str(model.source), "description": model.description,
+        "atom_previz": __version__, "scene": model.name, "scene_source": str(model.source),
+        "description": model.description,
         "atoms": model.n_atoms, "bonds": model.n_bonds, "dt": repr(float(model.dt)), "tau": repr(float(model.tau)),
         "integrator": model.integrator, "record_rate": repr(float(rate)),
         "components": json.dumps([[c.name, c.start, c.stop] for c in model.components]),

@@ -8,8 +8,8 @@ Python. The two big messages come in two flavours:
   (CDR bytes, exactly what ``rclpy.serialization.serialize_message`` gives),
   assembled with numpy from a per-model template. Publish them with
   ``publisher.publish(data)`` or write them straight into an MCAP/rosbag2 file.
-  This is the fast path: rclpy's own conversion of a 100k-point message takes
-  tens to hundreds of milliseconds.
+  This is the fast path: rclpy's own conversion of a big message is far slower
+  (figures in docs/node.md).
 * ``marker_array`` / ``point_cloud`` return the message objects (built from the
   same bytes) for code that wants to inspect or modify them.
 

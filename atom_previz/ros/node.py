@@ -366,7 +366,7 @@ class SimNode(Node):
         response.message = f"t = {st.time:.9g} (step {st.step})"
         return response
 
-    # --- recording (issue 4; atom_previz.record) ---------------------------------------------------
+    # --- recording (atom_previz.record; docs/recording.md) ------------------------------------------------
     def _open_recorder(self) -> None:
         """Start recording into parameter `record` (episode n > 0 after a reset: `record`.reset<n>)."""
         if not self.p["record"]:

@@ -39,7 +39,7 @@ comps = args.components.split(",")
 rng = random.Random(0)
 nan = float("nan")
 msgs = []
-for i in range(4096):  # pre-built: the flood measures the node, not message construction here
+for _ in range(4096):  # pre-built: the flood measures the node, not message construction here
     r = rng.random()
     if r < 0.85:
         m = WrenchStamped()

@@ -121,7 +121,8 @@ def test_a_10k_per_second_command_flood_keeps_the_real_time_factor(tmp_path, rec
         received = int(v["commands_accepted"]) + int(v["commands_rejected"]) - (
             int(d0["commands_accepted"]) + int(d0["commands_rejected"]))
         after = sim.measure(3.0)
-        figures = {"atoms": FLOOD_ATOMS, "recording": record, "flood": result, "rtf_before": base["rtf"], "rtf_during": during["rtf"],
+        figures = {"atoms": FLOOD_ATOMS, "recording": record, "flood": result, "rtf_before": base["rtf"],
+                   "rtf_during": during["rtf"],
                    "node_rtf_min_during": during["node_rtf_min"], "rtf_after": after["rtf"],
                    "commands_handled": received, "handled_fraction": round(received / result["sent"], 3),
                    "release_seen_within_s": round(release_s, 2), "max_active_during": during["max_active"],
