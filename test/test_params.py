@@ -96,3 +96,12 @@ def test_good_values_pass_and_numbers_become_floats():
 def test_only_the_documented_parameters_change_at_run_time():
     fixed = {p.name for p in PARAMETERS if not p.run_time}
     assert fixed == {"scene", "integrator", "dt", "record", "record_rate"}
+
+
+def test_an_integer_parameter_checks_as_the_others():
+    """The table takes integer parameters too (a port, say): whole numbers in their range only."""
+    port = params.Param("port", int, 8765, "a TCP port", False, lo=1, hi=65535)
+    assert port.check(8765) is None and port.range_text == "[1, 65535]" and port.flag == "--port"
+    assert "must be an integer" in port.check(8765.0)
+    assert "must be <= 65535" in port.check(70000)
+    assert "must be a number" in port.check(True)

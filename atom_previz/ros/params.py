@@ -29,7 +29,7 @@ class Param:
     non-empty when `required`, and one of `choices` (or empty) when given."""
 
     name: str
-    type: type  # str, float or bool
+    type: type  # str, float, int or bool
     default: object
     description: str
     run_time: bool  # changeable while the node runs (else read-only)
@@ -53,15 +53,43 @@ class Param:
         """The accepted values in words."""
         if self.type is bool:
             return "true or false"
-        if self.type is float:
+        if self.type in (float, int):
             if self.lo is not None and self.hi is not None:
                 return f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]"
             if self.lo is not None:
                 return f"{'>' if self.lo_open else '>='} {self.lo:g}"
-            return "a number"
+            return "a number" if self.type is float else "an integer"
         if self.choices:
             return ", ".join(self.choices) + (" or empty" if not self.required else "")
         return "a non-empty string" if self.required else "a string"
+
+    def check(self, value) -> str | None:
+        """None if `value` is acceptable, else one line naming the parameter and what is wrong."""
+        name = self.name
+        if self.type in (float, int):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return f"parameter {name}: must be a number, got {value!r}"
+            if self.type is int and not isinstance(value, int):
+                return f"parameter {name}: must be an integer, got {value!r}"
+            v = float(value)
+            if not math.isfinite(v):
+                return f"parameter {name}: must be finite, got {value!r}"
+            if self.lo is not None and (v < self.lo or (self.lo_open and v == self.lo)):
+                return f"parameter {name}: must be {'>' if self.lo_open else '>='} {self.lo:g}, got {value!r}"
+            if self.hi is not None and v > self.hi:
+                return f"parameter {name}: must be <= {self.hi:g}, got {value!r}"
+            return None
+        if self.type is bool:
+            return None if isinstance(value, bool) else f"parameter {name}: must be true or false, got {value!r}"
+        if not isinstance(value, str):
+            return f"parameter {name}: must be a string, got {value!r}"
+        if self.required and not value:
+            if name == "scene":
+                return "parameter scene: must name a scene file or packaged scene"
+            return f"parameter {name}: must not be empty"
+        if self.choices and value and value not in self.choices:
+            return f"parameter {name}: {value!r} is not one of {', '.join(self.choices)} (or empty for the scene's)"
+        return None
 
 
 PARAMETERS = (
@@ -90,42 +118,15 @@ NAMES = tuple(BY_NAME)
 DEFAULTS = {p.name: p.default for p in PARAMETERS}
 
 
-def _number_error(p: Param, value) -> str | None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return f"parameter {p.name}: must be a number, got {value!r}"
-    v = float(value)
-    if not math.isfinite(v):
-        return f"parameter {p.name}: must be finite, got {value!r}"
-    if p.lo is not None and (v < p.lo or (p.lo_open and v == p.lo)):
-        return f"parameter {p.name}: must be {'>' if p.lo_open else '>='} {p.lo:g}, got {value!r}"
-    if p.hi is not None and v > p.hi:
-        return f"parameter {p.name}: must be <= {p.hi:g}, got {value!r}"
-    return None
-
-
 def check(name: str, value) -> str | None:
     """The one validation of a parameter value: None if `value` is acceptable for parameter
     `name`, else one line naming the parameter and what is wrong."""
     p = BY_NAME.get(name)
-    if p is None:
-        return f"unknown parameter {name}"
-    if p.type is float:
-        return _number_error(p, value)
-    if p.type is bool:
-        return None if isinstance(value, bool) else f"parameter {name}: must be true or false, got {value!r}"
-    if not isinstance(value, str):
-        return f"parameter {name}: must be a string, got {value!r}"
-    if p.required and not value:
-        if name == "scene":
-            return "parameter scene: must name a scene file or packaged scene"
-        return f"parameter {name}: must not be empty"
-    if p.choices and value and value not in p.choices:
-        return f"parameter {name}: {value!r} is not one of {', '.join(p.choices)} (or empty for the scene's)"
-    return None
+    return f"unknown parameter {name}" if p is None else p.check(value)
 
 
 def validate(name: str, value):
-    """A parameter value -> its checked, normalised value (numbers as float); ParamError otherwise."""
+    """A parameter value -> its checked, normalised value (a float parameter as float); ParamError otherwise."""
     error = check(name, value)
     if error is not None:
         raise ParamError(error)
