@@ -42,6 +42,7 @@ import numba  # noqa: E402
 from numba import njit  # noqa: E402
 
 from atom_previz.engine import World, forces, load_scene, neighbors  # noqa: E402
+from atom_previz.engine.data import BondPairs  # noqa: E402
 from atom_previz.engine.world import PARALLEL_MIN_ATOMS  # noqa: E402
 
 
@@ -58,22 +59,22 @@ def best(fn, reps: int = 3, prep=None) -> float:
 
 
 @njit
-def _kicks(n, x, s, b0, b1, b2, b3, n_pairs, vo, v, damping, gravity, ext, xo, check):
+def _kicks(n, x, s, bonds, n_pairs, vo, v, damping, gravity, ext, xo, check):
     """n serial steps at x as the run takes them (no control forces), with the margin pass when check."""
     t = 0
     for _ in range(n):
-        a, b, _ = forces.step_pairs(x, b0, b1, b2, b3, s[21], n_pairs, vo, False, v, damping, gravity, ext, 0.02,
+        a, b, _ = forces.step_pairs(x, bonds, s.verlet.pairs, n_pairs, vo, False, v, damping, gravity, ext, 0.02,
                                     0.01, 1e10, xo, False, 1e10, 1e9)
         t += a + b
         if check:
-            t += neighbors.beyond(xo, s[13])
+            t += neighbors.beyond(xo, s.verlet.x_ref)
     return t
 
 
 @njit
 def _builds(n, x, s):
     for _ in range(n):
-        s[16][0] = 0
+        s.verlet.meta[neighbors.META_VALID] = 0
         forces.ensure_list(x, s)
 
 
@@ -82,13 +83,13 @@ def kernel_seconds(w: World, reps: int, bonds: bool = True, contacts: bool = Tru
     or with the margin pass the run adds on steps where its bound says an atom may have left its margin."""
     s = w._system
     x = w.state.x
-    n = x.shape[0]
     if bonds:
-        b = (s[22], s[23], s[24], s[25])
+        b = s.bond_pairs
     else:  # an empty bond table
-        b = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int8))
-    n_pairs = s[16][neighbors.META_PAIRS] if contacts else 0
-    args = (x, s, *b, n_pairs, w._vb.copy(), w.state.v, w._damping, w._gravity, w.control.force, w._xb.copy(),
+        b = BondPairs(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int8),
+                      0)
+    n_pairs = s.verlet.meta[neighbors.META_PAIRS] if contacts else 0
+    args = (x, s, b, n_pairs, w._vb.copy(), w.state.v, w._damping, w._gravity, w.control.force, w._xb.copy(),
             check)
     _kicks(2, *args)
     return best(lambda: _kicks(reps, *args)) / reps
@@ -98,7 +99,7 @@ def build_seconds(w: World, reps: int) -> float:
     x = w.state.x.copy()
     _builds(1, x, w._system)
     t = best(lambda: _builds(reps, x, w._system)) / reps
-    w._meta[0] = 0  # the list was built for the copy: let the next step rebuild for the state
+    w._meta[neighbors.META_VALID] = 0  # the list was built for the copy: let the next step rebuild for the state
     return t
 
 
@@ -217,15 +218,15 @@ def whole_runs(w: World, steps: int, reps: int) -> float:
 def grid_only(w: World) -> World:
     """The world with its small-scene all-pairs build switched off (the grid build, as for big scenes)."""
     w._allow = np.zeros((0, 0))
-    w._pack(w._system[20])
+    w._pack(w._system.blocks.parallel)
     return w
 
 
 @njit
 def _build_all(snaps, s):
     for j in range(snaps.shape[0]):
-        s[16][0] = 0
-        forces._build(snaps[j], s)
+        s.verlet.meta[neighbors.META_VALID] = 0
+        forces.build_list(snaps[j], s)
 
 
 def small_builds() -> None:
@@ -255,7 +256,7 @@ def small_builds() -> None:
         row = []
         for ww in (small, grid_only(World(model, reorder=False))):
             _build_all(snaps[:1], ww._system)
-            row.append(best(lambda: _build_all(snaps, ww._system), 5) / len(snaps) / m * 1e9)
+            row.append(best(lambda snaps=snaps, ww=ww: _build_all(snaps, ww._system), 5) / len(snaps) / m * 1e9)
         used = "all pairs" if World(model, reorder=False)._allow.size else "grid"
         print(f"  {label:12s} {m:4d} atoms, {len(snaps):4d} states: all pairs {row[0]:4.0f}, grid {row[1]:4.0f} "
               f"(the engine uses: {used})")
@@ -276,12 +277,12 @@ def reorder() -> None:
         w.parallel = False
         w.step(2)
 
-        def prep():
+        def prep(w=w):
             w.reset()
             w.neighbor_pairs()
 
-        t50 = best(lambda: w.step(50), prep=prep)
-        per1 = [best(lambda: [w.step(1) for _ in range(20)], 2) / 20, best(lambda: w.step(10), 2) / 10]
+        t50 = best(lambda w=w: w.step(50), prep=prep)
+        per1 = [best(lambda w=w: [w.step(1) for _ in range(20)], 2) / 20, best(lambda w=w: w.step(10), 2) / 10]
         print(f"  {name:24s} {t50 / 50 / n * 1e9:.1f} ns/atom-step (reordered={w.reordered}); "
               f"step(1) {per1[0] * 1e3:.2f} ms, step(10) {per1[1] * 1e3:.2f} ms per step")
 
@@ -304,11 +305,11 @@ def crossover() -> None:
             w.parallel = par
             w.step(2)
 
-            def prep():
+            def prep(w=w):
                 w.reset()
                 w.neighbor_pairs()
 
-            row.append(best(lambda: w.step(steps), prep=prep) / steps / n * 1e9)
+            row.append(best(lambda w=w, steps=steps: w.step(steps), prep=prep) / steps / n * 1e9)
         print(f"  {kind} {n:>7} atoms: serial {row[0]:.1f}, parallel {row[1]:.1f} ns/atom-step")
 
 
@@ -340,7 +341,8 @@ def startup() -> None:
             n0 = client.count.get("/atom_previz/cloud", 0)
             t0 = time.monotonic()
             proc = start_sim([], domain)
-            client.spin_until(lambda: client.count.get("/atom_previz/cloud", 0) > n0 or proc.poll() is not None, 300,
+            client.spin_until(lambda n0=n0, proc=proc: client.count.get("/atom_previz/cloud", 0) > n0
+                              or proc.poll() is not None, 300,
                               "the first cloud")
             print(f"  {label}: {time.monotonic() - t0:.2f} s")
             client.spin_for(3.0 if label == "cold" else 0.5)  # let the rest of the kernels compile and be cached

@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 
 import reference
-from atom_previz.engine import World, build_model, load_scene, packaged_scenes
-from atom_previz.engine import forces
+from atom_previz.engine import World, build_model, forces, load_scene, neighbors, packaged_scenes
+from engine_cases import SCENES, TOL, allowed_pairs, brute_impulses
 
 
-def random_scene(seed, n=60, box=8.0, law="nonlinear", n_bonds=80):
+def random_scene(seed, n=60, box=8.0, law="nonlinear", n_bonds=80, collisions="all"):
     rng = np.random.default_rng(seed)
     x = rng.uniform(-box / 2, box / 2, (n, 3))
     bonds = []
@@ -16,15 +16,15 @@ def random_scene(seed, n=60, box=8.0, law="nonlinear", n_bonds=80):
         if i != k:
             bonds.append([int(i), int(k), float(rng.uniform(0.2, 3.0))])
     return build_model({"atoms": {"positions": x.tolist(), "velocities": rng.normal(0, 2, (n, 3)).tolist()},
-                        "bonds": bonds, "bond_law": law, "collisions": "all"})
+                        "bonds": bonds, "bond_law": law, "collisions": collisions})
 
 
 @pytest.mark.parametrize("law", ["nonlinear", "linear"])
 def test_bond_kernel_equals_reference(law):
-    m = random_scene(1, law=law)
+    """Bonds alone (no collisions): the engine's impulses (laws.bond_coefficient in every kernel) = Eq. 3."""
+    m = random_scene(1, law=law, collisions=[])
     w = World(m)
-    out = np.zeros_like(m.x0)
-    forces.add_bond_impulses(m.x0, w._bond_start, w._bond_other, w._bond_rest, w._bond_law, out)
+    out = w.impulses(m.x0)
     ref = np.zeros_like(m.x0)
     for (i, k), r in zip(m.bonds, m.bond_rest):
         f = reference.fb(m.x0[i], m.x0[k], r, linear=(law == "linear"))
@@ -103,3 +103,86 @@ def test_rebuilds_and_cell_crossings_keep_equality():
         w.step(5)
         np.testing.assert_allclose(w.impulses(), reference.impulses(m, w.state.x, pairs), rtol=0, atol=1e-12)
     assert w.neighbor_builds > 5
+
+
+@pytest.mark.parametrize("make", SCENES[:2] + SCENES[3:], ids=["cloud-nonlinear", "cloud-linear", "strings"])
+def test_impulses_match_brute_force_along_a_run(make):
+    """Per evaluation, at many states, including right before and after rebuilds."""
+    model = make()
+    pairs = allowed_pairs(model)
+    w = World(model)
+    for _ in range(30):
+        w.step(3)
+        w._ensure_neighbors()
+        sy = w._system
+        j = np.zeros_like(w.state.x)
+        forces.impulses(w.state.x, sy.bonds, sy.verlet.nbr, sy.verlet.nbr_n, j)
+        jp = np.zeros_like(j)
+        forces.impulses_parallel(w.state.x, sy.bonds, sy.verlet.nbr, sy.verlet.nbr_n, jp)
+        ref = brute_impulses(model, w.state.x, pairs)
+        assert np.abs(j - ref).max() < TOL * max(1.0, np.abs(ref).max())
+        assert np.array_equal(j, jp)
+        jq = np.full_like(j, np.nan)  # each pair once (serial velocity_verlet, rk4): the same bits
+        forces.pair_sums(w.state.x, sy.bond_pairs, sy.verlet.pairs, sy.verlet.meta[neighbors.META_PAIRS], jq)
+        assert np.array_equal(j, jq) and np.array_equal(np.signbit(j), np.signbit(jq))
+        # the list holds every allowed pair in contact
+        listed = set(map(tuple, w.neighbor_pairs().tolist()))
+        d = np.linalg.norm(w.state.x[pairs[:, 1]] - w.state.x[pairs[:, 0]], axis=1)
+        assert all(tuple(p) in listed for p in pairs[d < 2.0].tolist())
+
+
+@pytest.mark.parametrize("make", SCENES, ids=["cloud-nonlinear", "cloud-linear", "cloud-pairs", "strings"])
+@pytest.mark.parametrize("euler", [False, True], ids=["symplectic_euler", "euler"])
+def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
+    """The serial step computes each pair once, in flat loops over the bonds and the contact pairs,
+    and scatters the opposite impulse; the parallel step does the same in blocks of atoms; the gather
+    computes each pair from both sides. Same new state to the last bit (signs of zero included), at many
+    states, any number of blocks, and the same as the integrator's formulas written in numpy on the
+    gather's sums."""
+    model = make()
+    w = World(model)
+    rng = np.random.default_rng(3)
+    ext = rng.normal(0.0, 1.0, size=w.state.x.shape)
+    gravity = np.array([0.0, -9.81, 0.5])
+    s, dt = 0.7, 0.01
+    for _ in range(12):
+        w.step(5)
+        w._ensure_neighbors()
+        sy = w._system
+        x, v = w.state.x, w.state.v
+        assert not sy.blocks.parallel and sy.verlet.meta[neighbors.META_PAIRS] == len(w.neighbor_pairs())
+        j = np.zeros_like(x)
+        forces.impulses(x, sy.bonds, sy.verlet.nbr, sy.verlet.nbr_n, j)
+        # pushed atoms; and no push at all (ext all +0.0: the kick does not read it), gravity with a -0.0
+        for e, g, push in ((ext, gravity, True), (np.zeros_like(ext), np.array([-0.0, -9.81, 0.0]), False)):
+            vr = v + s * (j - w._damping[:, None] * v) + dt * (g + e)  # numpy: each operation rounded once
+            xr = x + dt * (v if euler else vr)
+            q = (vr * vr).sum(axis=1)
+            qhi, qlo = np.quantile(q, 0.9), np.quantile(q, 0.5)  # thresholds some new speeds exceed
+            counts = (0, (q > qhi).sum(), (q > qlo).sum())
+            args = (euler, v, w._damping, g, e, s, dt, 1e6)
+            vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
+            nh = forces.step_pairs(x, sy.bond_pairs, sy.verlet.pairs, sy.verlet.meta[neighbors.META_PAIRS], vh,
+                                   *args, xh, push, qhi, qlo)
+            n = len(x)
+            vg, xg = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the parallel gather, then the kick
+            forces.impulses_parallel(x, sy.bonds, sy.verlet.nbr, sy.verlet.nbr_n, vg)
+            ng = forces.kick_range(x, vg, v, w._damping, g, e, s, dt, 1e6, xg, euler, push, qhi, qlo, 0, n)
+            assert nh == ng == counts and forces.max_speed2(vh) == q.max()
+            outs = [(vh, vr), (xh, xr), (vg, vr), (xg, xr)]
+            # the parallel step: blocks of atoms, each adding the pairs from earlier blocks first; any number
+            # of blocks (empty ones too) gives the same sums
+            for blocks, kernel in ((1, forces.block_step), (2, forces.block_step_parallel), (3, forces.block_step),
+                                   (7, forces.block_step_parallel), (n + 2, forces.block_step)):
+                bounds = (np.arange(blocks + 1) * n) // blocks
+                vb, xb = np.full_like(x, np.nan), np.full_like(x, np.nan)
+                nb = kernel(x, sy.bond_pairs, sy.verlet.pairs, sy.verlet.meta[neighbors.META_PAIRS],
+                            sy.verlet.meta[neighbors.META_GAP], bounds, vb, True, v, w._damping, g, e, s, dt, 1e6, xb,
+                            euler, push, qhi, qlo)
+                assert nb == counts
+                outs += [(vb, vr), (xb, xr)]
+            for a, b in outs:
+                assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+        vh[0, 1] = np.nan
+        assert forces.kick_range(x, vh, v, w._damping, g, e, s, dt, 1e6, xh, euler, False, np.inf, np.inf, 0,
+                                 len(x))[0] == 1

@@ -6,10 +6,12 @@ import time
 import numpy as np
 from numba import njit
 
+from atom_previz.engine.laws import contact_coefficient
+
 
 @njit(cache=True)
 def all_pairs_impulses(x, out):
-    """Eq. 4 over every pair i < k (as `collisions: all` declares them), scattered."""
+    """Eq. 4 (laws.contact_coefficient) over every pair i < k (as `collisions: all` declares them), scattered."""
     n = x.shape[0]
     for i in range(n):
         out[i, 0] = 0.0
@@ -20,7 +22,7 @@ def all_pairs_impulses(x, out):
             dx = x[k, 0] - x[i, 0]
             dy = x[k, 1] - x[i, 1]
             dz = x[k, 2] - x[i, 2]
-            c = min(1.0 - 4.0 / (dx * dx + dy * dy + dz * dz), 0.0)
+            c = contact_coefficient(dx * dx + dy * dy + dz * dz)
             out[i, 0] += c * dx
             out[i, 1] += c * dy
             out[i, 2] += c * dz

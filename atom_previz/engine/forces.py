@@ -10,6 +10,10 @@ hand the opposite impulse to the partner, in an order that reproduces the
 gather's sums bit for bit: serially in flat loops (step_pairs, pair_sums), in
 parallel over blocks of atoms (block_step). Both then take the same vectorised
 velocity and position update (kick_range).
+
+The laws themselves (Eq. 2-4, the collision distance) are the inline helpers of
+laws.py; the kernels here only decide the order of the sums and the loops. The
+kernels take the named data of data.py (Bonds, BondPairs, System, ...).
 """
 from __future__ import annotations
 
@@ -17,44 +21,8 @@ import numpy as np
 from numba import njit, prange
 
 from . import neighbors
-
-LAW_NONLINEAR = 0
-LAW_LINEAR = 1
-COLLISION_DISTANCE = 2.0  # sum of the radii of two unit balls
-
-
-@njit(cache=True, error_model="numpy")
-def bond_coefficient(d2, r, law):
-    """Eq. 3 coefficient 1 - r^2/|d|^2 (nonlinear, no square root) or 1 - r/|d| (linear)."""
-    if law == LAW_NONLINEAR:
-        return 1.0 - r * r / d2
-    return 1.0 - r / np.sqrt(d2)
-
-
-@njit(cache=True)
-def add_bond_impulses(x, bond_start, bond_other, bond_rest, bond_law, out):
-    """out[i] += sum over bonds of i of fb(i, r, k) = (c_k - c_i)(1 - r^2/|c_k - c_i|^2) (Eq. 3)."""
-    n = x.shape[0]
-    for i in range(n):
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        for e in range(bond_start[i], bond_start[i + 1]):
-            k = bond_other[e]
-            dx = x[k, 0] - xi0
-            dy = x[k, 1] - xi1
-            dz = x[k, 2] - xi2
-            d2 = dx * dx + dy * dy + dz * dz
-            c = bond_coefficient(d2, bond_rest[e], bond_law[e])
-            ax += c * dx
-            ay += c * dy
-            az += c * dz
-        out[i, 0] += ax
-        out[i, 1] += ay
-        out[i, 2] += az
+from .laws import bond_coefficient, contact_coefficient, damping_impulse, in_contact
+from .jit import serial_and_parallel
 
 
 @njit(cache=True, error_model="numpy")
@@ -67,7 +35,7 @@ def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push
     for term. Returns (nbad, above qhi, above qlo): how many new squared speeds fail the run's check
     (above vmax2, or NaN), and exceed qhi and qlo (the run loop's bound on the largest speed,
     world._run_inplace). Flat views, and no float maximum or margin check inside: the loops
-    vectorise (1.7 against 3.2 ns/atom with either inside).
+    vectorise (docs/performance.md).
 
     push=False: ext is all +0.0 (no controller pushes), so dt (gravity + ext) is the same constant for
     every atom and ext is not read.
@@ -83,7 +51,7 @@ def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push
     nbad = 0
     nhi = 0
     nlo = 0
-    # the two loops below are one written twice: with the atom's update in an inline helper the second
+    # the two loops below are one written twice: with the whole atom update in an inline helper the second
     # one no longer vectorises (checked in the assembly)
     if push:  # a loop of its own: reading ext in the loop below would keep it scalar
         for i in range(lo, hi):
@@ -92,9 +60,9 @@ def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push
             v0 = vf[b]
             v1 = vf[b + 1]
             v2 = vf[b + 2]
-            n0 = v0 + s * (of[b] - m * v0) + dt * (g0 + ef[b])
-            n1 = v1 + s * (of[b + 1] - m * v1) + dt * (g1 + ef[b + 1])
-            n2 = v2 + s * (of[b + 2] - m * v2) + dt * (g2 + ef[b + 2])
+            n0 = v0 + s * (of[b] + damping_impulse(m, v0)) + dt * (g0 + ef[b])
+            n1 = v1 + s * (of[b + 1] + damping_impulse(m, v1)) + dt * (g1 + ef[b + 1])
+            n2 = v2 + s * (of[b + 2] + damping_impulse(m, v2)) + dt * (g2 + ef[b + 2])
             of[b] = n0
             of[b + 1] = n1
             of[b + 2] = n2
@@ -117,9 +85,9 @@ def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push
         v0 = vf[b]
         v1 = vf[b + 1]
         v2 = vf[b + 2]
-        n0 = v0 + s * (of[b] - m * v0) + a0
-        n1 = v1 + s * (of[b + 1] - m * v1) + a1
-        n2 = v2 + s * (of[b + 2] - m * v2) + a2
+        n0 = v0 + s * (of[b] + damping_impulse(m, v0)) + a0
+        n1 = v1 + s * (of[b + 1] + damping_impulse(m, v1)) + a1
+        n2 = v2 + s * (of[b + 2] + damping_impulse(m, v2)) + a2
         of[b] = n0
         of[b + 1] = n1
         of[b + 2] = n2
@@ -133,7 +101,7 @@ def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push
     return nbad, nhi, nlo
 
 
-def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
+def _impulses(x, bonds, nbr, nbr_n, out):
     """out[i] = J_i, the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
 
     A gather: atom i sums its own bonds (CSR order, partners ascending) and
@@ -144,9 +112,9 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
 
     It reads full rows (both directions: the all-pairs build of small scenes, or build_parallel with
     upper=False) and defines the order of every sum: the steps (step_pairs, block_step) and pair_sums give
-    its bits (tested). prange over atoms in the parallel copy.
+    its bits (tested). prange over atoms in the parallel copy. bonds: data.Bonds.
     """
-    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
+    bond_start, bond_other, bond_rest, bond_law = bonds
     xf = x.reshape(-1)
     of = out.reshape(-1)
     for i in prange(x.shape[0]):
@@ -172,9 +140,7 @@ def _impulses(x, bond_start, bond_other, bond_rest, bond_law, nbr, nbr_n, out):
             dx = xf[k] - xi0
             dy = xf[k + 1] - xi1
             dz = xf[k + 2] - xi2
-            # min{0, 1 - 4/|d|^2}: no branch (half the partners touch: a branch would mispredict);
-            # a partner not touching adds an exact zero
-            c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
+            c = contact_coefficient(dx * dx + dy * dy + dz * dz)
             j0 += c * dx
             j1 += c * dy
             j2 += c * dz
@@ -197,8 +163,8 @@ def _first_at_least(a, n, v):
     return lo
 
 
-def _block_step(x, bond_i, bond_k, bond_rest, bond_law, bond_gap, pairs, n_pairs, pair_gap, bounds, vo, kick, v,
-                damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo):
+def _block_step(x, bonds, pairs, n_pairs, pair_gap, bounds, vo, kick, v, damping, gravity, ext, s, dt, vmax2, x_out,
+                euler, push, qhi, qlo):
     """step_pairs' result, bit for bit, in parallel over contiguous blocks of atoms, each pair still computed
     once (but for the few between blocks). kick=False: vo gets the impulse sums only (pair_sums' result),
     v .. qlo are not read, and the counts are 0.
@@ -212,16 +178,15 @@ def _block_step(x, bond_i, bond_k, bond_rest, bond_law, bond_gap, pairs, n_pairs
     above, so every atom still receives its terms in ascending partner order,
     bonds first: the order of step_pairs and of the gather, whatever the number
     of blocks. Pairs from earlier blocks are looked for among the lower atoms
-    within bond_gap / pair_gap (the largest k - i, META_GAP) below the block:
+    within bonds.gap / pair_gap (the largest k - i, META_GAP) below the block:
     a boundary layer in a scene whose atom order is spatially local.
 
-    One block, [0, n), gives step_pairs' bits too, but serial worlds keep step_pairs: this kernel with
-    one block measured 26-33 against 21-24 ns/atom-step on the chain, 17-26 against 14-16 ms on 4.6
-    (session 5, interleaved A/B).
+    bonds: data.BondPairs. One block, [0, n), gives step_pairs' bits too, but serial worlds keep
+    step_pairs: it is faster on one thread (docs/performance.md).
     """
+    bond_i, bond_k, bond_rest, bond_law, bond_gap = bonds
     xf = x.reshape(-1)
     of = vo.reshape(-1)
-    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
     nb = bond_i.shape[0]
     pi = pairs[0]
     nbad = 0
@@ -273,7 +238,7 @@ def _block_step(x, bond_i, bond_k, bond_rest, bond_law, bond_gap, pairs, n_pairs
                 dx = xf[k3] - xf[i]
                 dy = xf[k3 + 1] - xf[i + 1]
                 dz = xf[k3 + 2] - xf[i + 2]
-                c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
+                c = contact_coefficient(dx * dx + dy * dy + dz * dz)
                 of[k3] -= c * dx
                 of[k3 + 1] -= c * dy
                 of[k3 + 2] -= c * dz
@@ -284,7 +249,7 @@ def _block_step(x, bond_i, bond_k, bond_rest, bond_law, bond_gap, pairs, n_pairs
             dx = xf[k3] - xf[i]
             dy = xf[k3 + 1] - xf[i + 1]
             dz = xf[k3 + 2] - xf[i + 2]
-            c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)
+            c = contact_coefficient(dx * dx + dy * dy + dz * dz)
             of[i] += c * dx
             of[i + 1] += c * dy
             of[i + 2] += c * dz
@@ -302,8 +267,8 @@ def _block_step(x, bond_i, bond_k, bond_rest, bond_law, bond_gap, pairs, n_pairs
 
 # numpy's error model, as in step_pairs: a division by zero (atoms that coincide mid-run) gives inf / nan, which
 # the run's speed check reports as a SimulationError in both kernels alike (python's model raised ZeroDivisionError)
-impulses, impulses_parallel = neighbors.serial_and_parallel(_impulses, error_model="numpy")
-block_step, block_step_parallel = neighbors.serial_and_parallel(_block_step, error_model="numpy")
+impulses, impulses_parallel = serial_and_parallel(_impulses, error_model="numpy")
+block_step, block_step_parallel = serial_and_parallel(_block_step, error_model="numpy")
 
 
 @njit(cache=True, inline="always")
@@ -318,20 +283,21 @@ def _scatter(out, i, k, fx, fy, fz):
 
 
 @njit(cache=True, error_model="numpy")
-def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
+def pair_sums(x, bonds, pairs, n_pairs, out):
     """out[i] = atom i's sum of bond (Eq. 3), then contact (Eq. 4) impulses, each pair computed once: a flat
     loop over the bonds, then one over the contact pairs (see step_pairs).
 
     The (n, 3) arrays are read through flat views, atom i at 3 i: a constant stride (numba indexes x[i, c]
-    by the array's runtime row length), which lets the zeroing and step_pairs' kick vectorise."""
-    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
+    by the array's runtime row length), which lets the zeroing and step_pairs' kick vectorise.
+    bonds: data.BondPairs; pairs[:, :n_pairs]: the contact candidates (i, k), i < k, sorted."""
+    bond_i, bond_k, bond_rest, bond_law, _ = bonds
     xf = x.reshape(-1)
     of = out.reshape(-1)
     for j in range(of.shape[0]):
         of[j] = 0.0
     for e in range(bond_i.shape[0]):
-        i = np.uint32(3 * bond_i[e])  # unsigned: no negative-index wrap-around code (4.5 % of the step with numpy's
-        k = np.uint32(3 * bond_k[e])  # error model below: no zero-division branch; a division by zero gives inf / nan)
+        i = np.uint32(3 * bond_i[e])  # unsigned: no negative-index wrap-around code; numpy's error model: no
+        k = np.uint32(3 * bond_k[e])  # zero-division branch (a division by zero gives inf / nan)
         dx = xf[k] - xf[i]
         dy = xf[k + 1] - xf[i + 1]
         dz = xf[k + 2] - xf[i + 2]
@@ -343,18 +309,17 @@ def pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, out):
         dx = xf[k] - xf[i]
         dy = xf[k + 1] - xf[i + 1]
         dz = xf[k + 2] - xf[i + 2]
-        c = min(1.0 - lim / (dx * dx + dy * dy + dz * dz), 0.0)  # as in _impulses (no branch)
+        c = contact_coefficient(dx * dx + dy * dy + dz * dz)
         _scatter(of, i, k, c * dx, c * dy, c * dz)
 
 
 @njit(cache=True, error_model="numpy")
-def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt,
-               vmax2, x_out, push, qhi, qlo):
+def step_pairs(x, bonds, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt, vmax2, x_out, push, qhi, qlo):
     """One euler / symplectic_euler step from the Verlet pairs: the gather's impulse sums (impulses), bit for
     bit, with each pair computed once (Newton's third law), then the kick (kick_range; its result returned).
 
     Serial only. Three flat loops, no loop per atom (whose varying trip counts
-    mispredict): over the bonds (bond_i[e] < bond_k[e], system[22:26]), over the
+    mispredict): over the bonds (bonds.i[e] < bonds.k[e], data.BondPairs), over the
     contact candidates (pairs[0, p] < pairs[1, p], p < n_pairs: the upper half
     of the Verlet rows, neighbors.upper_pairs), then the kick. Both pair lists
     are sorted by (lower atom, upper atom), so atom a receives its terms in
@@ -364,7 +329,7 @@ def step_pairs(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo, euler
     IEEE arithmetic and a + (-b) == a - b. Each atom's one sum (in vo) takes its
     bonds first, then its contacts, as the gather's does.
     """
-    pair_sums(x, bond_i, bond_k, bond_rest, bond_law, pairs, n_pairs, vo)
+    pair_sums(x, bonds, pairs, n_pairs, vo)
     return kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, 0, x.shape[0])
 
 
@@ -384,7 +349,6 @@ def max_speed2(v):
 def count_contacts(x, nbr, nbr_n):
     """Number of colliding pairs (|c_k - c_i| < 2), each pair counted once."""
     n = x.shape[0]
-    lim = COLLISION_DISTANCE * COLLISION_DISTANCE
     c = 0
     for i in range(n):
         for p in range(nbr_n[i]):
@@ -393,58 +357,37 @@ def count_contacts(x, nbr, nbr_n):
                 dx = x[k, 0] - x[i, 0]
                 dy = x[k, 1] - x[i, 1]
                 dz = x[k, 2] - x[i, 2]
-                if dx * dx + dy * dy + dz * dz < lim:
+                if in_contact(dx * dx + dy * dy + dz * dz):
                     c += 1
     return c
 
 
-def damping_impulse(v: np.ndarray, damping: np.ndarray) -> np.ndarray:
-    """fd(i, m) = -m v_i (Eq. 2). Integrators apply it inline; this is for callers."""
-    return -damping[:, None] * v
-
-
-# The "system" tuple bundles what a force evaluation needs (numba passes it as
-# one heterogeneous tuple; see world.World for how it is built):
-#   0 bond_start 1 bond_other 2 bond_rest 3 bond_law
-#   4 members 5 skin 6 cutoff (the scene's; builds read grid[GRID_CUTOFF], which skin: auto moves)
-#   7 group 8 group_index 9 rule 10 self_gap
-#   11 pair_start 12 pair_other 13 x_ref 14 nbr 15 nbr_n 16 meta
-#   17 cell_start 18 cell_atoms 19 grid 20 parallel (bool: build_parallel's upper rows, block_step_parallel)
-#   21 pairs: (2, capacity) int32, the upper half of the rows as (i, k) pairs, i < k (meta[META_PAIRS]
-#      of them; neighbors.upper_pairs, after every build)
-#   22 .. 25 each bond once as (i, k, rest, law), i < k, sorted by (i, k) (step_pairs)
-#   26 allow matrix of a small scene ((0, 0) otherwise) 27 28 29 its work arrays (neighbors.build_small)
-#   30 bounds: the atom blocks of the parallel step (block_step), T + 1 ascending atom indices (T = 1 serially)
-#   31 the largest k - i of the bonds 22, 23 (0 without bonds)
 @njit(cache=True)
 def ensure_list(x, system):
     """Keep the Verlet list valid for x; False if it needs wider rows or more pairs (the caller grows them)."""
-    if neighbors.needs_rebuild(x, system[13], system[4], system[5], system[16]):
-        if system[19][neighbors.GRID_AUTO] > 0.0:
-            neighbors.auto_skin(x, system[13], system[4], system[16], system[19])
-        if not _build(x, system):
+    verlet = system.verlet
+    grid = system.cells.grid
+    if neighbors.needs_rebuild(x, verlet.x_ref, system.rules.members, verlet.meta):
+        if grid[neighbors.GRID_AUTO] > 0.0:
+            neighbors.auto_skin(x, verlet.x_ref, system.rules.members, verlet.meta, grid)
+        if not build_list(x, system):
             return False
-        if not neighbors.upper_pairs(system[14], system[15], system[21], system[16]):
+        if not neighbors.upper_pairs(verlet):
             return False
     return True
 
 
 @njit(cache=True)
-def _build(x, system):
-    """One list build: all pairs for a small scene (system[26] non-empty), else the grid build: in parallel
-    (system[20]) the gather build of the rows' upper halves, serially the build that examines each pair once
-    (the same rows and margins)."""
-    cutoff = system[19][neighbors.GRID_CUTOFF]
-    if system[26].shape[0] > 0:
-        return neighbors.build_small(x, system[4], cutoff, system[26], system[27], system[28], system[29],
-                                     system[13], system[14], system[15], system[16])
-    if system[20]:
-        return neighbors.build_parallel(x, system[4], cutoff, system[7], system[8], system[9], system[10],
-                                        system[0], system[1], system[11], system[12], system[13], system[14],
-                                        system[15], system[16], system[17], system[18], system[19], True)
-    return neighbors.build(x, system[4], cutoff, system[7], system[8], system[9], system[10],
-                           system[0], system[1], system[11], system[12], system[13], system[14],
-                           system[15], system[16], system[17], system[18], system[19])
+def build_list(x, system):
+    """One list build: all pairs for a small scene (system.small.allow non-empty), else the grid build: in
+    parallel (system.blocks.parallel) the gather build of the rows' upper halves, serially the build that
+    examines each pair once (the same rows and margins)."""
+    cutoff = system.cells.grid[neighbors.GRID_CUTOFF]
+    if system.small.allow.shape[0] > 0:
+        return neighbors.build_small(x, system.rules.members, cutoff, system.small, system.verlet)
+    if system.blocks.parallel:
+        return neighbors.build_parallel(x, system.rules, system.bonds, cutoff, system.verlet, system.cells, True)
+    return neighbors.build(x, system.rules, system.bonds, cutoff, system.verlet, system.cells)
 
 
 @njit(cache=True)
@@ -456,13 +399,12 @@ def evaluate(x, system, out):
     """
     if not ensure_list(x, system):
         return False
-    if system[20]:  # pair_sums' result, in parallel over blocks of atoms
-        meta = system[16]
-        block_step_parallel(x, system[22], system[23], system[24], system[25], system[31], system[21],
-                            meta[neighbors.META_PAIRS], meta[neighbors.META_GAP], system[30], out, False, out,
-                            system[2], system[2], out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0)
+    meta = system.verlet.meta
+    if system.blocks.parallel:  # pair_sums' result, in parallel over blocks of atoms
+        block_step_parallel(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS],
+                            meta[neighbors.META_GAP], system.blocks.bounds, out, False, out, system.bonds.rest,
+                            system.bonds.rest, out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0)
     else:  # impulses()'s result, bit for bit, each pair once, from the pairs ensure_list wrote
-        pair_sums(x, system[22], system[23], system[24], system[25], system[21], system[16][neighbors.META_PAIRS],
-                  out)
-    system[16][neighbors.META_EVALS] += 1
+        pair_sums(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS], out)
+    meta[neighbors.META_EVALS] += 1
     return True

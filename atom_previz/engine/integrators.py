@@ -1,4 +1,4 @@
-"""Integrators: one small numba function each, one shared signature.
+"""Integrators: one small numba function each, one shared signature, and the table of them (METHODS).
 
     step(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt) -> bool
 
@@ -10,37 +10,32 @@ where J is the paper's impulse per tick from bonds and collisions (Eq. 3, 4),
 m the damping of Eq. 2 and tau the paper's tick. With s = dt / tau the
 impulse-scaled updates below reduce exactly to the paper's when dt == tau.
 
-ws is a tuple of (N, 3) work arrays: (J, J_cached, xs, vs, kx, kv); World
-allocates only those its integrator uses (the others are (0, 3)).
+system is data.System (what forces.evaluate needs); ws is data.Work, the (N, 3)
+work arrays: World allocates only those its integrator's entry in METHODS
+names (the others are (0, 3)). Damping is laws.damping_impulse (Eq. 2).
 
-World steps euler and symplectic_euler through its own fused in-place loop
-(world.run_inplace: same arithmetic, no second state buffer); these functions
-are the reference forms and serve velocity_verlet and rk4 through run_steps.
-Note for numba's on-disk cache: it does not notice changes in functions that a
-cached function calls from another module; after changing forces/neighbors,
-delete the *.nbi / *.nbc files (make clean-cache).
+World steps each integrator through world.run_steps (one compiled loop per
+kernel, into a second state buffer that a blow-up leaves unused), except those
+marked `inplace` in METHODS: euler and symplectic_euler are stepped by
+world.run_inplace, a fused loop with the same arithmetic term for term (each
+pair once, then the kick); their functions here are the reference forms.
+Adding an integrator: its step function here, one entry in METHODS.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 from numba import njit
 
 from . import forces
+from .laws import damping_impulse
 from .neighbors import META_FCACHE
-
-EULER = 0
-SYMPLECTIC_EULER = 1
-VELOCITY_VERLET = 2
-RK4 = 3
-CODES = {"euler": EULER, "symplectic_euler": SYMPLECTIC_EULER, "velocity_verlet": VELOCITY_VERLET, "rk4": RK4}
-# force evaluations per step and the classical order of each method
-EVALS_PER_STEP = {"euler": 1, "symplectic_euler": 1, "velocity_verlet": 1, "rk4": 4}
-ORDER = {"euler": 1, "symplectic_euler": 1, "velocity_verlet": 2, "rk4": 4}
 
 
 @njit(cache=True)
 def euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     """Eq. 1 as printed: c(n+1) = c(n) + tau v(n), v(n+1) = v(n) + j(n)."""
-    j = ws[0]
+    j = ws.j
     if not forces.evaluate(x, system, j):
         return False
     s = dt / tau
@@ -48,25 +43,25 @@ def euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
         m = damping[i]
         for d in range(3):
             x1[i, d] = x[i, d] + dt * v[i, d]
-            v1[i, d] = v[i, d] + s * (j[i, d] - m * v[i, d]) + dt * (gravity[d] + ext[i, d])
-    system[16][META_FCACHE] = 0
+            v1[i, d] = v[i, d] + s * (j[i, d] + damping_impulse(m, v[i, d])) + dt * (gravity[d] + ext[i, d])
+    system.verlet.meta[META_FCACHE] = 0
     return True
 
 
 @njit(cache=True)
 def symplectic_euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     """Appendix A's Atom::move(): v += j, then c += tick * v (the new velocity)."""
-    j = ws[0]
+    j = ws.j
     if not forces.evaluate(x, system, j):
         return False
     s = dt / tau
     for i in range(x.shape[0]):
         m = damping[i]
         for d in range(3):
-            vn = v[i, d] + s * (j[i, d] - m * v[i, d]) + dt * (gravity[d] + ext[i, d])
+            vn = v[i, d] + s * (j[i, d] + damping_impulse(m, v[i, d])) + dt * (gravity[d] + ext[i, d])
             v1[i, d] = vn
             x1[i, d] = x[i, d] + dt * vn
-    system[16][META_FCACHE] = 0
+    system.verlet.meta[META_FCACHE] = 0
     return True
 
 
@@ -75,8 +70,8 @@ def velocity_verlet(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     """Velocity Verlet (kick-drift-kick); damping -m v/tau treated implicitly in the last
     half kick, so the scheme stays second order and exactly symplectic when m = 0.
     Reuses the impulses of the previous step's end (one evaluation per step)."""
-    jc = ws[1]
-    meta = system[16]
+    jc = ws.j_cached
+    meta = system.verlet.meta
     if meta[META_FCACHE] == 0:
         if not forces.evaluate(x, system, jc):
             return False
@@ -86,14 +81,14 @@ def velocity_verlet(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     for i in range(x.shape[0]):
         m = damping[i]
         for d in range(3):
-            vh = v[i, d] + h * (jc[i, d] - m * v[i, d]) + hd * (gravity[d] + ext[i, d])
+            vh = v[i, d] + h * (jc[i, d] + damping_impulse(m, v[i, d])) + hd * (gravity[d] + ext[i, d])
             v1[i, d] = vh
             x1[i, d] = x[i, d] + dt * vh
     meta[META_FCACHE] = 0
     if not forces.evaluate(x1, system, jc):
         return False
     for i in range(x.shape[0]):
-        den = 1.0 + h * damping[i]
+        den = 1.0 + h * damping[i]  # the second half kick's damping (Eq. 2), solved for the new velocity
         for d in range(3):
             v1[i, d] = (v1[i, d] + h * jc[i, d] + hd * (gravity[d] + ext[i, d])) / den
     meta[META_FCACHE] = 1
@@ -108,7 +103,7 @@ def _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, w, c, first)
         m = damping[i]
         for d in range(3):
             ax = vs[i, d]
-            av = (j[i, d] - m * vs[i, d]) * inv + gravity[d] + ext[i, d]
+            av = (j[i, d] + damping_impulse(m, vs[i, d])) * inv + gravity[d] + ext[i, d]
             if first:
                 kx[i, d] = w * ax
                 kv[i, d] = w * av
@@ -122,11 +117,11 @@ def _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, w, c, first)
 @njit(cache=True)
 def rk4(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     """Classical fourth-order Runge-Kutta on (c, v): four force evaluations per step."""
-    j = ws[0]
-    xs = ws[2]
-    vs = ws[3]
-    kx = ws[4]
-    kv = ws[5]
+    j = ws.j
+    xs = ws.xs
+    vs = ws.vs
+    kx = ws.kx
+    kv = ws.kv
     xs[:, :] = x
     vs[:, :] = v
     # stage 1 at (x, v); stage points for 2 and 3 at half step, 4 at full step
@@ -147,5 +142,28 @@ def rk4(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
         for d in range(3):
             x1[i, d] = x[i, d] + sixth * kx[i, d]
             v1[i, d] = v[i, d] + sixth * kv[i, d]
-    system[16][META_FCACHE] = 0
+    system.verlet.meta[META_FCACHE] = 0
     return True
+
+
+@dataclass(frozen=True)
+class Method:
+    """One integrator: what the model, the CLI, the study and the node know of it."""
+
+    name: str  # the scene's `integrator`, the CLI's --integrator, the node's parameter
+    evaluations: int  # force evaluations per step
+    order: int  # classical order of accuracy
+    work: tuple  # the data.Work arrays its kernel uses
+    kernel: object  # its step function (signature above)
+    inplace: bool | None = None  # not None: World steps it with run_inplace(euler=inplace), the kernel's arithmetic
+
+
+METHODS = {m.name: m for m in (
+    Method("euler", 1, 1, ("j",), euler, inplace=True),
+    Method("symplectic_euler", 1, 1, ("j",), symplectic_euler, inplace=False),
+    Method("velocity_verlet", 1, 2, ("j_cached",), velocity_verlet),
+    Method("rk4", 4, 4, ("j", "xs", "vs", "kx", "kv"), rk4),
+)}
+NAMES = tuple(METHODS)  # in table order
+ORDER = {m.name: m.order for m in METHODS.values()}  # views of the table, by name
+EVALS_PER_STEP = {m.name: m.evaluations for m in METHODS.values()}

@@ -10,13 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-INTEGRATORS = ("euler", "symplectic_euler", "velocity_verlet", "rk4")
-BOND_LAWS = ("nonlinear", "linear")
+from .integrators import NAMES as INTEGRATORS  # the integrator table's names (integrators.METHODS)
+from .laws import RULE_ALL, RULE_EXCEPT_BONDED, RULE_NONE  # noqa: F401  (Model.rule's codes, re-exported)
 
-# Collision rule codes between two components (Model.rule[g, h]).
-RULE_NONE = 0  # never collide (unless listed in explicit pairs)
-RULE_ALL = 1  # every pair collides
-RULE_EXCEPT_BONDED = 2  # every pair that is not joined by a bond collides
+BOND_LAWS = ("nonlinear", "linear")  # Model.bond_law's codes: laws.LAW_NONLINEAR, laws.LAW_LINEAR
 
 
 @dataclass(frozen=True)

@@ -18,14 +18,11 @@ k > i), which is all the serial step reads (upper_pairs, meta[META_HALF]).
 """
 from __future__ import annotations
 
-import types
-
 import numpy as np
 from numba import njit, prange
 
-from .model import RULE_EXCEPT_BONDED, RULE_NONE
-
-COLLISION_DISTANCE = 2.0  # sum of the radii of two unit balls
+from .data import Bonds, CellGrid, CollisionRules, VerletList
+from .laws import COLLISION_DISTANCE, RULE_NONE, collision_allowed, list_cutoff
 
 # meta array layout (int64): the list's bookkeeping, shared with the run loop
 META_VALID = 0  # 1 when the list is valid for the current positions (no member moved > skin/2)
@@ -62,51 +59,22 @@ def cell_capacity(n_members: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def csr_contains(start, other, i, k):
-    """True when k is in the sorted CSR row i."""
-    lo = start[i]
-    hi = start[i + 1]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        v = other[mid]
-        if v < k:
-            lo = mid + 1
-        elif v > k:
-            hi = mid
-        else:
-            return True
-    return False
+def margin_allowance(near2):
+    """The squared displacement an atom may make after a build before its list can miss a contact.
 
-
-@njit(cache=True, inline="always")
-def allowed(i, k, gi, gxi, gap_i, group, group_index, rule, bond_start, bond_other, pair_start, pair_other,
-            has_pairs):
-    """The scene's collision rules for atoms i != k (symmetric in i, k); gi, gxi, gap_i are i's."""
-    gk = group[k]
-    r = rule[gi, gk]
-    if r != RULE_NONE:
-        ok = True
-        if gi == gk:
-            gap = group_index[k] - gxi
-            if gap < 0:
-                gap = -gap
-            if gap < gap_i:
-                ok = False
-        if ok and r == RULE_EXCEPT_BONDED and csr_contains(bond_start, bond_other, i, k):
-            ok = False
-        if ok:
-            return True
-    if has_pairs:
-        return csr_contains(pair_start, pair_other, i, k)
-    return False
+    near2: the squared distance to its nearest allowed partner left out of its row. The gap to contact,
+    sqrt(near2) - COLLISION_DISTANCE, is shared by the two atoms: each may move half of it (the factor
+    shaves off rounding). inf when no partner was left out."""
+    margin = np.sqrt(near2) - COLLISION_DISTANCE
+    return 0.25 * margin * margin * (1.0 - 1e-12) if margin < np.inf else np.inf
 
 
 @njit(cache=True)
 def pair_allowed(i, k, group, group_index, rule, self_gap, bond_start, bond_other, pair_start, pair_other):
     """The scene's collision rules for atoms i != k (symmetric in i, k)."""
     gi = group[i]
-    return allowed(i, k, gi, group_index[i], self_gap[gi], group, group_index, rule, bond_start, bond_other,
-                   pair_start, pair_other, pair_start[-1] > 0)
+    return collision_allowed(i, k, gi, group_index[i], self_gap[gi], group, group_index, rule, bond_start,
+                             bond_other, pair_start, pair_other, pair_start[-1] > 0)
 
 
 @njit(cache=True)
@@ -171,7 +139,7 @@ def auto_skin(x, x_ref, members, meta, grid):
     if meta[META_BUILDS] == 0 or steps <= 0:
         return
     skin = AUTO_SKIN_GAIN * np.sqrt(np.sqrt(moved(x, x_ref, members)[0]) / steps)
-    grid[GRID_CUTOFF] = COLLISION_DISTANCE + min(max(skin, AUTO_SKIN_MIN), AUTO_SKIN_MAX)  # (NaN: the minimum)
+    grid[GRID_CUTOFF] = list_cutoff(min(max(skin, AUTO_SKIN_MIN), AUTO_SKIN_MAX))  # (NaN: the minimum)
 
 
 @njit(cache=True)
@@ -189,12 +157,12 @@ def reach(x, v, x_ref, members):
 
 
 @njit(cache=True)
-def needs_rebuild(x, x_ref, members, skin, meta):
+def needs_rebuild(x, x_ref, members, meta):
     """True when the list is invalid or some member moved farther than its margin since the build.
 
     x_ref[i, :3] is atom i's position at the build and x_ref[i, 3] the square of
     the displacement it may make before the list can miss a contact: half its
-    margin, which is at least skin/2 (see build). skin is kept for the signature.
+    margin, which is at least skin/2 (see build).
     """
     if meta[META_VALID] == 0:
         return True
@@ -295,34 +263,7 @@ def cell_coord(v, lo, cs, dims):
     return c
 
 
-def serial_and_parallel(py_func, **options):
-    """Compile one kernel source twice: serial and parallel=True.
-
-    The serial copy sees `prange` as plain `range` (numba's serial prange
-    loops run slower than range loops); the parallel copy gets its own name
-    so numba's on-disk cache keeps the two apart. Both run the same per-atom
-    arithmetic in the same order, so their results are bit-identical; only the
-    loop over atoms is shared out among threads. Call this after every global
-    the kernel uses is defined (the serial copy snapshots the module globals).
-    options: more njit options for both copies.
-    """
-    serial_globals = dict(py_func.__globals__)
-    serial_globals["prange"] = range
-    serial = types.FunctionType(py_func.__code__, serial_globals, py_func.__name__, py_func.__defaults__,
-                                py_func.__closure__)
-    serial.__qualname__ = py_func.__qualname__
-    serial.__doc__ = py_func.__doc__
-    serial.__module__ = py_func.__module__
-    clone = types.FunctionType(py_func.__code__, py_func.__globals__, py_func.__name__ + "_parallel",
-                               py_func.__defaults__, py_func.__closure__)
-    clone.__qualname__ = py_func.__qualname__ + "_parallel"
-    clone.__doc__ = py_func.__doc__
-    clone.__module__ = py_func.__module__
-    return njit(cache=True, **options)(serial), njit(cache=True, parallel=True, **options)(clone)
-
-
-def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bond_other, pair_start,
-           pair_other, x_ref, nbr, nbr_n, meta, cell_start, cell_atoms, grid, upper):
+def _build_gather(x, rules, bonds, cutoff, verlet, cells, upper):
     """Build the Verlet list of the member atoms, each atom from its whole neighbourhood (a gather: every pair
     examined from both sides, each atom writing only its own row and margin, so it runs in parallel).
 
@@ -330,8 +271,17 @@ def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, b
     partners k > i, the serial build's rows (what the steps read), with the same margins.
     Returns False when the rows are too narrow (meta[META_NEED] tells the width needed).
     The loop body is written out (no helper calls): numba's per-call array
-    bookkeeping would cost more than the distance test.
+    bookkeeping would cost more than the distance test; the collision rules are laws.collision_allowed,
+    inlined.
     """
+    members, group, group_index, rule, self_gap, pair_start, pair_other = rules
+    bond_start = bonds.start
+    bond_other = bonds.other
+    x_ref = verlet.x_ref
+    nbr = verlet.nbr
+    nbr_n = verlet.nbr_n
+    meta = verlet.meta
+    cell_start, cell_atoms, grid = cells
     n = x.shape[0]
     meta[META_VALID] = 0
     meta[META_HALF] = 1 if upper else 0
@@ -402,43 +352,8 @@ def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, b
                             continue
                     elif dd > cutoff2 and dd >= near2:
                         continue
-                    # the collision rules (pair_allowed), written out
-                    gk = group[k]
-                    r = rule[gi, gk]
-                    ok = False
-                    if r != RULE_NONE:
-                        ok = True
-                        if gi == gk:
-                            gap = group_index[k] - gxi
-                            if gap < 0:
-                                gap = -gap
-                            if gap < gap_i:
-                                ok = False
-                        if ok and r == RULE_EXCEPT_BONDED:
-                            lo = bond_start[i]
-                            hi = bond_start[i + 1]
-                            while lo < hi:
-                                mid = (lo + hi) // 2
-                                if bond_other[mid] < k:
-                                    lo = mid + 1
-                                elif bond_other[mid] > k:
-                                    hi = mid
-                                else:
-                                    ok = False
-                                    break
-                    if not ok and has_pairs:
-                        lo = pair_start[i]
-                        hi = pair_start[i + 1]
-                        while lo < hi:
-                            mid = (lo + hi) // 2
-                            if pair_other[mid] < k:
-                                lo = mid + 1
-                            elif pair_other[mid] > k:
-                                hi = mid
-                            else:
-                                ok = True
-                                break
-                    if not ok:
+                    if not collision_allowed(i, k, gi, gxi, gap_i, group, group_index, rule, bond_start, bond_other,
+                                             pair_start, pair_other, has_pairs):
                         continue
                     if dd > cutoff2:  # the nearest allowed partner left out sets the margin
                         near2 = dd
@@ -455,8 +370,7 @@ def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, b
         nbr_n[i] = cnt  # > width: the build failed and the rows must grow
         # margin: how much closer than at the build any unlisted partner may come before it touches;
         # atom i may move half of it (its partner the other half). At least skin, as near2 >= cutoff^2.
-        margin = np.sqrt(near2) - COLLISION_DISTANCE
-        x_ref[i, 3] = 0.25 * margin * margin * (1.0 - 1e-12) if margin < np.inf else np.inf
+        x_ref[i, 3] = margin_allowance(near2)
     most = 0
     used = 0
     for a in range(m):
@@ -477,8 +391,8 @@ def _build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, b
     return True
 
 
-# numpy's error model and unsigned atom indices (here and in build): 9-13 % off a build
-_build_gather, build_parallel = serial_and_parallel(_build, error_model="numpy")
+# numpy's error model and unsigned atom indices (here and in build): cheaper builds (docs/performance.md)
+build_parallel = njit(cache=True, parallel=True, error_model="numpy")(_build_gather)
 
 
 @njit(cache=True)
@@ -509,8 +423,7 @@ def _face_bound(xi, lo, cs, c, dims, face):
 
 
 @njit(cache=True, error_model="numpy")
-def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bond_other, pair_start, pair_other,
-          x_ref, nbr, nbr_n, meta, cell_start, cell_atoms, grid):
+def build(x, rules, bonds, cutoff, verlet, cells):
     """The upper half of build_parallel()'s rows (partners k > i; same margins), serially with half the
     distance tests: all the serial step needs (upper_pairs), and 8 % cheaper than writing both rows.
 
@@ -523,6 +436,14 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
     x_ref[:, 3] holds each atom's nearest left-out partner (squared) while building (any partner beyond
     the cutoff in a scene of plain_rules).
     """
+    members, group, group_index, rule, self_gap, pair_start, pair_other = rules
+    bond_start = bonds.start
+    bond_other = bonds.other
+    x_ref = verlet.x_ref
+    nbr = verlet.nbr
+    nbr_n = verlet.nbr_n
+    meta = verlet.meta
+    cell_start, cell_atoms, grid = cells
     n = x.shape[0]
     meta[META_VALID] = 0
     meta[META_HALF] = 1  # the upper half of the rows only
@@ -600,43 +521,8 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
                         continue
                 elif dd > cutoff2 and dd >= near_i and dd >= rf[4 * k + 3]:
                     continue
-                # the collision rules (pair_allowed), written out
-                gk = group[k]
-                r = rule[gi, gk]
-                ok = False
-                if r != RULE_NONE:
-                    ok = True
-                    if gi == gk:
-                        gap = group_index[k] - gxi
-                        if gap < 0:
-                            gap = -gap
-                        if gap < gap_i:
-                            ok = False
-                    if ok and r == RULE_EXCEPT_BONDED:
-                        lo = bond_start[i]
-                        hi = bond_start[i + 1]
-                        while lo < hi:
-                            mid = (lo + hi) // 2
-                            if bond_other[mid] < k:
-                                lo = mid + 1
-                            elif bond_other[mid] > k:
-                                hi = mid
-                            else:
-                                ok = False
-                                break
-                if not ok and has_pairs:
-                    lo = pair_start[i]
-                    hi = pair_start[i + 1]
-                    while lo < hi:
-                        mid = (lo + hi) // 2
-                        if pair_other[mid] < k:
-                            lo = mid + 1
-                        elif pair_other[mid] > k:
-                            hi = mid
-                        else:
-                            ok = True
-                            break
-                if not ok:
+                if not collision_allowed(i, k, gi, gxi, gap_i, group, group_index, rule, bond_start, bond_other,
+                                         pair_start, pair_other, has_pairs):
                     continue
                 if dd > cutoff2:  # the nearest allowed partners left out set the margins
                     near_i = min(near_i, dd)
@@ -661,8 +547,7 @@ def build(x, members, cutoff, group, group_index, rule, self_gap, bond_start, bo
         if cnt > most:
             most = cnt
         used += cnt
-        margin = np.sqrt(x_ref[i, 3]) - COLLISION_DISTANCE
-        x_ref[i, 3] = 0.25 * margin * margin * (1.0 - 1e-12) if margin < np.inf else np.inf
+        x_ref[i, 3] = margin_allowance(x_ref[i, 3])
     return commit_list(x, x_ref, meta, used, most, width)
 
 
@@ -684,8 +569,11 @@ def small_limit(plain: bool) -> int:
 
 
 @njit(cache=True)
-def allow_matrix(members, group, group_index, rule, self_gap, bond_start, bond_other, pair_start, pair_other):
+def allow_matrix(rules, bonds):
     """(m, m) float64: 0.0 where members a, b may collide, inf where not (and on the diagonal)."""
+    members, group, group_index, rule, self_gap, pair_start, pair_other = rules
+    bond_start = bonds.start
+    bond_other = bonds.other
     m = members.shape[0]
     out = np.full((m, m), np.inf)
     for a in range(m):
@@ -724,13 +612,18 @@ def _small_row(xs, ys, zs, near, hit, allow, a, m, cut2):
 
 
 @njit(cache=True, error_model="numpy")
-def build_small(x, members, cutoff, allow, sbuf, hit, hidx, x_ref, nbr, nbr_n, meta):
+def build_small(x, members, cutoff, small, verlet):
     """build()'s rows (sorted, allowed partners within the cutoff) by testing all member pairs.
 
-    allow: allow_matrix(); sbuf: float64 (4, m) work rows; hit: uint8, length m rounded up to a
-    multiple of 8 (the padding stays 0); hidx: int64, that length + 8. Margins: each atom's
-    nearest allowed partner left out, exactly (build() bounds it by its cell block's faces).
+    small (data.SmallBuild): allow: allow_matrix(); sbuf: float64 (4, m) work rows; hit: uint8, length m
+    rounded up to a multiple of 8 (the padding stays 0); hidx: int64, that length + 8. Margins: each
+    atom's nearest allowed partner left out, exactly (build() bounds it by its cell block's faces).
     """
+    allow, sbuf, hit, hidx = small
+    x_ref = verlet.x_ref
+    nbr = verlet.nbr
+    nbr_n = verlet.nbr_n
+    meta = verlet.meta
     n = x.shape[0]
     m = members.shape[0]
     meta[META_VALID] = 0
@@ -768,14 +661,13 @@ def build_small(x, members, cutoff, allow, sbuf, hit, hidx, x_ref, nbr, nbr_n, m
         most = max(most, cnt)
         used += cnt
     for a in range(m):
-        margin = np.sqrt(near[a]) - COLLISION_DISTANCE
-        x_ref[members[a], 3] = 0.25 * margin * margin * (1.0 - 1e-12) if margin < np.inf else np.inf
+        x_ref[members[a], 3] = margin_allowance(near[a])
     meta[META_NCELLS] = 0
     return commit_list(x, x_ref, meta, used, most, width)
 
 
 @njit(cache=True, error_model="numpy")
-def upper_pairs(nbr, nbr_n, pairs, meta):
+def upper_pairs(verlet):
     """pairs[:, p] = (i, k) for every row entry k > i, by i then k (rows are sorted): the serial step's list.
 
     meta[META_GAP] = the largest k - i among them; meta[META_PAIRS] = their number: meta[META_USED], or
@@ -784,6 +676,10 @@ def upper_pairs(nbr, nbr_n, pairs, meta):
     chain), so pairs needs one column to spare. False (pairs not written, the list marked invalid) when
     it has fewer than that number + 1 columns: the caller grows it.
     """
+    nbr = verlet.nbr
+    nbr_n = verlet.nbr_n
+    pairs = verlet.pairs
+    meta = verlet.meta
     count = meta[META_USED] if meta[META_HALF] else meta[META_USED] // 2
     meta[META_PAIRS] = count
     if count >= pairs.shape[1]:
@@ -838,8 +734,8 @@ def first_close_pair(x, members, radius, group, group_index, rule, self_gap, bon
                     dz = x[k, 2] - x[i, 2]
                     if dx * dx + dy * dy + dz * dz < r2:
                         gi = group[i]
-                        if allowed(i, k, gi, group_index[i], self_gap[gi], group, group_index, rule, bond_start,
-                                   bond_other, pair_start, pair_other, has_pairs):
+                        if collision_allowed(i, k, gi, group_index[i], self_gap[gi], group, group_index, rule,
+                                             bond_start, bond_other, pair_start, pair_other, has_pairs):
                             best = k
         if best >= 0:
             return i, best
@@ -858,16 +754,17 @@ def pairs_within(x: np.ndarray, cutoff: float) -> np.ndarray:
     cell_start = np.zeros(cell_capacity(n) + 1, dtype=np.int64)
     cell_atoms = np.zeros(n, dtype=np.int32)
     grid = np.zeros(7)
+    rules = CollisionRules(members, group, members, rule, np.ones(1, dtype=np.int64), zero_csr, empty)
+    bonds = Bonds(zero_csr, empty, np.zeros(0), np.zeros(0, dtype=np.int8))
+    cells = CellGrid(cell_start, cell_atoms, grid)
     width = 16
     while True:
-        nbr = np.zeros((n, width), dtype=np.int32)
-        nbr_n = np.zeros(n, dtype=np.int32)
-        meta = np.zeros(META_SIZE, dtype=np.int64)
-        if build(x, members, float(cutoff), group, members, rule, np.ones(1, dtype=np.int64), zero_csr, empty,
-                 zero_csr, empty, np.zeros((n, 4)), nbr, nbr_n, meta, cell_start, cell_atoms, grid):
+        verlet = VerletList(0.0, np.zeros((n, 4)), np.zeros((n, width), dtype=np.int32), np.zeros(n, dtype=np.int32),
+                            np.zeros((2, 1), dtype=np.int32), np.zeros(META_SIZE, dtype=np.int64))
+        if build(x, rules, bonds, float(cutoff), verlet, cells):
             break
-        width = int(meta[META_NEED])
-    return rows_to_pairs(nbr, nbr_n)
+        width = int(verlet.meta[META_NEED])
+    return rows_to_pairs(verlet.nbr, verlet.nbr_n)
 
 
 @njit(cache=True)

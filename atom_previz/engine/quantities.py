@@ -1,6 +1,6 @@
 """Conserved and monitored quantities: energies and momentum (unit-mass atoms).
 
-Potentials are those whose gradients give the accelerations J / tau:
+Potentials (laws.bond_potential, laws.contact_potential) are those whose gradients give the accelerations J / tau:
   nonlinear bond  U(s) = ((s^2 - r^2)/2 - r^2 ln(s/r)) / tau   (Eq. 3)
   linear bond     U(s) = (s - r)^2 / (2 tau)
   collision       U(s) = ((s^2 - 4)/2 - 4 ln(s/2)) / tau for s < 2, else 0   (Eq. 4)
@@ -9,12 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .forces import COLLISION_DISTANCE, LAW_LINEAR
-
-
-def _nonlinear_potential(s, r):
-    safe_r = np.where(r > 0, r, 1.0)
-    return 0.5 * (s * s - r * r) - np.where(r > 0, r * r * np.log(s / safe_r), 0.0)
+from .laws import COLLISION_DISTANCE, bond_potential, contact_potential
 
 
 def bond_energy(model, x: np.ndarray) -> float:
@@ -22,8 +17,7 @@ def bond_energy(model, x: np.ndarray) -> float:
         return 0.0
     b = model.bonds
     s = np.linalg.norm(x[b[:, 1]] - x[b[:, 0]], axis=1)
-    r = model.bond_rest
-    u = np.where(model.bond_law == LAW_LINEAR, 0.5 * (s - r) ** 2, _nonlinear_potential(s, r))
+    u = bond_potential(s, model.bond_rest, model.bond_law)
     return float(u.sum()) / model.tau
 
 
@@ -33,8 +27,7 @@ def collision_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:
         return 0.0
     s = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)
     s = s[s < COLLISION_DISTANCE]
-    r = COLLISION_DISTANCE
-    return float(_nonlinear_potential(s, np.full_like(s, r)).sum()) / model.tau
+    return float(contact_potential(s).sum()) / model.tau
 
 
 def potential_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:

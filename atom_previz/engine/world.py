@@ -14,7 +14,10 @@ import numba
 from numba import njit
 
 from . import forces, integrators, neighbors
+from .data import BondPairs, Bonds, CellGrid, CollisionRules, ParallelBlocks, SmallBuild, System, VerletList, Work
 from .forces import count_contacts
+from .jit import with_globals
+from .laws import list_cutoff
 from .model import Model
 from .neighbors import META_BUILDS, META_EVALS, META_FCACHE, META_NEED, META_PAIRS, META_SIZE, META_VALID
 from .state import Control, State
@@ -31,17 +34,6 @@ class SimulationError(RuntimeError):
         super().__init__(message)
         self.step = step
         self.atoms = atoms
-
-
-@njit(cache=True)
-def _take_step(code, x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
-    if code == integrators.EULER:
-        return integrators.euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt)
-    if code == integrators.SYMPLECTIC_EULER:
-        return integrators.symplectic_euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt)
-    if code == integrators.VELOCITY_VERLET:
-        return integrators.velocity_verlet(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt)
-    return integrators.rk4(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt)
 
 
 @njit(cache=True)
@@ -62,11 +54,11 @@ def _bad_atoms(x1, v1, vmax2, fault):
     return nbad
 
 
-@njit(cache=True)
-def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, tau, dt, max_speed, fault):
-    """Take up to n_steps steps in place on (x, v), using (xb, vb) as the second buffer.
+def _run_steps(n_steps, x, v, xb, vb, system, ws, damping, gravity, ext, tau, dt, max_speed, fault):
+    """Take up to n_steps steps of the integrator kernel `take_step` in place on (x, v), using (xb, vb) as the
+    second buffer.
 
-    The generic loop for every integrator. Returns (steps_taken, status). On
+    The generic loop, compiled once per integrator (RUN_STEPS). Returns (steps_taken, status). On
     GROW or FAULT the state is the last good one.
     """
     vmax2 = max_speed * max_speed
@@ -77,7 +69,7 @@ def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, ta
     done = 0
     status = STATUS_OK
     while done < n_steps:
-        if not _take_step(code, xa, va, xo, vo, system, ws, damping, gravity, ext, tau, dt):
+        if not take_step(xa, va, xo, vo, system, ws, damping, gravity, ext, tau, dt):  # noqa: F821 (with_globals)
             status = STATUS_GROW
             break
         if _bad_atoms(xo, vo, vmax2, fault) > 0:
@@ -95,7 +87,7 @@ def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, ta
         x[:, :] = xa
         v[:, :] = va
     if status == STATUS_FAULT:
-        system[16][META_FCACHE] = 0
+        system.verlet.meta[META_FCACHE] = 0
     return done, status
 
 
@@ -114,13 +106,14 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
 
     Returns (steps_taken, status) like run_steps; (x, v) hold the result.
     """
-    meta = system[16]
-    x_ref = system[13]
-    skin = system[5]
-    par = system[20]
+    meta = system.verlet.meta
+    x_ref = system.verlet.x_ref
+    members = system.rules.members
+    bonds = system.bond_pairs
+    par = system.blocks.parallel
     s = dt / tau
     vmax2 = max_speed * max_speed
-    if neighbors.needs_rebuild(x, x_ref, system[4], skin, meta):  # the state may have been set directly
+    if neighbors.needs_rebuild(x, x_ref, members, meta):  # the state may have been set directly
         meta[META_VALID] = 0
     done = 0
     status = STATUS_OK
@@ -148,21 +141,19 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
                 break
         if meta[META_BUILDS] != builds:  # a new list, or the first step of this call
             builds = meta[META_BUILDS]
-            d, hmin, qprev, xabs = neighbors.reach(xa, va, x_ref, system[4])
+            d, hmin, qprev, xabs = neighbors.reach(xa, va, x_ref, members)
             hmin *= 1.0 - 1e-9
             qhi = qprev * QBOUND_STEP
         # the step reports how many new squared speeds exceed qhi and qlo: the smallest of qlo, qhi and
         # the exact maximum (a pass of its own, when some exceed qhi) bounds them
         qlo = qhi / QBOUND_STEP
         if par:  # the same step in parallel over blocks of atoms
-            nbad, nhi, nlo = forces.block_step_parallel(xa, system[22], system[23], system[24], system[25], system[31],
-                                                        system[21], meta[META_PAIRS], meta[neighbors.META_GAP],
-                                                        system[30], vo, True, va, damping, gravity, ext, s, dt, vmax2,
-                                                        xo, euler, push, qhi, qlo)
+            nbad, nhi, nlo = forces.block_step_parallel(xa, bonds, system.verlet.pairs, meta[META_PAIRS],
+                                                        meta[neighbors.META_GAP], system.blocks.bounds, vo, True, va,
+                                                        damping, gravity, ext, s, dt, vmax2, xo, euler, push, qhi, qlo)
         else:
-            nbad, nhi, nlo = forces.step_pairs(xa, system[22], system[23], system[24], system[25], system[21],
-                                               meta[META_PAIRS], vo, euler, va, damping, gravity, ext, s, dt, vmax2,
-                                               xo, push, qhi, qlo)
+            nbad, nhi, nlo = forces.step_pairs(xa, bonds, system.verlet.pairs, meta[META_PAIRS], vo, euler, va,
+                                               damping, gravity, ext, s, dt, vmax2, xo, push, qhi, qlo)
         if nlo == 0:
             qmax = qlo
             qhi = qlo  # speeds fell: a tighter bound next step
@@ -254,7 +245,9 @@ def _record_fault(euler, x, v, J, dt, vmax2, fault, done):
     fault[0] = done
 
 
-run_inplace = njit(cache=True)(_run_inplace)  # serial or parallel kernels by system[20]
+run_inplace = njit(cache=True)(_run_inplace)  # serial or parallel kernels by system.blocks.parallel
+# the generic loop, one compiled copy per integrator kernel (a new entry in integrators.METHODS gets its own)
+RUN_STEPS = {m.name: with_globals(_run_steps, m.name, take_step=m.kernel) for m in integrators.METHODS.values()}
 
 
 def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
@@ -268,14 +261,9 @@ def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
             *(np.ascontiguousarray(val[order]) for val in values))
 
 
-# Scenes with at least this many atoms step in parallel when numba has more than
-# one thread (a prange region costs a few microseconds per launch, a thread's
-# wake-up more with OMP_WAIT_POLICY=PASSIVE). On this 2-core machine, with the
-# parallel step in blocks (session 5, numba's default waiting, best of 3): the
-# bench block 13.5-13.7 against 10.7-17.3 ns/atom-step at 4096-8000 atoms,
-# 13.8 against 11.3 at 10,648; the chain 20.7 against 17.4-22.3 at 4096-8000,
-# 21.2 against 16.5 at 10,648. With passive threads parallel pays from ~17,576.
-# Results are bit-identical either way.
+# Scenes with at least this many atoms step in parallel when numba has more than one thread: below it a
+# prange region's launch and the threads' wake-up cost more than they share out (measured in
+# docs/performance.md). Results are bit-identical either way.
 PARALLEL_MIN_ATOMS = 10000
 
 
@@ -284,12 +272,9 @@ def uses_parallel(n_atoms: int) -> bool:
     return n_atoms >= PARALLEL_MIN_ATOMS and numba.get_num_threads() > 1
 
 
-_FUSED = (integrators.EULER, integrators.SYMPLECTIC_EULER)
-
-
 # Scenes of at least this many atoms whose own order scatters spatial neighbours in
-# memory are stepped internally in cell order (see locality_order): a shuffled
-# 10^5-atom block stepped in scene order costs 45 instead of 24 ns/atom-step.
+# memory are stepped internally in cell order (see locality_order): scattered reads cost about twice
+# as much per atom-step (docs/performance.md).
 REORDER_MIN_ATOMS = 16384
 REORDER_SCATTER = 0.5  # reorder when more than this fraction of consecutive atoms are not in adjacent cells
 
@@ -305,7 +290,7 @@ def locality_order(model: Model, force: bool | None = None) -> np.ndarray | None
     if force is False or n < 2 or (force is None and n < REORDER_MIN_ATOMS):
         return None
     x = model.x0
-    cs = 2.0 + float(model.skin)
+    cs = list_cutoff(float(model.skin))
     c = np.floor((x - x.min(axis=0)) / cs).astype(np.int64)
     if force is None:
         far = np.abs(np.diff(c, axis=0)).max(axis=1) > 1
@@ -396,6 +381,10 @@ class World:
         self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
         self._x_ref[:, 3] = np.where(model.collidable, 0.0, np.inf)  # never beyond it outside every rule
         # small scenes build their lists over all pairs (neighbors.build_small)
+        self._rules = CollisionRules(self._members, model.group, model.group_index, model.rule, model.self_gap,
+                                     self._pair_start, self._pair_other)
+        self._bonds = Bonds(self._bond_start, self._bond_other, self._bond_rest, self._bond_law)
+        self._bond_pairs = BondPairs(self._bup_i, self._bup_other, self._bup_rest, self._bup_law, self._bond_gap)
         plain = neighbors.plain_rules(model.rule, model.self_gap, self._pair_start[-1] > 0)
         small = 0 < m <= neighbors.small_limit(plain)
         # rows: 4 wide to start with the grid build, whose rows hold only their upper half (half the partners):
@@ -408,20 +397,16 @@ class World:
         self._cell_start = np.zeros(neighbors.cell_capacity(m) + 1, dtype=np.int32)
         self._cell_atoms = np.zeros(m, dtype=np.int32)
         self._grid = np.zeros(neighbors.GRID_SIZE)
-        self._grid[neighbors.GRID_CUTOFF] = 2.0 + float(model.skin)
+        self._grid[neighbors.GRID_CUTOFF] = list_cutoff(float(model.skin))
         self._grid[neighbors.GRID_AUTO] = 1.0 if model.skin_auto else 0.0
         m8 = 8 * ((m + 7) // 8) if small else 0
-        self._allow = (neighbors.allow_matrix(self._members, model.group, model.group_index, model.rule,
-                                              model.self_gap, self._bond_start, self._bond_other, self._pair_start,
-                                              self._pair_other) if small else np.zeros((0, 0)))
+        self._allow = neighbors.allow_matrix(self._rules, self._bonds) if small else np.zeros((0, 0))
         self._sbuf = np.zeros((4, m if small else 0))
         self._hit = np.zeros(m8, dtype=np.uint8)
         self._hidx = np.zeros(m8 + 8 if small else 0, dtype=np.int64)
-        code = integrators.CODES[model.integrator]
-        # work arrays by need: J (velocity_verlet, rk4; euler and symplectic_euler step in one pass),
-        # J_cached (velocity_verlet), xs vs kx kv (rk4)
-        need = {integrators.VELOCITY_VERLET: (0, 1), integrators.RK4: (0, 2, 3, 4, 5)}.get(code, ())
-        self._ws = tuple(np.zeros((n if w in need else 0, 3)) for w in range(6))
+        method = integrators.METHODS[model.integrator]
+        need = () if method.inplace is not None else method.work  # the in-place loop needs none of them
+        self._ws = Work(*(np.zeros((n if w in need else 0, 3)) for w in Work._fields))
         self._xb = np.zeros((n, 3))  # the second state buffer (a blow-up keeps the last good state)
         self._vb = np.zeros((n, 3))
         self._fault = np.zeros(5, dtype=np.int64)
@@ -459,15 +444,16 @@ class World:
         return [int(a) if self._perm is None else int(self._perm[a]) for a in atoms]
 
     def _pack(self, parallel: bool) -> None:
+        """The kernels' named data (data.System), from this world's arrays: the one place it is built."""
         m = self._m
         blocks = max(1, min(numba.get_num_threads(), m.n_atoms)) if parallel else 1
         bounds = (np.arange(blocks + 1, dtype=np.int64) * m.n_atoms) // blocks  # the parallel step's atom blocks
-        self._system = (self._bond_start, self._bond_other, self._bond_rest, self._bond_law,
-                        self._members, float(m.skin), 2.0 + float(m.skin), m.group, m.group_index, m.rule,
-                        m.self_gap, self._pair_start, self._pair_other, self._x_ref, self._nbr,
-                        self._nbr_n, self._meta, self._cell_start, self._cell_atoms, self._grid, bool(parallel),
-                        self._pairs, self._bup_i, self._bup_other, self._bup_rest, self._bup_law,
-                        self._allow, self._sbuf, self._hit, self._hidx, bounds, self._bond_gap)
+        self._system = System(
+            bonds=self._bonds, bond_pairs=self._bond_pairs, rules=self._rules,
+            verlet=VerletList(float(m.skin), self._x_ref, self._nbr, self._nbr_n, self._pairs, self._meta),
+            cells=CellGrid(self._cell_start, self._cell_atoms, self._grid),
+            small=SmallBuild(self._allow, self._sbuf, self._hit, self._hidx),
+            blocks=ParallelBlocks(bool(parallel), bounds))
 
     def _use_parallel(self) -> bool:
         if self.parallel is not None:
@@ -480,13 +466,13 @@ class World:
         if pairs >= self._pairs.shape[1]:  # the rows were built: list their pairs again, no new build
             self._pairs = None
             self._pairs = np.zeros((2, pairs + pairs // 16 + 64), dtype=np.int32)  # slack: 10^6 atoms < 300 B each
-            self._pack(self._system[20])
-            if neighbors.upper_pairs(self._nbr, self._nbr_n, self._pairs, self._meta):
+            self._pack(self._system.blocks.parallel)
+            if neighbors.upper_pairs(self._system.verlet):
                 self._meta[META_VALID] = 1
             return
         need = int(self._meta[META_NEED])
         width = max(need + max(4, need // 4), self._nbr.shape[1] + 1)
-        par = self._system[20]
+        par = self._system.blocks.parallel
         self._nbr = self._system = None  # free the old rows first (peak memory of big scenes)
         self._nbr = np.zeros((self._m.n_atoms, width), dtype=np.int32)
         self._meta[META_VALID] = 0
@@ -515,25 +501,26 @@ class World:
         self._meta[META_FCACHE] = 0
         if self.model.skin_auto:  # a new state: the next build starts from the scene's skin again
             self._meta[neighbors.META_BUILT_AT] = self._meta[META_EVALS]
-            self._grid[neighbors.GRID_CUTOFF] = 2.0 + float(self.model.skin)
+            self._grid[neighbors.GRID_CUTOFF] = list_cutoff(float(self.model.skin))
 
     # --- stepping ----------------------------------------------------------
     def step(self, n: int = 1) -> State:
         """Advance n steps of dt. Raises SimulationError (state = last good) on a blow-up."""
-        code = integrators.CODES[self.model.integrator]
+        method = integrators.METHODS[self.model.integrator]
+        run_steps = RUN_STEPS[method.name]
         par = self._use_parallel()
-        if par != self._system[20]:
+        if par != self._system.blocks.parallel:
             self._pack(par)
         st = self.state
         x, v, force = self._kernel_state()
         left = int(n)
         while left > 0:
-            if code in _FUSED:
-                done, status = run_inplace(left, code == integrators.EULER, x, v, self._xb, self._vb,
+            if method.inplace is not None:
+                done, status = run_inplace(left, method.inplace, x, v, self._xb, self._vb,
                                            self._system, self._damping, self._gravity, force, self.model.tau,
                                            self.model.dt, self.model.max_speed, self._fault)
             else:
-                done, status = run_steps(left, code, x, v, self._xb, self._vb, self._system, self._ws,
+                done, status = run_steps(left, x, v, self._xb, self._vb, self._system, self._ws,
                                          self._damping, self._gravity, force, self.model.tau,
                                          self.model.dt, self.model.max_speed, self._fault)
             st.step += done

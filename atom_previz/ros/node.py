@@ -44,7 +44,7 @@ NODE_NAME = "atom_previz"
 # (a test keeps them equal); the file wins where it is found.
 DEFAULTS = {
     "scene": ("paper_4_6_nonrigid_strings", "a scene file or a packaged scene's name", True),
-    "integrator": ("", "euler | symplectic_euler | velocity_verlet | rk4; empty = the scene's", True),
+    "integrator": ("", " | ".join(INTEGRATORS) + "; empty = the scene's", True),
     "dt": (0.0, "integration step (scene time units); 0 = the scene's", True),
     "real_time_factor": (1.0, "simulation seconds per wall second; 0 = as fast as possible", False),
     "publish_rate": (30.0, "Hz (wall time) of ~/markers and ~/cloud", False),

@@ -6,7 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-COLORS = {"euler": "tab:red", "symplectic_euler": "tab:blue", "velocity_verlet": "tab:green", "rk4": "tab:purple"}
+from atom_previz.engine.integrators import NAMES
+
+# one colour per integrator, in the table's order (integrators.METHODS); a new entry takes the next colour
+_PALETTE = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive",
+            "tab:cyan", "tab:gray")
+COLORS = {name: _PALETTE[i % len(_PALETTE)] for i, name in enumerate(NAMES)}
 STATUS_CODE = {"ok": 0, "slip": 1, "energy": 2, "blowup": 3}
 STATUS_COLORS = ["#d9f0d3", "#fdae61", "#abd9e9", "#d7191c"]
 
@@ -74,7 +79,8 @@ def convergence(results, path):
                 continue
             d, e = zip(*pts)
             o = results["orders"][(name, integ)]
-            lab = f"{integ}: {o['order']:.2f} ({o['theory']})" if math.isfinite(o["order"]) else f"{integ}: - ({o['theory']})"
+            measured = f"{o['order']:.2f}" if math.isfinite(o["order"]) else "-"
+            lab = f"{integ}: {measured} ({o['theory']})"
             ax.loglog(d, e, "o-", ms=3, color=COLORS[integ], label=lab)
         ref = results["references"][name]
         ax.axhline(max(ref["err_est"], 1e-16), color="gray", ls=":", lw=1)
@@ -107,7 +113,8 @@ def energy_drift(results, path):
         t = r["t"] / dt  # steps
         ls = "-" if abs(dt - 0.01) < 1e-12 else "--"
         ax.semilogy(t[1:], np.maximum(de[1:], 1e-17), ls, color=COLORS[integ],
-                    label=f"{integ}, dt={dt:g}" + ("" if r["status"] == "ok" else f" ({r['status']} at step {r['steps']})"))
+                    label=f"{integ}, dt={dt:g}"
+                    + ("" if r["status"] == "ok" else f" ({r['status']} at step {r['steps']})"))
     ax.set_xlabel("steps")
     ax.set_ylabel("|E - E0| / E0")
     n = results["config"].long_steps

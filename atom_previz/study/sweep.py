@@ -13,10 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from atom_previz.engine.integrators import NAMES as INTEGRATOR_NAMES  # the integrator table (integrators.METHODS)
+
 from .runner import run, scene_model
 from .scenes import K_MAX, QUICK_SCENES, STUDY_SCENES
 
-INTEGRATOR_NAMES = ("euler", "symplectic_euler", "velocity_verlet", "rk4")
 # floor under which an error is the reference's or round-off, not the method's
 ERROR_FLOOR = 1e-10
 # above this (in units of an atom's radius) an error is no longer asymptotic

@@ -1,0 +1,42 @@
+"""Compiling one kernel source into several numba kernels (serial and parallel, or one per callee)."""
+from __future__ import annotations
+
+import types
+
+from numba import njit
+
+
+def _copy(py_func, name: str, globals_: dict):
+    f = types.FunctionType(py_func.__code__, globals_, name, py_func.__defaults__, py_func.__closure__)
+    f.__qualname__ = py_func.__qualname__ if name == py_func.__name__ else py_func.__qualname__ + name[
+        len(py_func.__name__):]
+    f.__doc__ = py_func.__doc__
+    f.__module__ = py_func.__module__
+    return f
+
+
+def serial_and_parallel(py_func, **options):
+    """Compile one kernel source twice: serial and parallel=True.
+
+    The serial copy sees `prange` as plain `range` (numba's serial prange
+    loops run slower than range loops); the parallel copy gets its own name
+    so numba's on-disk cache keeps the two apart. Both run the same per-atom
+    arithmetic in the same order, so their results are bit-identical; only the
+    loop over atoms is shared out among threads. Call this after every global
+    the kernel uses is defined (the serial copy snapshots the module globals).
+    options: more njit options for both copies.
+    """
+    serial_globals = dict(py_func.__globals__)
+    serial_globals["prange"] = range
+    serial = _copy(py_func, py_func.__name__, serial_globals)
+    clone = _copy(py_func, py_func.__name__ + "_parallel", py_func.__globals__)
+    return njit(cache=True, **options)(serial), njit(cache=True, parallel=True, **options)(clone)
+
+
+def with_globals(py_func, suffix: str, **bindings):
+    """Compile a copy of py_func named py_func.__name__ + "_" + suffix, with some of its globals rebound
+    (e.g. the step kernel a run loop calls): one compiled loop per callee, no dispatch inside it.
+    Call this after every global the function uses is defined (the copy snapshots the module globals)."""
+    g = dict(py_func.__globals__)
+    g.update(bindings)
+    return njit(cache=True)(_copy(py_func, f"{py_func.__name__}_{suffix}", g))
