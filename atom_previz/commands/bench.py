@@ -22,7 +22,7 @@ CHAIN_N = 32768
 BLOCK_N = 1_000_000
 BLOCK_WARM_N = 17576  # 26^3, above PARALLEL_MIN_ATOMS: the warm-up compiles what the big block runs
 SWEEP = (100, 1000, 10648, 103823, 1_000_000)  # full lattice blocks: 5x5x4, 10^3, 22^3, 47^3, 100^3
-SKINS = (0.4, 0.6, 1.0)  # LAMMPS' neighbour skins (0.6 was its best here in session 4; 1.0 the issue's)
+SKINS = (0.4, 0.6, 1.0)  # LAMMPS' neighbour skins: they span its best on the chain (docs/performance.md)
 OUR_SKINS = (0.4, "auto")  # the engine's: the scene's fixed skin and `skin: auto`
 DENSE_SPACING = 1.6  # a second, contact-heavy chain: lattice neighbours overlap, diagonals within the cutoff
 
@@ -128,7 +128,7 @@ def bench_chain(args, reps: int, peer: bool, spacing: float = 2.0, two_cores: bo
 
 def bench_memory(n: int, steps: int) -> dict:
     """Peak RSS of the scene in a fresh process, after a first process filled numba's cache for it (a
-    process that compiles peaks at ~300 MB before the scene, which would hide the scene's own peak)."""
+    process that compiles peaks above what the scene itself needs, which would hide the scene's peak)."""
     for size, k in ((BLOCK_WARM_N, 2), (n, steps)):
         out = subprocess.run([sys.executable, "-m", "atom_previz.bench.memory", str(size), str(k)],
                              capture_output=True, text=True, timeout=1800, env=dict(os.environ))

@@ -44,9 +44,8 @@ GRID_AUTO = 8  # > 0: `skin: auto`, the cutoff is chosen at each build (auto_ski
 GRID_SIZE = 9
 
 # `skin: auto`: skin = clamp(AUTO_SKIN_GAIN * sqrt(u), AUTO_SKIN_MIN, AUTO_SKIN_MAX), u the largest
-# displacement per step since the last build. A list build costs about as much as 60 contact pairs
-# per atom; a longer skin means rarer builds but more pairs every step. The balance of the two goes
-# as sqrt(u) (docs/performance.md: fitted on the 32,768-atom chain's best skin per phase of its run)
+# displacement per step since the last build. A longer skin means rarer builds but more pairs every
+# step; the balance of the two goes as sqrt(u) (docs/performance.md: the gain fitted on the bench chain)
 AUTO_SKIN_GAIN = 4.0
 AUTO_SKIN_MIN = 0.15
 AUTO_SKIN_MAX = 0.5
@@ -81,7 +80,7 @@ def pair_allowed(i, k, group, group_index, rule, self_gap, bond_start, bond_othe
 def plain_rules(rule, self_gap, has_pairs):
     """True when every pair of distinct members may collide by the group rules (no group pair left out,
     no self gap above 1, no declared pairs): then every candidate beyond the cutoff may set a margin,
-    tested without a branch (12-17 % off a build). Bonded partners beyond the cutoff count then too:
+    tested without a branch (a cheaper build: docs/performance.md). Bonded partners beyond the cutoff count then too:
     a margin may err small, never large."""
     if has_pairs:
         return False
@@ -117,7 +116,7 @@ def moved(x, x_ref, members):
 def beyond(x, x_ref):
     """How many atoms moved farther than their allowance x_ref[:, 3] since the build: the run loop's margin
     check (world._run_inplace). Over all atoms, through flat views: a loop that vectorises (moved's float
-    maximum and member indices keep it scalar: 2.2 against 0.8 ns/atom). Atoms outside every collision
+    maximum and member indices keep it scalar). Atoms outside every collision
     rule hold inf there (World sets it; builds write members only), so they never count."""
     xf = x.reshape(-1)
     rf = x_ref.reshape(-1)
@@ -425,7 +424,7 @@ def _face_bound(xi, lo, cs, c, dims, face):
 @njit(cache=True, error_model="numpy")
 def build(x, rules, bonds, cutoff, verlet, cells):
     """The upper half of build_parallel()'s rows (partners k > i; same margins), serially with half the
-    distance tests: all the serial step needs (upper_pairs), and 8 % cheaper than writing both rows.
+    distance tests: all the serial step needs (upper_pairs), and cheaper than writing both rows.
 
     Each pair of atoms in neighbouring cells is examined once (the own cell for
     k > i, and 13 of the 26 neighbour cells) and written into the lower atom's
@@ -554,11 +553,9 @@ def build(x, rules, bonds, cutoff, verlet, cells):
 # --- small scenes: all pairs, vectorised ---------------------------------------
 # Up to small_limit() members, a build tests every pair: a loop over contiguous
 # arrays that numba vectorises (no grid, no branch per candidate, the rules
-# looked up in a precomputed matrix). `make bench-breakdown` times both builds on
-# the states of a run: in ruled scenes the grid build tests rules for its margins
-# and the all-pairs one is ~2.6x faster at 140 members (Section 4.6); in scenes of
-# plain_rules the grid build is level at 256 members and ahead from ~200 (the
-# blocks of 216 and 343). The matrix costs 8 m^2 bytes: 1.2 MB at 384.
+# looked up in a precomputed matrix). The limits are where `make bench-breakdown`
+# finds the grid build level with it (docs/performance.md): later in ruled scenes,
+# whose grid build tests rules for its margins. The matrix costs 8 m^2 bytes.
 SMALL_MEMBERS = 384  # ruled scenes
 SMALL_MEMBERS_PLAIN = 192  # scenes of plain_rules
 
@@ -672,8 +669,8 @@ def upper_pairs(verlet):
 
     meta[META_GAP] = the largest k - i among them; meta[META_PAIRS] = their number: meta[META_USED], or
     half of it when full rows (symmetric) hold each pair twice. The
-    loop writes every entry and advances only past upper ones (no branch: 21 -> 7 ns per atom on the
-    chain), so pairs needs one column to spare. False (pairs not written, the list marked invalid) when
+    loop writes every entry and advances only past upper ones (no branch to mispredict), so pairs
+    needs one column to spare. False (pairs not written, the list marked invalid) when
     it has fewer than that number + 1 columns: the caller grows it.
     """
     nbr = verlet.nbr
