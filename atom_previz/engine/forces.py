@@ -1,8 +1,8 @@
-"""The force laws of the paper as numba kernels (Eq. 2-4), one kernel per law.
+"""The impulse kernels: the paper's laws (Eq. 2-4, in laws.py) summed over bonds and contacts, in numba.
 
 Every kernel returns *impulses per tick tau* as the paper defines them; the
 integrators turn them into accelerations (impulse / tau). The gather
-(impulses) defines the order of every sum: each atom sums its own bonds, then
+(impulses, a test-only kernel) defines the order of every sum: each atom sums its own bonds, then
 its own contacts, partners ascending, so the result does not depend on the
 thread count, and fb(i, r, k) = -fb(k, r, i) holds bit for bit (c_i - c_k is
 exactly -(c_k - c_i) in IEEE arithmetic). The steps compute each pair once and
@@ -102,7 +102,7 @@ def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push
 
 
 def _impulses(x, bonds, nbr, nbr_n, out):
-    """out[i] = J_i, the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4).
+    """out[i] = J_i, the impulse per tick on atom i from its bonds (Eq. 3) and contacts (Eq. 4). Test-only.
 
     A gather: atom i sums its own bonds (CSR order, partners ascending) and
     then, into the same sum, its own Verlet-list partners (ascending; only
@@ -267,6 +267,9 @@ def _block_step(x, bonds, pairs, n_pairs, pair_gap, bounds, vo, kick, v, damping
 
 # numpy's error model, as in step_pairs: a division by zero (atoms that coincide mid-run) gives inf / nan, which
 # the run's speed check reports as a SimulationError in both kernels alike (python's model raised ZeroDivisionError)
+# Test-only kernels: the gather (impulses, impulses_parallel) is the order the steps are checked against, bit for
+# bit, and no World path calls it; nor the serial block_step (Worlds step blocks in parallel only), which the tests
+# run with any number of blocks.
 impulses, impulses_parallel = serial_and_parallel(_impulses, error_model="numpy")
 block_step, block_step_parallel = serial_and_parallel(_block_step, error_model="numpy")
 

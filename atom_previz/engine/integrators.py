@@ -14,11 +14,12 @@ system is data.System (what forces.evaluate needs); ws is data.Work, the (N, 3)
 work arrays: World allocates only those its integrator's entry in METHODS
 names (the others are (0, 3)). Damping is laws.damping_impulse (Eq. 2).
 
-World steps each integrator through world.run_steps (one compiled loop per
-kernel, into a second state buffer that a blow-up leaves unused), except those
-marked `inplace` in METHODS: euler and symplectic_euler are stepped by
-world.run_inplace, a fused loop with the same arithmetic term for term (each
-pair once, then the kick); their functions here are the reference forms.
+World steps each integrator through world.RUN_STEPS[name] (one compiled loop
+per kernel), except those marked `inplace` in METHODS: euler and
+symplectic_euler are stepped by world.run_inplace, a fused loop with the same
+arithmetic term for term (each pair once, then the kick); their functions here
+are the reference forms (tested bit for bit against it). Both loops write into
+a second state buffer and swap, so a blow-up keeps the last good state.
 Adding an integrator: its step function here, one entry in METHODS.
 """
 from __future__ import annotations
