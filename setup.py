@@ -14,6 +14,7 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/scenes", glob("config/scenes/*.yaml")),
         ("share/" + package_name + "/config/controllers", glob("config/controllers/*.json")),
+        ("share/" + package_name + "/config/meshes", glob("config/meshes/*.stl")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

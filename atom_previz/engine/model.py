@@ -40,6 +40,10 @@ class Actuator:
     atoms: np.ndarray  # int64 global atom indices
 
 
+class UnsupportedModel(ValueError):
+    """A valid model that needs what the engine cannot step yet (fixed atoms, planes)."""
+
+
 @dataclass(frozen=True)
 class Model:
     """The immutable part of a scene: atoms' initial state, bonds, collision rules."""
@@ -68,7 +72,28 @@ class Model:
     name: str = ""
     source: str = ""
     description: str = ""
+    fixed: np.ndarray | None = None  # (N,) bool: atoms that never move (`fixed: true`); None -> all False
+    plane_point: np.ndarray | None = None  # (P, 3) float64 a point of each plane; None -> no planes
+    plane_normal: np.ndarray | None = None  # (P, 3) float64 unit normal, pointing to the side atoms live on
+    plane_names: tuple = ()
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self):
+        if self.fixed is None:
+            fixed = np.zeros(self.x0.shape[0], dtype=bool)
+            fixed.setflags(write=False)
+            object.__setattr__(self, "fixed", fixed)
+        for key in ("plane_point", "plane_normal"):
+            if getattr(self, key) is None:
+                empty = np.zeros((0, 3))
+                empty.setflags(write=False)
+                object.__setattr__(self, key, empty)
+
+    def require_engine_support(self) -> None:
+        """Raise UnsupportedModel if the model has fixed atoms or planes (their kernels come later)."""
+        if self.fixed.any() or self.plane_point.shape[0]:
+            raise UnsupportedModel(f"{self.source or self.name}: fixed atoms / planes are not yet supported by "
+                                   "the engine")
 
     @property
     def n_atoms(self) -> int:

@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from . import neighbors
+from .parts import expand as expand_parts
 from .model import (BOND_LAWS, INTEGRATORS, RULE_ALL, RULE_EXCEPT_BONDED, RULE_NONE, Actuator,
                     Component, Model)
 
@@ -274,9 +275,11 @@ def build_model(data, source: str = "<scene>") -> Model:
         raise top.error(f"a scene must be a mapping of keys, got {_kind(data)}")
     if "components" in data and "atoms" in data:
         raise top.error("use either 'atoms' (explicit form) or 'components', not both")
+    expansion = expand_parts(top, data, load_part=_read_part, context=_Ctx, generate=_generate, max_atoms=MAX_ATOMS)
+    data = expansion.data  # use / pose / shape / mesh / fixed / planes written out as plain components
     if "components" in data:
         _mapping(top, data, COMPONENTS_KEYS)
-        parts = _components_form(top, data)
+        parts = _components_form(top, data, expansion.where)
     elif "atoms" in data:
         _mapping(top, data, EXPLICIT_KEYS)
         parts = _explicit_form(top, data)
@@ -311,12 +314,31 @@ def build_model(data, source: str = "<scene>") -> Model:
                   pairs=parts["pairs"], components=tuple(parts["components"]),
                   actuators=tuple(parts["actuators"]), max_speed=max_speed, skin=skin, skin_auto=skin_auto,
                   name=name,
-                  source=source, description=description)
+                  source=source, description=description, fixed=_fixed_atoms(expansion.fixed, parts["components"]),
+                  plane_point=expansion.plane_point, plane_normal=expansion.plane_normal,
+                  plane_names=expansion.plane_names)
     for arr in (model.bonds, model.bond_law, model.group, model.group_index, model.rule, model.self_gap,
-                model.pairs, model.gravity):
+                model.pairs, model.gravity, model.fixed, model.plane_point, model.plane_normal):
         arr.setflags(write=False)
     _check_singularities(model, top, parts.get("bond_ctx", top.at("bonds")))
     return model
+
+
+def _read_part(path: Path):
+    """A part file's parsed YAML (parts.expand reads `use:` files through this)."""
+    try:
+        return yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as e:
+        raise _yaml_error(str(path), e) from None
+    except RecursionError:
+        raise SceneError(f"{path}: not valid YAML: nested too deeply") from None
+
+
+def _fixed_atoms(fixed, components) -> np.ndarray | None:
+    """Per-component fixed flags -> the per-atom array (None: no atom is fixed)."""
+    if fixed is None:
+        return None
+    return np.repeat(np.array(fixed, dtype=bool), [c.count for c in components])
 
 
 def _bond_law_code(ctx: _Ctx, v) -> int:
@@ -408,6 +430,8 @@ def _generate(ctx: _Ctx, comp: dict) -> np.ndarray:
     kind = kinds[0]
     g = ctx.at(kind)
     if kind == "positions":
+        if isinstance(comp[kind], np.ndarray):  # placed by parts.expand: validated, finite, (n, 3)
+            return comp[kind]
         x = _vec3_list(g, comp[kind])
         if x.shape[0] == 0:
             raise g.error("needs at least one atom")
@@ -510,7 +534,7 @@ def _self_collision(ctx: _Ctx, spec) -> tuple[int, int]:
     raise ctx.error(f"must be none, all, except_bonded or {{min_gap: g}}, got {spec!r}")
 
 
-def _components_form(top: _Ctx, data: dict) -> dict:
+def _components_form(top: _Ctx, data: dict, where=None) -> dict:
     cctx = top.at("components")
     comps = data["components"]
     if not isinstance(comps, list) or not comps:
@@ -529,7 +553,7 @@ def _components_form(top: _Ctx, data: dict) -> dict:
         if not name or name in names:
             raise ctx.at("name").error(f"component names must be non-empty and unique, got {name!r}")
         names[name] = c
-        ctx = _Ctx(top.source, f"components[{c}]({name})")
+        ctx = _Ctx(*where[c]) if where else _Ctx(top.source, f"components[{c}]({name})")
         x = _generate(ctx, comp)
         n = x.shape[0]
         if offset + n > MAX_ATOMS:
