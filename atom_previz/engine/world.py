@@ -365,6 +365,7 @@ class World:
 
     def __init__(self, model: Model, integrator: str | None = None, dt: float | None = None,
                  reorder: bool | None = None):
+        model.require_engine_support()  # fixed atoms and planes: parsed, not yet stepped
         if integrator is not None or dt is not None:
             model = model.replace(**{k: val for k, val in (("integrator", integrator), ("dt", dt)) if val is not None})
         self.model = model
