@@ -404,8 +404,8 @@ class _Expander:
         for key in keys:
             if key == "size":
                 size = _vec3(sctx.at("size"), raw["size"])
-                if (size <= 0).any():
-                    raise sctx.at("size").error(f"every side must be > 0, got {raw['size']!r}")
+                if (size < 0).any():  # a side of 0 is one layer of atoms (a plate)
+                    raise sctx.at("size").error(f"every side must be >= 0, got {raw['size']!r}")
                 dims["size"] = size
             else:
                 dims[key] = _number(sctx.at(key), raw[key], positive=True)
