@@ -10,6 +10,7 @@ Every user mistake raises SceneError with one line: "FILE: key.path: what".
 """
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from pathlib import Path
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import neighbors
+from . import neighbors, scene_files, scene_yaml
 from .model import (BOND_LAWS, INTEGRATORS, RULE_ALL, RULE_EXCEPT_BONDED, RULE_NONE, Actuator,
                     Component, Model)
 
@@ -39,27 +40,6 @@ class SceneError(ValueError):
 
 
 # --------------------------------------------------------------------------- YAML
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader (no object construction from tags) that refuses duplicate keys."""
-
-
-def _construct_mapping(loader, node, deep=False):
-    seen = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        try:
-            dup = key in seen
-        except TypeError:
-            raise yaml.constructor.ConstructorError(None, None, f"unhashable key {key!r}", key_node.start_mark)
-        if dup:
-            raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
-        seen.add(key)
-    return loader.construct_mapping(node, deep)
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
-
-
 def _yaml_error(source: str, e: Exception) -> SceneError:
     mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
     where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
@@ -128,17 +108,22 @@ def load_scene(spec: str | os.PathLike) -> Model:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
         raise SceneError(f"{path}: cannot read scene file: {e}")
-    return load_scene_text(text, str(path))
+    return load_scene_text(text, str(path), base=path.parent)
 
 
-def load_scene_text(text: str, source: str = "<scene>") -> Model:
+def parse_scene_text(text: str, source: str = "<scene>", c: bool = True, rows: bool = True):
+    """Scene YAML -> plain data (scene_yaml.parse); c / rows pick its fast layers (same result)."""
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        return scene_yaml.parse(text, c=c, rows=rows)
     except yaml.YAMLError as e:
         raise _yaml_error(source, e)
     except RecursionError:
         raise SceneError(f"{source}: not valid YAML: nested too deeply")
-    return build_model(data, source)
+
+
+def load_scene_text(text: str, source: str = "<scene>", base: str | os.PathLike | None = None) -> Model:
+    """A scene from its YAML text; `{file: ...}` arrays resolve relative to base (default: the working folder)."""
+    return build_model(parse_scene_text(text, source), source, base=base)
 
 
 # --------------------------------------------------------------------------- validation
@@ -189,7 +174,10 @@ def _mapping(ctx: _Ctx, v, allowed: set[str]) -> dict:
 def _number(ctx: _Ctx, v, lo=None, hi=None, lo_open=False) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ctx.error(f"must be a number, got {_kind(v)}")
-    f = float(v)
+    try:
+        f = float(v)
+    except OverflowError:  # an integer beyond float range
+        raise ctx.error(f"must be finite, got {v!r}")
     if not math.isfinite(f):
         raise ctx.error(f"must be finite, got {v!r}")
     if lo is not None and (f < lo or (lo_open and f == lo)):
@@ -237,16 +225,27 @@ def _vec3_list(ctx: _Ctx, v, n=None) -> np.ndarray:
         raise ctx.error(f"must have one entry per atom ({n}), got {len(v)}")
     if len(v) > MAX_ATOMS:
         raise ctx.error(f"too many entries ({len(v)}; at most {MAX_ATOMS})")
-    try:
+    try:  # numpy reads numbers (and, as it always has here, numeric strings such as YAML 1.1's 1e5)
         arr = np.array(v, dtype=np.float64)
-        if arr.shape == (len(v), 3) and np.isfinite(arr).all() and not any(
-                isinstance(c, bool) for row in v for c in row):
+        if arr.shape == (len(v), 3) and np.isfinite(arr).all() and \
+                bool not in set(map(type, itertools.chain.from_iterable(v))):
             return arr.reshape(len(v), 3)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         pass
     for i, row in enumerate(v):  # slow path only to name the bad entry
         _vec3(ctx.at(i), row)
     return np.array(v, dtype=np.float64).reshape(len(v), 3)
+
+
+def _number_rows(v: list, width: int) -> np.ndarray | None:
+    """A list of `width`-number lists (int or float, no bool or string) as a float64 (len, width) array, or None."""
+    if not (set(map(type, v)) <= {list} and set(map(len, v)) <= {width}
+            and set(map(type, itertools.chain.from_iterable(v))) <= {int, float}):
+        return None
+    try:
+        return np.array(v, dtype=np.float64).reshape(len(v), width)
+    except OverflowError:  # an integer beyond float range: the entry-by-entry path names it
+        return None
 
 
 def _index(ctx: _Ctx, v, n: int, allow_negative=False) -> int:
@@ -263,12 +262,15 @@ def _index_list(ctx: _Ctx, v, n: int, allow_negative=False) -> np.ndarray:
         return np.arange(n, dtype=np.int64)
     if not isinstance(v, list) or not v:
         raise ctx.error(f"must be a non-empty list of atom indices or 'all', got {_kind(v)}")
+    if set(map(type, v)) == {int} and (-n if allow_negative else 0) <= min(v) and max(v) < n:
+        idx = np.array(v, dtype=np.int64)
+        return idx + n * (idx < 0)
     return np.array([_index(ctx.at(i), a, n, allow_negative) for i, a in enumerate(v)], dtype=np.int64)
 
 
 # --------------------------------------------------------------------------- building
-def build_model(data, source: str = "<scene>") -> Model:
-    """Validate a parsed scene (dict) and build its Model."""
+def build_model(data, source: str = "<scene>", base: str | os.PathLike | None = None) -> Model:
+    """Validate a parsed scene (dict) and build its Model; `{file: ...}` arrays are read from base."""
     top = _Ctx(source)
     if not isinstance(data, dict):
         raise top.error(f"a scene must be a mapping of keys, got {_kind(data)}")
@@ -276,10 +278,10 @@ def build_model(data, source: str = "<scene>") -> Model:
         raise top.error("use either 'atoms' (explicit form) or 'components', not both")
     if "components" in data:
         _mapping(top, data, COMPONENTS_KEYS)
-        parts = _components_form(top, data)
+        parts = _components_form(top, data, base)
     elif "atoms" in data:
         _mapping(top, data, EXPLICIT_KEYS)
-        parts = _explicit_form(top, data)
+        parts = _explicit_form(top, data, base)
     else:
         raise top.error("a scene needs 'atoms' (explicit form) or 'components'")
 
@@ -299,7 +301,7 @@ def build_model(data, source: str = "<scene>") -> Model:
     x0 = parts["x0"]
     far = np.flatnonzero(np.abs(x0).max(axis=1) > MAX_COORD)
     if far.size:
-        where = top.at("atoms").at("positions").at(int(far[0])) if "atoms" in data else top.at("components")
+        where = parts["atoms_ctx"].at(int(far[0])) if "atoms_ctx" in parts else top.at("components")
         raise where.error(f"atom {int(far[0])} starts at {x0[far[0]].tolist()}: coordinates must lie within "
                           f"+-{MAX_COORD:g}")
     for arr in (x0, parts["v0"], parts["bond_rest"], parts["damping"]):
@@ -323,57 +325,66 @@ def _bond_law_code(ctx: _Ctx, v) -> int:
     return BOND_LAWS.index(_choice(ctx, v, BOND_LAWS))
 
 
-def _explicit_form(top: _Ctx, data: dict) -> dict:
+def _explicit_form(top: _Ctx, data: dict, base) -> dict:
     actx = top.at("atoms")
-    atoms = _mapping(actx, data["atoms"], {"positions", "velocities"})
-    if "positions" not in atoms:
-        raise actx.at("positions").error("required: a list of [x, y, z]")
-    x0 = _vec3_list(actx.at("positions"), atoms["positions"])
-    n = x0.shape[0]
-    if n == 0:
-        raise actx.at("positions").error("a scene needs at least one atom")
-    v0 = _vec3_list(actx.at("velocities"), atoms["velocities"], n) if "velocities" in atoms else np.zeros((n, 3))
+    atoms = data["atoms"]
+    file_damping = None
+    if isinstance(atoms, dict) and "file" in atoms:
+        arrays, fname = scene_files.read_arrays(actx, atoms, base, {
+            "positions": (scene_files.FLOAT, (3,), True), "velocities": (scene_files.FLOAT, (3,), False),
+            "damping": (scene_files.FLOAT, (), False)}, MAX_ATOMS)
+        fctx = actx.at("file")
+        x0 = _finite_rows(fctx, fname, "positions", arrays["positions"])
+        pctx = fctx
+        n = x0.shape[0]
+        if n == 0:
+            raise fctx.error(f"{fname}: positions has no rows: a scene needs at least one atom")
+        v0 = _finite_rows(fctx, fname, "velocities", arrays["velocities"]) if "velocities" in arrays \
+            else np.zeros((n, 3))
+        if "damping" in arrays:
+            if "damping" in data:
+                raise top.at("damping").error(f"given twice: here and as an array in {fname}")
+            file_damping = _finite_rows(fctx, fname, "damping", arrays["damping"])
+            bad = scene_files.first_bad_row((file_damping >= 0) & (file_damping <= 1))
+            if bad >= 0:
+                raise fctx.error(f"{fname}: damping[{bad}]: must be in [0, 1], got {file_damping[bad]!r}")
+    else:
+        atoms = _mapping(actx, atoms, {"positions", "velocities", "file"})
+        if "positions" not in atoms:
+            raise actx.at("positions").error("required: a list of [x, y, z] (or atoms: {file: NAME.npz})")
+        pctx = actx.at("positions")
+        x0 = _vec3_list(pctx, atoms["positions"])
+        n = x0.shape[0]
+        if n == 0:
+            raise actx.at("positions").error("a scene needs at least one atom")
+        v0 = _vec3_list(actx.at("velocities"), atoms["velocities"], n) if "velocities" in atoms \
+            else np.zeros((n, 3))
 
     law = _bond_law_code(top.at("bond_law"), data.get("bond_law", "nonlinear"))
     bctx = top.at("bonds")
     raw = data.get("bonds", [])
-    if not isinstance(raw, list):
-        raise bctx.error(f"must be a list of [i, k, r], got {_kind(raw)}")
-    if len(raw) > MAX_BONDS:
-        raise bctx.error(f"too many bonds ({len(raw)}; at most {MAX_BONDS})")
-    bonds = np.zeros((len(raw), 2), dtype=np.int64)
-    rest = np.zeros(len(raw))
-    for b, entry in enumerate(raw):
-        ectx = bctx.at(b)
-        if not isinstance(entry, list) or len(entry) != 3:
-            raise ectx.error("must be [i, k, r]: two atom indices and a rest length")
-        i = _index(ectx.at(0), entry[0], n)
-        k = _index(ectx.at(1), entry[1], n)
-        if i == k:
-            raise ectx.error(f"an atom cannot bond to itself (atom {i})")
-        bonds[b] = i, k
-        rest[b] = _number(ectx.at(2), entry[2], lo=0.0)
+    if isinstance(raw, dict):
+        bonds, rest, laws, bctx = _file_bonds(bctx, raw, base, n, law)
+    else:
+        bonds, rest = _bond_list(bctx, raw, n)
+        laws = np.full(bonds.shape[0], law, dtype=np.int8)
 
-    damping = _damping(top.at("damping"), data.get("damping", 0.0), n)
+    damping = file_damping if file_damping is not None else _damping(top.at("damping"), data.get("damping", 0.0), n)
     cctx = top.at("collisions")
     coll = data.get("collisions", [])
     rule = np.zeros((1, 1), dtype=np.int8)
+    self_gap = np.ones(1, dtype=np.int64)
     pairs = np.zeros((0, 2), dtype=np.int64)
+    components = [Component("atoms", 0, n)]
+    group, group_index = np.zeros(n, dtype=np.int32), np.arange(n, dtype=np.int64)
     if coll == "all":
         rule[0, 0] = RULE_EXCEPT_BONDED
     elif isinstance(coll, list):
-        pairs = np.zeros((len(coll), 2), dtype=np.int64)
-        for p, entry in enumerate(coll):
-            ectx = cctx.at(p)
-            if not isinstance(entry, list) or len(entry) != 2:
-                raise ectx.error("must be [i, k]: two atom indices")
-            i = _index(ectx.at(0), entry[0], n)
-            k = _index(ectx.at(1), entry[1], n)
-            if i == k:
-                raise ectx.error(f"an atom cannot collide with itself (atom {i})")
-            pairs[p] = i, k
+        pairs = _pair_list(cctx, coll, n)
+    elif isinstance(coll, dict):
+        components, group, group_index, rule, self_gap, pairs = _file_collisions(cctx, coll, base, n)
     else:
-        raise cctx.error(f"must be 'all' or a list of [i, k] pairs, got {_kind(coll)}")
+        raise cctx.error(f"must be 'all' or a list of [i, k] pairs (or {{file: NAME.npz}}), got {_kind(coll)}")
 
     actuators = []
     if "actuators" in data:
@@ -385,28 +396,152 @@ def _explicit_form(top: _Ctx, data: dict) -> dict:
             if not isinstance(name, str) or not name:
                 raise uctx.error(f"actuator names must be non-empty strings, got {name!r}")
             actuators.append(Actuator(name, _index_list(uctx.at(name), idx, n)))
-    return dict(x0=x0, v0=v0, bonds=bonds, bond_rest=rest, bond_law=np.full(len(raw), law, dtype=np.int8),
-                damping=damping, group=np.zeros(n, dtype=np.int32), group_index=np.arange(n, dtype=np.int64),
-                rule=rule, self_gap=np.ones(1, dtype=np.int64), pairs=pairs,
-                components=[Component("atoms", 0, n)], actuators=actuators, bond_ctx=bctx)
+    return dict(x0=x0, v0=v0, bonds=bonds, bond_rest=rest, bond_law=laws, damping=damping, group=group,
+                group_index=group_index, rule=rule, self_gap=self_gap, pairs=pairs, components=components,
+                actuators=actuators, bond_ctx=bctx, atoms_ctx=pctx)
+
+
+def _bond_list(bctx: _Ctx, raw, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """bonds: [[i, k, r], ...] -> (B, 2) int64 indices, (B,) rest lengths; checked as arrays, named entry by entry."""
+    if not isinstance(raw, list):
+        raise bctx.error(f"must be a list of [i, k, r] or {{file: NAME.npz}}, got {_kind(raw)}")
+    if len(raw) > MAX_BONDS:
+        raise bctx.error(f"too many bonds ({len(raw)}; at most {MAX_BONDS})")
+    a = _number_rows(raw, 3)
+    if a is not None:
+        ik, r = a[:, :2], a[:, 2]
+        if (np.isfinite(a).all() and (ik == np.floor(ik)).all() and (ik >= 0).all() and (ik < n).all()
+                and (ik[:, 0] != ik[:, 1]).all() and (r >= 0).all()):
+            return ik.astype(np.int64), r.copy()
+    bonds = np.zeros((len(raw), 2), dtype=np.int64)
+    rest = np.zeros(len(raw))
+    for b, entry in enumerate(raw):  # the first bad entry, named
+        ectx = bctx.at(b)
+        if not isinstance(entry, list) or len(entry) != 3:
+            raise ectx.error("must be [i, k, r]: two atom indices and a rest length")
+        i = _index(ectx.at(0), entry[0], n)
+        k = _index(ectx.at(1), entry[1], n)
+        if i == k:
+            raise ectx.error(f"an atom cannot bond to itself (atom {i})")
+        bonds[b] = i, k
+        rest[b] = _number(ectx.at(2), entry[2], lo=0.0)
+    return bonds, rest
+
+
+def _pair_list(cctx: _Ctx, coll: list, n: int) -> np.ndarray:
+    """collisions: [[i, k], ...] -> (P, 2) int64; checked as an array, named entry by entry."""
+    a = _number_rows(coll, 2)
+    if a is not None and np.isfinite(a).all() and (a == np.floor(a)).all() and (a >= 0).all() and (a < n).all() \
+            and (a[:, 0] != a[:, 1]).all():
+        return a.astype(np.int64)
+    pairs = np.zeros((len(coll), 2), dtype=np.int64)
+    for p, entry in enumerate(coll):
+        ectx = cctx.at(p)
+        if not isinstance(entry, list) or len(entry) != 2:
+            raise ectx.error("must be [i, k]: two atom indices")
+        i = _index(ectx.at(0), entry[0], n)
+        k = _index(ectx.at(1), entry[1], n)
+        if i == k:
+            raise ectx.error(f"an atom cannot collide with itself (atom {i})")
+        pairs[p] = i, k
+    return pairs
+
+
+def _finite_rows(fctx: _Ctx, fname: str, key: str, a: np.ndarray) -> np.ndarray:
+    bad = scene_files.first_bad_row(np.isfinite(a))
+    if bad >= 0:
+        raise fctx.error(f"{fname}: {key}[{bad}]: must be finite, got {a[bad].tolist()}")
+    return a
+
+
+def _indices_in_range(fctx: _Ctx, fname: str, key: str, a: np.ndarray, n: int) -> np.ndarray:
+    bad = scene_files.first_bad_row((a >= 0) & (a < n))
+    if bad >= 0:
+        raise fctx.error(f"{fname}: {key}[{bad}]: atom index {a[bad].tolist()} out of range (0..{n - 1})")
+    return a.astype(np.int64)
+
+
+def _file_bonds(bctx: _Ctx, spec, base, n: int, law: int):
+    """bonds: {file: NAME.npz} with arrays i, k (integers), rest and optional law (0 nonlinear, 1 linear)."""
+    arrays, fname = scene_files.read_arrays(bctx, spec, base, {
+        "i": (scene_files.INT, (), True), "k": (scene_files.INT, (), True), "rest": (scene_files.FLOAT, (), True),
+        "law": (scene_files.INT, (), False)}, MAX_BONDS)
+    fctx = bctx.at("file")
+    i = _indices_in_range(fctx, fname, "i", arrays["i"], n)
+    k = _indices_in_range(fctx, fname, "k", arrays["k"], n)
+    bad = scene_files.first_bad_row(i != k)
+    if bad >= 0:
+        raise fctx.error(f"{fname}: bond {bad}: an atom cannot bond to itself (atom {int(i[bad])})")
+    rest = _finite_rows(fctx, fname, "rest", arrays["rest"])
+    bad = scene_files.first_bad_row(rest >= 0)
+    if bad >= 0:
+        raise fctx.error(f"{fname}: rest[{bad}]: must be >= 0, got {rest[bad]!r}")
+    laws = np.full(i.shape[0], law, dtype=np.int8)
+    if "law" in arrays:
+        bad = scene_files.first_bad_row((arrays["law"] >= 0) & (arrays["law"] < len(BOND_LAWS)))
+        if bad >= 0:
+            raise fctx.error(f"{fname}: law[{bad}]: must be 0 (nonlinear) or 1 (linear), got {arrays['law'][bad]}")
+        laws = arrays["law"].astype(np.int8)
+    return np.stack([i, k], axis=1), rest, laws, fctx
+
+
+def _file_collisions(cctx: _Ctx, spec, base, n: int):
+    """collisions: {file: NAME.npz}: components (names, stop), their rule matrix, self_gap, declared pairs."""
+    arrays, fname = scene_files.read_arrays(cctx, spec, base, {
+        "names": (scene_files.TEXT, (), True), "stop": (scene_files.INT, (), True),
+        "rule": (scene_files.INT, (None,), True), "self_gap": (scene_files.INT, (), True),
+        "pairs": (scene_files.INT, (2,), False)}, MAX_ATOMS, same=("names", "stop", "rule", "self_gap"))
+    fctx = cctx.at("file")
+    names, stop, rule, gap = (arrays[k] for k in ("names", "stop", "rule", "self_gap"))
+    g = names.shape[0]
+    if g == 0 or rule.shape != (g, g):
+        raise fctx.error(f"{fname}: needs at least one component and rule of shape ({g}, {g}), got {rule.shape}")
+    if len(set(names.tolist())) != g or not all(names.tolist()):
+        raise fctx.error(f"{fname}: names must be non-empty and unique")
+    if not ((np.diff(stop) > 0).all() and stop[0] > 0 and stop[-1] == n):
+        raise fctx.error(f"{fname}: stop must rise strictly and end at the atom count {n}, got {stop.tolist()[:8]}")
+    if not ((rule >= 0) & (rule <= RULE_EXCEPT_BONDED)).all() or not (rule == rule.T).all():
+        raise fctx.error(f"{fname}: rule must be symmetric with codes 0 (none), 1 (all), 2 (except bonded)")
+    if not (gap >= 1).all():
+        raise fctx.error(f"{fname}: self_gap must be >= 1, got {gap.tolist()[:8]}")
+    pairs = _indices_in_range(fctx, fname, "pairs", arrays.get("pairs", np.zeros((0, 2), dtype=np.int64)), n)
+    bad = scene_files.first_bad_row(pairs[:, 0] != pairs[:, 1])
+    if bad >= 0:
+        raise fctx.error(f"{fname}: pairs[{bad}]: an atom cannot collide with itself (atom {int(pairs[bad, 0])})")
+    start = np.concatenate([[0], stop[:-1]]).astype(np.int64)
+    counts = (stop - start).astype(np.int64)
+    group = np.repeat(np.arange(g, dtype=np.int32), counts)
+    group_index = np.arange(n, dtype=np.int64) - np.repeat(start, counts)
+    components = [Component(str(nm), int(a), int(b)) for nm, a, b in zip(names.tolist(), start, stop)]
+    return components, group, group_index, rule.astype(np.int8), gap.astype(np.int64), pairs
 
 
 def _damping(ctx: _Ctx, v, n: int) -> np.ndarray:
     if isinstance(v, list):
         if len(v) != n:
             raise ctx.error(f"must be one number or one per atom ({n}), got {len(v)}")
+        a = _number_rows([v], n)
+        if a is not None and np.isfinite(a).all() and (a >= 0).all() and (a <= 1).all():
+            return a[0].copy()
         return np.array([_number(ctx.at(i), m, lo=0.0, hi=1.0) for i, m in enumerate(v)])
     return np.full(n, _number(ctx, v, lo=0.0, hi=1.0))
 
 
 # --- components form ---------------------------------------------------------
-def _generate(ctx: _Ctx, comp: dict) -> np.ndarray:
+def _generate(ctx: _Ctx, comp: dict, base=None) -> np.ndarray:
     kinds = [k for k in ("string", "block", "positions") if k in comp]
     if len(kinds) != 1:
         raise ctx.error("needs exactly one of 'string', 'block' or 'positions'"
                         + (f" (has {', '.join(kinds)})" if kinds else ""))
     kind = kinds[0]
     g = ctx.at(kind)
+    if kind == "positions" and isinstance(comp[kind], dict):
+        arrays, fname = scene_files.read_arrays(g, comp[kind], base, {"positions": (scene_files.FLOAT, (3,), True)},
+                                                MAX_ATOMS)
+        x = _finite_rows(g.at("file"), fname, "positions", arrays["positions"])
+        if x.shape[0] == 0:
+            raise g.at("file").error(f"{fname}: positions has no rows: a component needs at least one atom")
+        return x
     if kind == "positions":
         x = _vec3_list(g, comp[kind])
         if x.shape[0] == 0:
@@ -510,7 +645,7 @@ def _self_collision(ctx: _Ctx, spec) -> tuple[int, int]:
     raise ctx.error(f"must be none, all, except_bonded or {{min_gap: g}}, got {spec!r}")
 
 
-def _components_form(top: _Ctx, data: dict) -> dict:
+def _components_form(top: _Ctx, data: dict, base=None) -> dict:
     cctx = top.at("components")
     comps = data["components"]
     if not isinstance(comps, list) or not comps:
@@ -530,7 +665,7 @@ def _components_form(top: _Ctx, data: dict) -> dict:
             raise ctx.at("name").error(f"component names must be non-empty and unique, got {name!r}")
         names[name] = c
         ctx = _Ctx(top.source, f"components[{c}]({name})")
-        x = _generate(ctx, comp)
+        x = _generate(ctx, comp, base)
         n = x.shape[0]
         if offset + n > MAX_ATOMS:
             raise ctx.error(f"the scene has more than {MAX_ATOMS} atoms")
