@@ -21,6 +21,9 @@ def add_arguments(p) -> None:
                         "log times = simulation time")
     p.add_argument("--record-rate", type=float, default=30.0, metavar="HZ",
                    help="states written per second of simulation time (default 30)")
+    p.add_argument("--save-scene", metavar="PATH",
+                   help="write the final state as a scene: PATH (YAML) and its arrays in PATH-stem.*.npz next to "
+                        "it; `run PATH` continues the run")
     p.add_argument("--record-compression", choices=("none", "zstd", "lz4"), default="none",
                    help="MCAP chunk compression (default none, as rosbag2)")
 
@@ -39,6 +42,9 @@ def main(args) -> int:
         return fail("--record needs a directory")
     if not (np.isfinite(args.record_rate) and args.record_rate > 0):
         return fail(f"--record-rate must be a positive number of Hz, got {args.record_rate}")
+    if args.save_scene is not None and (not args.save_scene.strip() or Path(args.save_scene).is_dir()
+                                        or not Path(args.save_scene).resolve().parent.is_dir()):
+        return fail(f"--save-scene needs a file path in an existing folder, got {args.save_scene!r}")
     try:
         model = load_scene(args.scene)
     except SceneError as e:
@@ -63,6 +69,10 @@ def main(args) -> int:
             return fail(f"{model.source}: {e}", 3)
     wall = time.perf_counter() - t0
     st = world.state
+    if args.save_scene:
+        code = _save_scene(world, args.save_scene)
+        if code:
+            return code
     if args.json:
         json.dump({"time": st.time, "steps": st.step, "positions": st.x.tolist(), "velocities": st.v.tolist()},
                   sys.stdout)
@@ -85,6 +95,17 @@ def main(args) -> int:
         print(f"  {c.name:12s} centroid {np.round(x, 4).tolist()}  mean velocity {np.round(v, 4).tolist()}")
     if args.record:
         return _report_recording(args)
+    return 0
+
+
+def _save_scene(world, path: str) -> int:
+    from atom_previz.cli import fail
+    from atom_previz.engine.scene_files import save_scene
+
+    try:
+        save_scene(world.model, world.state.x, world.state.v, path)
+    except OSError as e:
+        return fail(f"--save-scene {path}: cannot write it: {e.strerror or e}")
     return 0
 
 

@@ -95,7 +95,7 @@ def _convert(a: np.ndarray, kind: str) -> np.ndarray:
 
 def first_bad_row(ok: np.ndarray) -> int:
     """The first row (axis 0) where ok is False anywhere, or -1."""
-    bad = ~ok.reshape(ok.shape[0], -1).all(axis=1)
+    bad = ~ok.all(axis=tuple(range(1, ok.ndim)))
     return int(np.argmax(bad)) if bad.any() else -1
 
 
