@@ -11,6 +11,7 @@ venv: $(STAMP)
 $(STAMP): requirements.txt constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q -r requirements.txt -c constraints.txt
+	$(PY) -m atom_previz warmup
 	touch $(STAMP)
 
 test: $(STAMP)
@@ -47,6 +48,15 @@ bench-deps: $(BENCH_STAMP)
 $(BENCH_STAMP): $(STAMP) requirements-bench.txt
 	$(PY) -m pip install -q -r requirements-bench.txt
 	touch $(BENCH_STAMP)
+
+# compile and cache the kernels a run or sim needs (make venv does it once): a quick first start
+.PHONY: warmup bench-load
+warmup: $(STAMP)
+	$(PY) -m atom_previz warmup
+
+# issue 16: scene load time (YAML and npz, 10^3..10^6 atoms), cold and warm start; chart in docs/
+bench-load: $(STAMP)
+	$(PY) scripts/bench_load.py $(ARGS)
 
 # numba's on-disk cache misses changes in callees from other modules: clear it after such edits
 clean-cache:

@@ -24,6 +24,7 @@ COMMANDS = {
     "study": ("atom_previz.commands.study", "speed against accuracy: sweep integrators x dt, write charts and tables"),
     "advise": ("atom_previz.commands.advise", "the cheapest integrator and dt for a scene under an error tolerance"),
     "bench": ("atom_previz.commands.bench", "benchmark the engine (and LAMMPS if installed) on the same scenes"),
+    "warmup": ("atom_previz.commands.warmup", "compile and cache the kernels a run or sim needs (make venv runs it)"),
 }
 
 
