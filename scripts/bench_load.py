@@ -36,7 +36,7 @@ def uptime() -> str:
 
 
 def write_yaml_chain(model, path: Path) -> None:
-    """The chain in the explicit form, lists written by libyaml's emitter (velocities to 6 decimals, as a script might)."""
+    """The chain in the explicit form, lists written by libyaml's emitter (velocities to 6 decimals)."""
     import numpy as np
     import yaml
 
@@ -56,12 +56,26 @@ def best_of(fn, repeat: int) -> float:
     return min(times)
 
 
+CPU = {}  # the last run_wall's CPU seconds (user + sys): on a busy machine wall time also counts waiting
+
+
 def run_wall(cmd: list[str], cwd: Path, env: dict | None = None) -> float:
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed: {r.stderr.strip()}")
-    return time.perf_counter() - t0
+    CPU["last"] = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+    return wall
+
+
+def timed(cmd: list[str], cwd: Path, env: dict | None = None) -> str:
+    wall = run_wall(cmd, cwd, env)
+    return f"{wall:6.1f} s wall, {CPU['last']:5.1f} s CPU"
 
 
 def chain_figures(work: Path) -> None:
@@ -73,9 +87,9 @@ def chain_figures(work: Path) -> None:
     load = best_of(lambda: load_scene(path), 3)
     run = [sys.executable, "-m", "atom_previz", "run", str(path), "--steps", "10"]
     run_wall(run, ROOT)  # compiles what this scene needs if the cache lacks it
-    wall = min(run_wall(run, ROOT) for _ in range(3))
+    walls = sorted((run_wall(run, ROOT), CPU["last"]) for _ in range(3))
     print(f"32,768-atom explicit chain, YAML {path.stat().st_size / 1e6:.2f} MB: load {load:.3f} s (target < 1 s); "
-          f"`run --steps 10` {wall:.2f} s wall, warm (target < 3 s)")
+          f"`run --steps 10` {walls[0][0]:.2f} s wall ({walls[0][1]:.2f} s CPU), warm (target < 3 s)")
 
 
 def scaling(work: Path, sizes: list[int], chart: str | None) -> None:
@@ -85,19 +99,20 @@ def scaling(work: Path, sizes: list[int], chart: str | None) -> None:
 
     rows = []
     print("\nload time per atom, the chain as YAML lists and as .npz files; step cost per atom on it:")
-    print(f"  {'atoms':>9} {'YAML MB':>8} {'YAML s':>8} {'us/atom':>8} {'npz s':>7} {'us/atom':>8} {'step ns/atom':>13}")
+    print(f"  {'atoms':>9} {'YAML MB':>8} {'YAML s':>8} {'us/atom':>8} {'npz s':>7} {'us/atom':>8} "
+          f"{'step ns/atom':>13}")
     for n in sizes:
         model = chain_model(n, steps=10)
         yml, npz = work / f"chain_{n}.yaml", work / f"chain_{n}_npz.yaml"
         write_yaml_chain(model, yml)
         save_scene(model, model.x0, model.v0, npz)
         repeat = 3 if n <= 100_000 else 1
-        t_yaml = best_of(lambda: load_scene(yml), repeat)
-        t_npz = best_of(lambda: load_scene(npz), repeat)
+        t_yaml = best_of(lambda yml=yml: load_scene(yml), repeat)
+        t_npz = best_of(lambda npz=npz: load_scene(npz), repeat)
         w = World(load_scene(npz))
         w.step(2)
         steps = max(5, min(200, int(2e7 // n)))
-        t_step = best_of(lambda: w.step(steps), 2) / steps
+        t_step = best_of(lambda w=w, steps=steps: w.step(steps), 2) / steps
         rows.append((n, t_yaml / n, t_npz / n, t_step / n))
         print(f"  {n:>9} {yml.stat().st_size / 1e6:>8.1f} {t_yaml:>8.3f} {t_yaml / n * 1e6:>8.2f} {t_npz:>7.3f} "
               f"{t_npz / n * 1e6:>8.3f} {t_step / n * 1e9:>13.1f}")
@@ -137,13 +152,12 @@ def startup(work: Path, sim: bool) -> None:
     env = dict(os.environ, PYTHONPATH=str(copy))
     run = [sys.executable, "-m", "atom_previz", "run", "paper_4_6_nonrigid_strings", "--steps", "10"]
     print("\nfirst start, `run paper_4_6_nonrigid_strings --steps 10` (a package copy with no numba cache):")
-    print(f"  cold (nothing compiled):     {run_wall(run, copy, env):6.1f} s")
+    print(f"  cold (nothing compiled):      {timed(run, copy, env)}")
     shutil.rmtree(copy)
     copy = package_copy(work)
-    t_warmup = run_wall([sys.executable, "-m", "atom_previz", "warmup", "-q"], copy, env)
-    print(f"  `warmup` (make venv runs it): {t_warmup:6.1f} s")
-    print(f"  after warmup:                {run_wall(run, copy, env):6.1f} s")
-    print(f"  warm:                        {min(run_wall(run, copy, env) for _ in range(2)):6.1f} s")
+    print(f"  `warmup` (make venv runs it): {timed([sys.executable, '-m', 'atom_previz', 'warmup', '-q'], copy, env)}")
+    print(f"  after warmup:                 {timed(run, copy, env)}")
+    print(f"  warm:                         {timed(run, copy, env)}")
     if sim:
         sim_startup(work, copy)
 
@@ -163,8 +177,8 @@ def sim_startup(work: Path, warm_copy: Path) -> None:
             n0 = client.count.get("/atom_previz/cloud", 0)
             t0 = time.monotonic()
             proc = start_sim([], domain, env=ros_env(domain, {"PYTHONPATH": str(copy)}), cwd=copy)
-            client.spin_until(lambda: client.count.get("/atom_previz/cloud", 0) > n0 or proc.poll() is not None,
-                              600, "the first cloud")
+            client.spin_until(lambda n0=n0, proc=proc: client.count.get("/atom_previz/cloud", 0) > n0
+                              or proc.poll() is not None, 600, "the first cloud")
             print(f"  {label}: {time.monotonic() - t0:.1f} s (target within 10 s on a fresh clone)")
             client.spin_for(0.5)
             stop(proc)
