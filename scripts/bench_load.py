@@ -48,12 +48,14 @@ def write_yaml_chain(model, path: Path) -> None:
 
 
 def best_of(fn, repeat: int) -> float:
+    """The best wall time of repeat calls; CPU["best"] is that call's CPU time (this process)."""
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        times.append((time.perf_counter() - t0, time.process_time() - c0))
+    wall, CPU["best"] = min(times)
+    return wall
 
 
 CPU = {}  # the last run_wall's CPU seconds (user + sys): on a busy machine wall time also counts waiting
@@ -85,10 +87,12 @@ def chain_figures(work: Path) -> None:
     path = work / "chain_32768.yaml"
     write_yaml_chain(chain_model(32768), path)
     load = best_of(lambda: load_scene(path), 3)
+    load_cpu = CPU["best"]
     run = [sys.executable, "-m", "atom_previz", "run", str(path), "--steps", "10"]
     run_wall(run, ROOT)  # compiles what this scene needs if the cache lacks it
     walls = sorted((run_wall(run, ROOT), CPU["last"]) for _ in range(3))
-    print(f"32,768-atom explicit chain, YAML {path.stat().st_size / 1e6:.2f} MB: load {load:.3f} s (target < 1 s); "
+    print(f"32,768-atom explicit chain, YAML {path.stat().st_size / 1e6:.2f} MB: load {load:.3f} s "
+          f"({load_cpu:.3f} s CPU; target < 1 s); "
           f"`run --steps 10` {walls[0][0]:.2f} s wall ({walls[0][1]:.2f} s CPU), warm (target < 3 s)")
 
 
@@ -108,14 +112,16 @@ def scaling(work: Path, sizes: list[int], chart: str | None) -> None:
         save_scene(model, model.x0, model.v0, npz)
         repeat = 3 if n <= 100_000 else 1
         t_yaml = best_of(lambda yml=yml: load_scene(yml), repeat)
+        c_yaml = CPU["best"]
         t_npz = best_of(lambda npz=npz: load_scene(npz), repeat)
+        c_npz = CPU["best"]
         w = World(load_scene(npz))
         w.step(2)
         steps = max(5, min(200, int(2e7 // n)))
         t_step = best_of(lambda w=w, steps=steps: w.step(steps), 2) / steps
-        rows.append((n, t_yaml / n, t_npz / n, t_step / n))
+        rows.append((n, t_yaml / n, t_npz / n, t_step / n, c_yaml / n, c_npz / n))
         print(f"  {n:>9} {yml.stat().st_size / 1e6:>8.1f} {t_yaml:>8.3f} {t_yaml / n * 1e6:>8.2f} {t_npz:>7.3f} "
-              f"{t_npz / n * 1e6:>8.3f} {t_step / n * 1e9:>13.1f}")
+              f"{t_npz / n * 1e6:>8.3f} {t_step / n * 1e9:>13.1f}   CPU: YAML {c_yaml:.3f} s, npz {c_npz:.3f} s")
         yml.unlink()
     if chart:
         import matplotlib
@@ -125,8 +131,10 @@ def scaling(work: Path, sizes: list[int], chart: str | None) -> None:
 
         n = [r[0] for r in rows]
         fig, ax = plt.subplots(figsize=(6.4, 4.2))
-        ax.loglog(n, [r[1] * 1e6 for r in rows], "o-", label="load, YAML lists")
-        ax.loglog(n, [r[2] * 1e6 for r in rows], "s-", label="load, .npz files")
+        ax.loglog(n, [r[1] * 1e6 for r in rows], "o-", label="load, YAML lists (wall)")
+        ax.loglog(n, [r[2] * 1e6 for r in rows], "s-", label="load, .npz files (wall)")
+        ax.loglog(n, [r[4] * 1e6 for r in rows], "o:", color="C0", alpha=0.6, label="load, YAML lists (CPU)")
+        ax.loglog(n, [r[5] * 1e6 for r in rows], "s:", color="C1", alpha=0.6, label="load, .npz files (CPU)")
         ax.loglog(n, [r[3] * 1e6 for r in rows], "^--", label="one step (engine)")
         ax.set_xlabel("atoms (bonded chain with velocities)")
         ax.set_ylabel("microseconds per atom")

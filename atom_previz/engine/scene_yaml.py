@@ -9,6 +9,7 @@ Three layers, each giving the same data as the one below it, or handing over to 
 """
 from __future__ import annotations
 
+import gc
 import json
 import re
 import secrets
@@ -23,7 +24,8 @@ def _construct_mapping(loader, node, deep=False):
         try:
             dup = key in seen
         except TypeError:
-            raise yaml.constructor.ConstructorError(None, None, f"unhashable key {key!r}", key_node.start_mark)
+            raise yaml.constructor.ConstructorError(None, None, f"unhashable key {key!r}",
+                                                    key_node.start_mark) from None
         if dup:
             raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
         seen.add(key)
@@ -138,6 +140,16 @@ def parse(text: str, c: bool = True, rows: bool = True):
 
     c and rows choose the fast layers (both on by default); tests turn them off to compare.
     """
+    enabled = gc.isenabled()
+    gc.disable()  # millions of new lists, none cyclic: the collector's passes over them grow with the scene
+    try:
+        return _parse(text, c, rows)
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _parse(text: str, c: bool, rows: bool):
     loader = CUniqueKeyLoader if c and HAS_LIBYAML else UniqueKeyLoader
     if loader is UniqueKeyLoader and not rows:
         return yaml.load(text, Loader=UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
