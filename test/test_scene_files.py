@@ -172,8 +172,8 @@ def test_a_reordered_world_continues_to_1e_12(tmp_path):
     rng = np.random.default_rng(1)
     g = np.stack(np.meshgrid(*[np.arange(26)] * 3, indexing="ij"), -1).reshape(-1, 3) * 1.9
     g = g[rng.permutation(len(g))]
-    model = scene_mod.build_model({"atoms": {"positions": g.tolist(), "velocities": rng.normal(0, 0.1, g.shape).tolist()},
-                                   "collisions": "all"})
+    v = rng.normal(0, 0.1, g.shape)
+    model = scene_mod.build_model({"atoms": {"positions": g.tolist(), "velocities": v.tolist()}, "collisions": "all"})
     whole, first = World(model), World(model)
     assert whole.reordered
     whole.step(60)

@@ -1,4 +1,4 @@
-"""`warmup [SCENE ...]`: compile (and cache on disk) the numba kernels a run or `sim` needs, so the first start is quick.
+"""`warmup [SCENE ...]`: compile and cache (on disk) the numba kernels a run or `sim` needs: a quick first start.
 
 With no scene: every kernel family a run can take (fused and step-wise integrators, serial and
 parallel paths, a World stepping in cell order) on a small packaged scene. With scenes: only
