@@ -22,12 +22,17 @@ def add_arguments(p) -> None:
     p.add_argument("--paused", dest="paused", action="store_true", default=None, help="start paused")
     p.add_argument("--record", metavar="DIR", help="parameter `record`: record a bag into DIR")
     p.add_argument("--record-rate", dest="record_rate", type=float, help="parameter `record_rate` (Hz of sim time)")
+    p.add_argument("--foxglove-port", dest="foxglove_port", type=int, metavar="PORT",
+                   help="parameter `foxglove_port`: the Foxglove WebSocket server's port (default 8765; 0 = none)")
+    p.add_argument("--foxglove-host", dest="foxglove_host", metavar="HOST",
+                   help="parameter `foxglove_host`: the address it binds (default 127.0.0.1, this machine only)")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None,
                    help="ROS arguments (remapping, -p name:=value, --params-file FILE), as for any node")
 
 
 FLAG_PARAMS = ("scene", "integrator", "dt", "real_time_factor", "publish_rate", "frame_id", "command_timeout",
-               "max_force", "markers", "cloud", "bonds", "paused", "record", "record_rate")
+               "max_force", "markers", "cloud", "bonds", "paused", "record", "record_rate", "foxglove_port",
+               "foxglove_host")
 
 
 def main(args) -> int:

@@ -20,12 +20,13 @@ import numpy as np
 from rclpy.exceptions import ParameterException
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PointStamped, WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
@@ -57,8 +58,14 @@ DEFAULTS = {
     "paused": (False, "simulation paused (also the ~/pause service)", False),
     "record": ("", "bag directory to record into (rosbag2, MCAP); empty = no recording", True),
     "record_rate": (30.0, "Hz of simulation time at which states are recorded", True),
+    "foxglove_port": (8765, "port of the Foxglove WebSocket server; 0 = no server", True),
+    "foxglove_host": ("127.0.0.1", "address the Foxglove server binds (anyone who reaches it can push the atoms)",
+                      True),
 }
 
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+CLICKED_POINT = "/clicked_point"  # Foxglove's 3D panel publishes clicked points here (geometry_msgs/PointStamped)
+POKE_SPEED = 1.0  # velocity change (atom radii per time unit) a click gives the nearest component
 MIN_LOOP_RATE = 100.0  # Hz: the stepping granularity when publish_rate is lower
 MAX_PUBLISH_RATE = 1000.0
 DIAGNOSTICS_PERIOD = 1.0  # s wall
@@ -122,11 +129,17 @@ def _number(name, value, lo=None, lo_open=False, hi=None):
 
 def validate(name: str, value):
     """A parameter value -> its checked, normalised value; ParamError naming it otherwise."""
-    if name in ("scene", "frame_id", "integrator", "record"):
+    if name == "foxglove_port":
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 65535:
+            raise ParamError(f"parameter foxglove_port: must be an integer port 0..65535 (0 = off), got {value!r}")
+        return value
+    if name in ("scene", "frame_id", "integrator", "record", "foxglove_host"):
         if not isinstance(value, str):
             raise ParamError(f"parameter {name}: must be a string, got {value!r}")
         if name == "scene" and not value:
             raise ParamError("parameter scene: must name a scene file or packaged scene")
+        if name == "foxglove_host" and not value:
+            raise ParamError("parameter foxglove_host: must not be empty (127.0.0.1 = this machine only)")
         if name == "frame_id" and not value:
             raise ParamError("parameter frame_id: must not be empty")
         if name == "integrator" and value and value not in INTEGRATORS:
@@ -189,14 +202,16 @@ class SimNode(Node):
         self.commands = Commands(self.model, self.p["command_timeout"], self.p["max_force"],
                                  wrench_topic=self.sub_wrench.topic_name,
                                  actuators_topic=self.sub_actuators.topic_name)
-        self.create_service(Trigger, "~/reset", self._on_reset)
-        self.create_service(SetBool, "~/pause", self._on_pause)
-        self.create_service(Trigger, "~/step", self._on_step)
+        self._srv = {"reset": self.create_service(Trigger, "~/reset", self._on_reset),
+                         "pause": self.create_service(SetBool, "~/pause", self._on_pause),
+                         "step": self.create_service(Trigger, "~/step", self._on_step)}
 
         self.accepted = 0
         self.rejected = 0
         self.clamped = 0
         self.fault = ""
+        self.foxglove_rejected = 0  # client messages refused before the command path (size, channel, bytes)
+        self.pokes = 0
         self._last_warn: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
         self._step_cost = None  # s per step (EMA)
@@ -219,6 +234,7 @@ class SimNode(Node):
         self._open_recorder()
         self._make_timer()
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.fox = self._start_foxglove()
         self.get_logger().info(
             f"scene {self.model.name} ({self.model.source}): {self.model.n_atoms} atoms in "
             f"{len(self.model.components)} component(s), {len(self.model.actuators)} actuator(s); "
@@ -239,6 +255,8 @@ class SimNode(Node):
         self._timer = self.create_timer(period, self._tick, clock=self._steady)
 
     def _tick(self) -> None:
+        if self.fox is not None:
+            self.fox.serve()  # what Foxglove clients sent since the last tick, on this thread
         now = time.monotonic()
         if not self.p["paused"] and not self.fault:
             self._advance(now)
@@ -323,27 +341,53 @@ class SimNode(Node):
         return messages.time_msg(self.world.state.time)
 
     def _publish_clock(self) -> None:
-        self.pub_clock.publish(messages.clock(self._stamp()))
+        msg = messages.clock(self._stamp())
+        self.pub_clock.publish(msg)
+        if self.fox is not None and self.fox.wanted("/clock"):
+            self.fox.log("/clock", serialize_message(msg), self._time_ns())
         self._last_clock_step = self.world.state.step
+
+    def _time_ns(self) -> int:
+        t = self._stamp()
+        return t.sec * 1_000_000_000 + t.nanosec
 
     def _publish_state(self, force: bool = False) -> None:
         t0 = time.perf_counter()
         st = self.world.state
         stamp = self._stamp()
         fid = self.p["frame_id"]
+        fox = self.fox
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         # nothing is built for a topic nobody listens to (a late joiner still gets the last frame, then fresh ones)
-        if self.p["markers"] and (force or self.pub_markers.get_subscription_count()):
-            self.pub_markers.publish(messages.marker_array_cdr(self.model, st, stamp, fid, self.p["bonds"]))
-        if self.p["cloud"] and (force or self.pub_cloud.get_subscription_count()):
-            self.pub_cloud.publish(messages.point_cloud_cdr(self.model, st, stamp, fid))
-            self._clouds += 1
-            self.cloud_meter.add(time.monotonic(), self._clouds)
+        for pub, on, make in ((self.pub_markers, self.p["markers"],
+                               lambda: messages.marker_array_cdr(self.model, st, stamp, fid, self.p["bonds"])),
+                              (self.pub_cloud, self.p["cloud"],
+                               lambda: messages.point_cloud_cdr(self.model, st, stamp, fid))):
+            if not on:
+                continue
+            dds = force or pub.get_subscription_count() > 0
+            web = fox is not None and fox.wanted(pub.topic_name)
+            if not (dds or web):
+                continue
+            data = make()
+            if dds:
+                pub.publish(data)
+            if web:
+                fox.log(pub.topic_name, data, ns)
+            if pub is self.pub_cloud:
+                self._clouds += 1
+                self.cloud_meter.add(time.monotonic(), self._clouds)
+        if fox is not None:
+            fox.time(ns)  # the server's time is simulation time
         self._publish_cost = 0.8 * self._publish_cost + 0.2 * (time.perf_counter() - t0)
 
     def _publish_diagnostics(self, now: float) -> None:
         extra = {"faulted": bool(self.fault), "commands_clamped": self.clamped, "commands_active": self.commands.active,
                  "step_time_ms": (self._step_cost or 0.0) * 1e3, "publish_time_ms": self._publish_cost * 1e3,
                  "cloud_rate_hz": self._cloud_rate(now)}
+        if self.fox is not None:
+            extra.update(foxglove_rejected=self.foxglove_rejected, foxglove_dropped=self.fox.dropped(),
+                         pokes=self.pokes)
         msg = messages.diagnostics(self.world, self._stamp(), real_time_factor=self.achieved_rtf(),
                                    target_real_time_factor=self.p["real_time_factor"], accepted=self.accepted,
                                    rejected=self.rejected, paused=self.p["paused"] or bool(self.fault),
@@ -353,6 +397,8 @@ class SimNode(Node):
             msg.status[0].level = msg.status[0].ERROR
             msg.status[0].message = self.fault
         self.pub_diag.publish(msg)
+        if self.fox is not None and self.fox.wanted("/diagnostics"):
+            self.fox.log("/diagnostics", serialize_message(msg), self._time_ns())
 
     def _publish_all(self) -> None:
         self._publish_clock()
@@ -502,7 +548,95 @@ class SimNode(Node):
 
     def destroy_node(self):
         self._close_recorder()  # Ctrl-C / SIGTERM end here too: the bag is finished properly
+        fox, self.fox = self.fox, None
+        if fox is not None:
+            fox.stop()
         return super().destroy_node()
+
+    # --- Foxglove (atom_previz.ros.foxglove; docs/foxglove.md) ------------------------------------------
+    def _start_foxglove(self):
+        """The Foxglove server on foxglove_host:foxglove_port, or None (port 0, or it cannot bind: one warning)."""
+        port, host = self.p["foxglove_port"], self.p["foxglove_host"]
+        if not port:
+            return None
+        from atom_previz.ros import foxglove
+
+        if host not in LOOPBACK:
+            self.get_logger().warning(f"foxglove_host {host}: the Foxglove server is open beyond this machine; "
+                                      "anyone who can reach it can push the atoms and reset the simulation")
+        inputs = {self.sub_wrench.topic_name: (WrenchStamped, self._on_wrench),
+                  self.sub_actuators.topic_name: (Float64MultiArray, self._on_actuators),
+                  CLICKED_POINT: (PointStamped, self._on_clicked_point)}
+        kinds = {"reset": ("std_srvs/srv/Trigger", Trigger), "pause": ("std_srvs/srv/SetBool", SetBool),
+                 "step": ("std_srvs/srv/Trigger", Trigger)}
+        handlers = {"reset": self._on_reset, "pause": self._on_pause, "step": self._on_step}
+        services = {self.resolve_service_name(srv.srv_name): (*kinds[k], handlers[k]) for k, srv in self._srv.items()}
+        try:
+            fox = foxglove.FoxgloveServer(host, port, name=self.get_fully_qualified_name(), inputs=inputs,
+                                          services=services, get_params=self._foxglove_params,
+                                          set_param=self._foxglove_set_param, reject=self._foxglove_reject)
+        except RuntimeError as e:
+            reason = " ".join(str(e).split()).replace("FoxgloveError: ", "")
+            self.get_logger().warning(f"foxglove: cannot serve on {host}:{port} ({reason}); running without the "
+                                      "Foxglove server (--foxglove-port PORT to choose another, 0 for none)")
+            return None
+        for pub, type_name in ((self.pub_markers, "visualization_msgs/msg/MarkerArray"),
+                               (self.pub_cloud, "sensor_msgs/msg/PointCloud2"),
+                               (self.pub_diag, "diagnostic_msgs/msg/DiagnosticArray"),
+                               (self.pub_clock, "rosgraph_msgs/msg/Clock")):
+            fox.channel(pub.topic_name, type_name)
+        from atom_previz.engine.scene import packaged_file
+
+        layout = packaged_file("foxglove/atom_previz.json")
+        self.get_logger().info(f"Foxglove: open ws://{host}:{fox.port} (Open connection > Foxglove WebSocket)"
+                               + (f", layout {layout}" if layout is not None else ""))
+        return fox
+
+    def _foxglove_params(self) -> dict:
+        return dict(self.p)
+
+    def _foxglove_set_param(self, name: str, value) -> str:
+        """A parameter set from Foxglove's Parameters panel, through the same path as `ros2 param set`:
+        '' when applied, else the reason it was refused."""
+        if name not in DEFAULTS:
+            return f"unknown parameter {name} (parameters: {', '.join(DEFAULTS)})"
+        if isinstance(DEFAULTS[name][0], float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)  # the panel sends 2 for 2.0
+        try:
+            result = self.set_parameters([Parameter(name, value=value)])[0]
+        except Exception as e:  # noqa: BLE001 - e.g. a value type rclpy has no parameter type for
+            return f"parameter {name}: {' '.join(str(e).split())}"
+        return "" if result.successful else (result.reason or f"parameter {name}: refused")
+
+    def _foxglove_reject(self, kind: str, text: str) -> None:
+        self.foxglove_rejected += 1
+        self._warn(f"foxglove {kind}", f"rejected: {text}")
+
+    def _on_clicked_point(self, msg: PointStamped) -> None:
+        """A click in Foxglove's 3D panel (publish tool, point): the component of the atom nearest the point
+        gets a velocity change of POKE_SPEED, away from the point (towards that atom's centre)."""
+        p = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
+        if not np.all(np.isfinite(p)):
+            self.rejected += 1
+            self._warn(CLICKED_POINT, f"rejected: {CLICKED_POINT}: point is {p.tolist()}; every value must be finite")
+            return
+        if msg.header.frame_id and msg.header.frame_id != self.p["frame_id"]:
+            self.rejected += 1
+            self._warn(CLICKED_POINT, f"rejected: {CLICKED_POINT}: header.frame_id {msg.header.frame_id!r}, "
+                                      f"expected {self.p['frame_id']!r} (no transforms here)")
+            return
+        st = self.world.state
+        d = st.x - p
+        i = int(np.argmin(np.einsum("ij,ij->i", d, d)))
+        comp = next(c for c in self.model.components if c.start <= i < c.stop)
+        away = d[i] / np.linalg.norm(d[i]) if np.linalg.norm(d[i]) > 0 else np.array([0.0, 0.0, 1.0])
+        v = st.v.copy()
+        v[comp.start:comp.stop] += POKE_SPEED * away
+        self.world.set_state(st.x, v, st.time, st.step)
+        self.accepted += 1
+        self.pokes += 1
+        self.get_logger().info(f"{CLICKED_POINT}: poked {comp.name} (atom {i}) by {POKE_SPEED:g} along "
+                               f"[{away[0]:.3g}, {away[1]:.3g}, {away[2]:.3g}]")
 
     # --- parameters at run time -----------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
