@@ -33,6 +33,8 @@ def ros_env(domain: int, extra: dict | None = None) -> dict:
 def start_sim(args: list[str], domain: int, cmd: list[str] | None = None, env: dict | None = None,
               cwd=None) -> subprocess.Popen:
     """Start the node; its stdout/stderr go to temporary files (a full pipe would block the node)."""
+    if cmd is None and not any(a.startswith("--foxglove-port") for a in args):
+        args = ["--foxglove-port", "0", *args]  # several nodes at once: no Foxglove server unless a test asks
     cmd = cmd or [sys.executable, "-m", "atom_previz", "sim"]
     out, err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
     proc = subprocess.Popen(cmd + args, env=env or ros_env(domain, {"PYTHONPATH": str(ROOT)}),

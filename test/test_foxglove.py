@@ -273,3 +273,39 @@ def test_a_port_in_use_is_one_warning_and_the_node_runs_on(tmp_path):
 def test_zz_the_node_stopped_cleanly(live):
     code, out, err = stop(live.sim)
     assert code == 0 and "Traceback" not in err, err[-2000:]
+
+
+def test_play_serves_a_bag_to_foxglove(tmp_path):
+    import sys
+
+    mods = _modules()
+    path = tmp_path / "two.yaml"
+    path.write_text(TWO_STRINGS_SCENE)
+    bag = tmp_path / "bag"
+    p = subprocess.run([sys.executable, "-m", "atom_previz", "run", str(path), "--steps", "300", "--record", str(bag)],
+                       capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert p.returncode == 0, p.stderr
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "atom_previz", "play", str(bag), "--foxglove", "--loop",
+                             "--foxglove-port", str(port)], cwd=ROOT, text=True, stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL)
+    client = None
+    try:
+        line = proc.stderr.readline()
+        assert f"open ws://127.0.0.1:{port}" in line, line
+        client = FoxgloveClient(mods, port)
+        ch = {c["topic"]: c for c in client.wait(lambda e: e["ev"] == "advertise", 30, "channels")["channels"]}
+        assert ch[f"{NS}/cloud"]["schemaName"] == "sensor_msgs/msg/PointCloud2"
+        assert ch[f"{NS}/cloud"]["schemaLength"] == len(full_definition("sensor_msgs/msg/PointCloud2"))
+        client.send(op="subscribe", topic=f"{NS}/cloud")
+        c = client.cloud()
+        assert c["points"] == 8
+        t = client.wait(lambda e: e["ev"] == "time", 30, "server time")
+        assert int(t["time"]) <= 3 * 10**9 + 10**7  # the bag's simulation time (300 steps of 0.01)
+        assert client.errors == []
+    finally:
+        if client is not None:
+            client.close()
+        proc.terminate()
+        proc.wait(timeout=30)
+    assert proc.returncode == 0

@@ -1,6 +1,7 @@
 """`play BAG`: republish a bag's topics (with /clock) at recorded speed, for RViz users without ros2 CLI."""
 from __future__ import annotations
 
+import signal
 import sys
 
 
@@ -9,6 +10,12 @@ def add_arguments(p) -> None:
     p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1 = simulated speed)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: all)")
+    p.add_argument("--foxglove", action="store_true",
+                   help="serve the bag to Foxglove (WebSocket, its /clock as server time) instead of DDS")
+    p.add_argument("--foxglove-port", dest="foxglove_port", type=int, default=8765, metavar="PORT",
+                   help="with --foxglove: the server's port (default 8765)")
+    p.add_argument("--foxglove-host", dest="foxglove_host", default="127.0.0.1", metavar="HOST",
+                   help="with --foxglove: the address it binds (default 127.0.0.1, this machine only)")
 
 
 def main(args) -> int:
@@ -26,6 +33,9 @@ def main(args) -> int:
     missing = [t for t in (args.topics or []) if t not in bag.topics]
     if missing:
         return fail(f"{args.bag}: no topic {', '.join(missing)} (the bag has {', '.join(sorted(bag.topics))})")
+
+    if args.foxglove:
+        return _play_foxglove(args, bag)
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -53,6 +63,41 @@ def main(args) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def _play_foxglove(args, bag) -> int:
+    """`play BAG --foxglove`: the Player's messages go to a Foxglove server; no DDS, no rclpy context."""
+    from atom_previz.cli import fail
+    from atom_previz.record.player import Player
+    from atom_previz.ros.foxglove import PlaybackServer
+    from atom_previz.ros.spin import stop_on_signals
+
+    if not 0 < args.foxglove_port <= 65535:
+        return fail(f"--foxglove-port must be a port 1..65535, got {args.foxglove_port}")
+    stop, old = stop_on_signals()
+    player = Player(bag, None, rate=args.rate, loop=args.loop, topics=args.topics, should_stop=stop.is_set)
+    types = dict(player.types)
+    types.setdefault("/clock", "rosgraph_msgs/msg/Clock")
+    try:
+        server = PlaybackServer(args.foxglove_host, args.foxglove_port, types)
+    except RuntimeError as e:
+        return fail(f"--foxglove-port {args.foxglove_port}: {' '.join(str(e).split()).replace('FoxgloveError: ', '')}")
+    if args.foxglove_host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"warning: --foxglove-host {args.foxglove_host}: the bag is served beyond this machine", file=sys.stderr)
+    player.publish = server.publish
+    try:
+        st = bag.summary.statistics
+        span = (st.message_end_time - st.message_start_time) * 1e-9
+        print(f"playing {args.bag} to Foxglove: open ws://{args.foxglove_host}:{server.port}; "
+              f"{st.message_count} messages on {len(player.types)} topic(s), {span:.3g} s of simulation at "
+              f"{args.rate:g}x{' (looping)' if args.loop else ''}; Ctrl-C stops", file=sys.stderr)
+        player.run()
+        print(f"played {player.published} messages", file=sys.stderr)
+    finally:
+        server.stop()
+        for s, h in old.items():
+            signal.signal(s, h)
+    return 0
 
 
 def console() -> int:

@@ -344,3 +344,30 @@ class SendDrops(logging.Handler):
             return
         m = re.search(r"(\d+) dropped since", text)
         self.count += int(m.group(1)) + 1 if m else 1
+
+
+class PlaybackServer:
+    """A Foxglove server for `play BAG --foxglove`: the bag's topics as channels, its /clock as server time."""
+
+    def __init__(self, host: str, port: int, types: dict, name: str = "atom_previz play"):
+        self._server = foxglove.start_server(name=name, host=host, port=port, capabilities=[Capability.Time],
+                                             message_backlog_size=SEND_BACKLOG)
+        self.port = self._server.port
+        self.channels = {}
+        for topic, type_name in types.items():
+            schema = Schema(name=type_name, encoding="ros2msg", data=full_definition(type_name).encode())
+            self.channels[topic] = Channel(topic, schema=schema, message_encoding="cdr")
+
+    def publish(self, topic: str, type_name: str, data: bytes) -> None:
+        """Player's publish: a /clock message (CDR: 4-byte header, int32 sec, uint32 nanosec) sets server time."""
+        if topic == "/clock" and len(data) >= 12:
+            sec = int.from_bytes(data[4:8], "little", signed=True)
+            ns = sec * 1_000_000_000 + int.from_bytes(data[8:12], "little")
+            self._server.broadcast_time(ns)
+            self.now = ns
+        ch = self.channels.get(topic)
+        if ch is not None and ch.has_sinks():
+            ch.log(bytes(data), log_time=getattr(self, "now", None))
+
+    def stop(self) -> None:
+        self._server.stop()
