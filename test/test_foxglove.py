@@ -270,6 +270,19 @@ def test_a_port_in_use_is_one_warning_and_the_node_runs_on(tmp_path):
     assert len(lines) == 1 and "cannot serve on 127.0.0.1" in lines[0] and "in use" in lines[0], err
 
 
+def test_the_shipped_layout_is_the_scripts_and_names_the_node():
+    import runpy
+
+    text = (ROOT / "config" / "foxglove" / "atom_previz.json").read_text()
+    assert text == runpy.run_path(str(ROOT / "scripts" / "foxglove_layout.py"))["text"]()
+    flat = json.dumps(json.loads(text))
+    for name in (f"{NS}/markers", f"{NS}/cloud", f"{NS}/wrench", f"{NS}/reset", f"{NS}/pause", f"{NS}/step",
+                 "/clicked_point", "kinetic_energy", "real_time_factor", '"Parameters"', '"Publish"', '"Plot"'):
+        assert name in flat, name
+    setup = (ROOT / "setup.py").read_text()
+    assert 'glob("config/foxglove/*.json")' in setup
+
+
 def test_zz_the_node_stopped_cleanly(live):
     code, out, err = stop(live.sim)
     assert code == 0 and "Traceback" not in err, err[-2000:]
