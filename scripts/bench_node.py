@@ -10,6 +10,9 @@ as a separate process (real DDS, this process subscribes to ~/cloud,
 once at real_time_factor 1 and once at 0 (as fast as possible). The achieved
 real-time factor is simulated time over wall time as heard on /clock here; "node says" and
 "node cloud Hz" are the node's own /diagnostics (real_time_factor, cloud_rate_hz).
+With --foxglove the node also serves Foxglove and the cloud and markers are subscribed by a Foxglove
+client instead (Foxglove's own @foxglove/ws-protocol under Node, test/foxglove_ws/client.cjs, counting
+what it receives); "cloud Hz" is then the frames per second that client received.
 Timing figures depend on the machine's load: run it on a quiet machine.
 """
 from __future__ import annotations
@@ -73,16 +76,62 @@ def bench_messages(sizes) -> None:
         print(f"{m.n_atoms:>8} {c * 1e3:>8.2f}ms {k * 1e3:>10.2f}ms {co * 1e3:>8.1f}ms {ko * 1e3:>10.1f}ms")
 
 
-def bench_node(sizes, seconds: float) -> None:
+class FoxgloveCounter:
+    """test/foxglove_ws/client.cjs subscribed to cloud and markers, counting frames (npm ci as the tests do)."""
+
+    def __init__(self, port: int):
+        import json
+        import subprocess
+        import threading
+
+        from test_foxglove import WS, _modules
+
+        self.proc = subprocess.Popen(["node", str(WS / "client.cjs"), f"ws://127.0.0.1:{port}"], cwd=WS,
+                                     env={**os.environ, "NODE_PATH": str(_modules())}, text=True,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+        self.counts = {}
+        self.topics = set()
+        self._json = json
+
+        def read():
+            for line in self.proc.stdout:
+                ev = json.loads(line)
+                if ev["ev"] == "advertise":
+                    self.topics |= {c["topic"] for c in ev["channels"]}
+                elif ev["ev"] == "counts":
+                    self.counts = ev["counts"]
+
+        threading.Thread(target=read, daemon=True).start()
+
+    def send(self, **cmd):
+        self.proc.stdin.write(self._json.dumps(cmd) + "\n")
+        self.proc.stdin.flush()
+
+    def cloud_count(self) -> int:
+        old = self.counts
+        self.send(op="counts")
+        end = time.monotonic() + 5
+        while self.counts is old and time.monotonic() < end:
+            time.sleep(0.01)
+        return int(self.counts.get("/atom_previz/cloud", 0))
+
+    def close(self):
+        self.proc.kill()
+        self.proc.wait()
+
+
+def bench_node(sizes, seconds: float, foxglove: bool = False, targets=(1.0, 0.0)) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import PointCloud2
     from visualization_msgs.msg import MarkerArray
 
     from atom_previz.ros.messages import to_seconds
-    from ros_helpers import Client, start_sim, stop
+    from ros_helpers import Client, output, start_sim, stop
+    from test_foxglove import free_port
 
-    print(f"\nnode: dt 0.01, publish_rate 30 Hz, {seconds:g} s measured after warm-up; RTF = sim time / wall time")
+    print(f"\nnode: dt 0.01, publish_rate 30 Hz, {seconds:g} s measured after warm-up; RTF = sim time / wall time"
+          + ("; cloud and markers to a Foxglove client (cloud Hz: frames it received)" if foxglove else ""))
     print(f"{'atoms':>8} {'bonds':>7} {'target':>6} {'achieved RTF':>12} {'node says':>9} {'cloud Hz':>8} "
           f"{'node cloud Hz':>13} {'step ms':>8} {'publish ms':>10}")
     domain = 150 + os.getpid() % 50
@@ -92,12 +141,27 @@ def bench_node(sizes, seconds: float) -> None:
             path = Path(tmp) / f"{data['name']}.yaml"
             path.write_text(yaml.safe_dump(data))
             m = build_model(data)
-            for target in (1.0, 0.0):
-                proc = start_sim([str(path), "--real-time-factor", str(target), "--publish-rate", "30"], domain)
+            for target in targets:
+                port = free_port() if foxglove else 0
+                proc = start_sim([str(path), "--real-time-factor", str(target), "--publish-rate", "30",
+                                  "--foxglove-port", str(port)], domain)
                 client = Client(domain, "bench")
+                fox = None
                 try:
-                    client.subscribe(PointCloud2, "/atom_previz/cloud", raw=True)
-                    client.subscribe(MarkerArray, "/atom_previz/markers", raw=True)
+                    if foxglove:
+                        end = time.monotonic() + 180
+                        while proc.poll() is None and "Foxglove: open" not in output(proc)[1] and time.monotonic() < end:
+                            time.sleep(0.1)
+                        fox = FoxgloveCounter(port)
+                        end = time.monotonic() + 30
+                        while "/atom_previz/cloud" not in fox.topics and time.monotonic() < end:
+                            time.sleep(0.05)
+                        for topic in ("/atom_previz/cloud", "/atom_previz/markers"):
+                            fox.send(op="subscribe", topic=topic, quiet=True)
+                    else:
+                        client.subscribe(PointCloud2, "/atom_previz/cloud", raw=True)
+                        client.subscribe(MarkerArray, "/atom_previz/markers", raw=True)
+                    client.count.setdefault("/atom_previz/cloud", 0)
                     client.subscribe(Clock, "/clock")
                     client.subscribe(DiagnosticArray, "/diagnostics")
                     client.spin_until(lambda: proc.poll() is not None or client.count["/diagnostics"] >= 2, 180,
@@ -105,11 +169,11 @@ def bench_node(sizes, seconds: float) -> None:
                     if proc.poll() is not None:
                         print(f"{m.n_atoms:>8} node failed: {stop(proc)[2].strip()[-300:]}")
                         continue
-                    t0, w0, c0 = to_seconds(client.last["/clock"].clock), time.monotonic(), client.count[
-                        "/atom_previz/cloud"]
+                    t0, w0 = to_seconds(client.last["/clock"].clock), time.monotonic()
+                    c0 = fox.cloud_count() if fox is not None else client.count["/atom_previz/cloud"]
                     client.spin_for(seconds)
-                    t1, w1, c1 = to_seconds(client.last["/clock"].clock), time.monotonic(), client.count[
-                        "/atom_previz/cloud"]
+                    t1, w1 = to_seconds(client.last["/clock"].clock), time.monotonic()
+                    c1 = fox.cloud_count() if fox is not None else client.count["/atom_previz/cloud"]
                     d = {kv.key: kv.value for kv in client.fresh("/diagnostics").status[0].values}
                     rtf = (t1 - t0) / (w1 - w0)
                     said = float(d["real_time_factor"])
@@ -118,6 +182,8 @@ def bench_node(sizes, seconds: float) -> None:
                           f"{float(d['step_time_ms']):>8.2f} "
                           f"{float(d['publish_time_ms']):>10.2f}", flush=True)
                 finally:
+                    if fox is not None:
+                        fox.close()
                     client.close()
                     stop(proc)
 
@@ -127,11 +193,13 @@ def main() -> int:
     p.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
     p.add_argument("--seconds", type=float, default=6.0)
     p.add_argument("--no-node", action="store_true", help="only the message build times")
+    p.add_argument("--foxglove", action="store_true", help="cloud and markers to a Foxglove client (needs Node)")
+    p.add_argument("--targets", type=float, nargs="+", default=[1.0, 0.0], help="real_time_factor values")
     a = p.parse_args()
     print(f"machine: {os.cpu_count()} cpu(s), load average {os.getloadavg()[0]:.2f} (shared machines are noisy)")
     bench_messages([n for n in a.sizes if n >= 10000] or a.sizes)
     if not a.no_node:
-        bench_node(a.sizes, a.seconds)
+        bench_node(a.sizes, a.seconds, a.foxglove, a.targets)
     return 0
 
 

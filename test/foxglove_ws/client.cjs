@@ -75,9 +75,10 @@ client.on("message", ({ subscriptionId, data }) => {
   const topic = subs.get(subscriptionId);
   const ch = channels.get(topic);
   counts[topic] = (counts[topic] || 0) + 1;
+  if (quiet.has(topic)) return;  // counted only (a benchmark's subscriber)
   try {
     const msg = readers.get(ch.id).readMessage(new Uint8Array(data.buffer, data.byteOffset, data.byteLength));
-    if (!quiet.has(topic)) emit({ ev: "message", topic, n: counts[topic], ...summary(topic, msg) });
+    emit({ ev: "message", topic, n: counts[topic], ...summary(topic, msg) });
   } catch (e) {
     emit({ ev: "error", text: `decoding ${topic}: ${e}` });
   }
