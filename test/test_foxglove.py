@@ -129,6 +129,8 @@ def live(tmp_path_factory):
         client.services = client.wait(lambda e: e["ev"] == "services", 30, "services")["services"]
         for topic in (f"{NS}/cloud", "/diagnostics"):
             client.send(op="subscribe", topic=topic)
+        # the first steps may compile the kernels (a cold numba cache)
+        client.wait(lambda e: e["ev"] == "message" and e["topic"] == f"{NS}/cloud", 240, "the first cloud")
         yield client
     finally:
         client.close()

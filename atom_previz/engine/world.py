@@ -62,7 +62,7 @@ def _bad_atoms(x1, v1, vmax2, fault):
     return nbad
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_steps(n_steps, code, x, v, xb, vb, system, ws, damping, gravity, ext, tau, dt, max_speed, fault):
     """Take up to n_steps steps in place on (x, v), using (xb, vb) as the second buffer.
 
@@ -254,7 +254,7 @@ def _record_fault(euler, x, v, J, dt, vmax2, fault, done):
     fault[0] = done
 
 
-run_inplace = njit(cache=True)(_run_inplace)  # serial or parallel kernels by system[20]
+run_inplace = njit(cache=True, nogil=True)(_run_inplace)  # serial or parallel kernels by system[20]
 
 
 def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):

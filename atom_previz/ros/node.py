@@ -4,16 +4,21 @@ commands, publishes the atoms. Interface in docs/node.md (and ARCHITECTURE.md).
     ros2 run atom_previz sim [SCENE] [flags] [--ros-args ...]
     python -m atom_previz sim [SCENE] [flags] [--ros-args ...]
 
-Everything runs in one executor thread (the numba step holds the GIL anyway):
-a steady-clock timer ticks at max(publish_rate, 100) Hz; each tick advances
-the simulation to where the schedule says it should be (within a time budget,
-dropping any backlog instead of queueing it), then publishes what is due.
+A steady-clock timer ticks at max(publish_rate, 100) Hz on the executor thread. Each tick
+finishes the batch of steps started by the last one, publishes what is due (the messages are
+built from that state first), then starts the next batch towards where the schedule says the
+simulation should be (within a time budget, dropping any backlog instead of queueing it) on a
+stepping thread; the kernel releases the GIL, so the batch runs while the executor sends the
+messages and serves DDS and Foxglove. Everything else that touches the world (commands,
+services, parameters) first waits for the batch in flight (`_join`), so only one thread ever
+touches the world at a time.
 """
 from __future__ import annotations
 
 import math
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -216,6 +221,7 @@ class SimNode(Node):
         self._suppressed: dict[str, int] = {}
         self._step_cost = None  # s per step (EMA)
         self._publish_cost = 0.0  # s per publication (EMA)
+        self._build_cost = 0.0  # s building the last publication
         self._last_clock_step = -1
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         now = time.monotonic()
@@ -228,6 +234,8 @@ class SimNode(Node):
         self._next_pub = now
         self._next_diag = now
         self._timer = None
+        self._stepper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="atom_previz_step")
+        self._batch = None  # (future of the steps in flight, number of steps)
         self.recorder = None
         self._recording_faulted = False  # a fault finished the bag; ~/reset starts the next episode's
         self._episode = 0
@@ -255,20 +263,22 @@ class SimNode(Node):
         self._timer = self.create_timer(period, self._tick, clock=self._steady)
 
     def _tick(self) -> None:
+        self._join()
         if self.fox is not None:
             self.fox.serve()  # what Foxglove clients sent since the last tick, on this thread
-        now = time.monotonic()
-        if not self.p["paused"] and not self.fault:
-            self._advance(now)
+        running = not self.p["paused"] and not self.fault
+        if running:
+            self._settle()
         st = self.world.state
         published = st.step != self._last_clock_step
         if published:
             self._publish_clock()
         now = time.monotonic()
+        sends = []
         if now >= self._next_pub:
             if not published:
                 self._publish_clock()  # paused: the time stays, but late joiners hear it
-            self._publish_state()
+            sends = self._build_state()
             period = 1.0 / self.p["publish_rate"]
             self._next_pub += period
             if self._next_pub < now:  # missed publications are skipped, never queued
@@ -276,36 +286,54 @@ class SimNode(Node):
         if now >= self._next_diag:
             self._publish_diagnostics(now)
             self._next_diag = max(self._next_diag + DIAGNOSTICS_PERIOD, now)
+        if running and not self.fault:
+            self._launch(time.monotonic())
+        self._send(sends)  # while the batch steps
 
-    def _advance(self, now: float) -> None:
+    def _launch(self, now: float) -> None:
+        """Start the next batch of steps towards the schedule's target on the stepping thread."""
         w = self.world
         st = w.state
-        budget_end = now + 0.8 * self._tick_period
         target = self.schedule.target(now)
-        while st.step < target:
-            t = time.monotonic()
-            if t >= budget_end and self._step_cost is not None:
-                break
-            if self._step_cost is None:
-                k = 1
-            else:
-                k = int(max(1, min(target - st.step, (budget_end - t) / self._step_cost)))
-            expiry = self.commands.next_expiry()
-            if expiry < math.inf:
-                k = max(1, min(k, int(math.ceil((expiry - st.time) / w.dt - 1e-9))))
-            if self.recorder is not None:
-                k = min(k, self.recorder.steps_until_due())
-            self.commands.apply(st.x, st.time, w.control.force)
-            t0 = time.perf_counter()
-            try:
-                w.step(k)
-            except SimulationError as e:
-                self._on_fault(e)
-                return
-            self._record_state()
-            cost = (time.perf_counter() - t0) / k
-            self._step_cost = cost if self._step_cost is None else 0.8 * self._step_cost + 0.2 * cost
+        if st.step >= target:
+            return
+        if self._step_cost is None:
+            k = 1
+        else:
+            k = int(max(1, min(target - st.step, 0.8 * self._tick_period / self._step_cost)))
+        expiry = self.commands.next_expiry()
+        if expiry < math.inf:
+            k = max(1, min(k, int(math.ceil((expiry - st.time) / w.dt - 1e-9))))
+        if self.recorder is not None:
+            k = min(k, self.recorder.steps_until_due())
         self.commands.apply(st.x, st.time, w.control.force)
+        self._batch = (self._stepper.submit(self._run_batch, k), k)
+
+    def _run_batch(self, k: int) -> float:
+        t0 = time.perf_counter()
+        self.world.step(k)
+        return time.perf_counter() - t0
+
+    def _join(self) -> None:
+        """Wait for the batch in flight (if any) and take its result: the world is this thread's again."""
+        batch, self._batch = self._batch, None
+        if batch is None:
+            return
+        fut, k = batch
+        try:
+            elapsed = fut.result()
+        except SimulationError as e:
+            self._on_fault(e)
+            return
+        self._record_state()
+        cost = elapsed / k
+        self._step_cost = cost if self._step_cost is None else 0.8 * self._step_cost + 0.2 * cost
+        st = self.world.state
+        self.commands.apply(st.x, st.time, self.world.control.force)
+
+    def _settle(self) -> None:
+        w = self.world
+        st = w.state
         end = time.monotonic()
         # cannot keep up: run as fast as we can and drop the backlog (never queue work)
         # a late tick (a publication, the executor, another process) is caught up over the next ticks;
@@ -352,12 +380,33 @@ class SimNode(Node):
         return t.sec * 1_000_000_000 + t.nanosec
 
     def _publish_state(self, force: bool = False) -> None:
+        self._send(self._build_state(force))
+
+    def _send(self, sends: list) -> None:
+        """Publish built messages (DDS and/or Foxglove); reads nothing of the world."""
+        if not sends:
+            return
+        t0 = time.perf_counter()
+        for pub, data, dds, web, ns in sends:
+            if dds:
+                pub.publish(data)
+            if web:
+                self.fox.log(pub.topic_name, data, ns)
+        if self.fox is not None:
+            self.fox.time(sends[0][4])  # the server's time is simulation time
+        # publish_time_ms: building and sending one publication, as an EMA
+        cost = self._build_cost + time.perf_counter() - t0
+        self._publish_cost = 0.8 * self._publish_cost + 0.2 * cost
+
+    def _build_state(self, force: bool = False) -> list:
+        """The due messages as (publisher, CDR bytes, to DDS, to Foxglove, stamp ns), built from the world now."""
         t0 = time.perf_counter()
         st = self.world.state
         stamp = self._stamp()
         fid = self.p["frame_id"]
         fox = self.fox
         ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        sends = []
         # nothing is built for a topic nobody listens to (a late joiner still gets the last frame, then fresh ones)
         for pub, on, make in ((self.pub_markers, self.p["markers"],
                                lambda: messages.marker_array_cdr(self.model, st, stamp, fid, self.p["bonds"])),
@@ -369,17 +418,14 @@ class SimNode(Node):
             web = fox is not None and fox.wanted(pub.topic_name)
             if not (dds or web):
                 continue
-            data = make()
-            if dds:
-                pub.publish(data)
-            if web:
-                fox.log(pub.topic_name, data, ns)
+            sends.append((pub, make(), dds, web, ns))
             if pub is self.pub_cloud:
                 self._clouds += 1
                 self.cloud_meter.add(time.monotonic(), self._clouds)
-        if fox is not None:
-            fox.time(ns)  # the server's time is simulation time
-        self._publish_cost = 0.8 * self._publish_cost + 0.2 * (time.perf_counter() - t0)
+        if not sends and fox is not None:
+            fox.time(ns)
+        self._build_cost = time.perf_counter() - t0
+        return sends
 
     def _publish_diagnostics(self, now: float) -> None:
         extra = {"faulted": bool(self.fault), "commands_clamped": self.clamped, "commands_active": self.commands.active,
@@ -419,6 +465,7 @@ class SimNode(Node):
 
     # --- commands ---------------------------------------------------------------------------------
     def _on_wrench(self, msg: WrenchStamped) -> None:
+        self._join()
         if self.recorder is not None:
             self.recorder.record_command("wrench", msg)  # every command received, accepted or not
         f, t = msg.wrench.force, msg.wrench.torque
@@ -432,6 +479,7 @@ class SimNode(Node):
         self._accept(clamped, self.sub_wrench.topic_name, "wrench.force/wrench.torque")
 
     def _on_actuators(self, msg: Float64MultiArray) -> None:
+        self._join()
         if self.recorder is not None:
             self.recorder.record_command("actuators", msg)
         try:
@@ -452,6 +500,7 @@ class SimNode(Node):
 
     # --- services ---------------------------------------------------------------------------------
     def _on_reset(self, request, response):
+        self._join()
         if self.recorder is not None or self._recording_faulted:  # time restarts at 0: a new bag
             self._close_recorder()
             self._recording_faulted = False
@@ -470,6 +519,7 @@ class SimNode(Node):
         return response
 
     def _on_pause(self, request, response):
+        self._join()
         result = self.set_parameters([Parameter("paused", value=bool(request.data))])[0]
         response.success = result.successful
         st = self.world.state
@@ -478,6 +528,7 @@ class SimNode(Node):
         return response
 
     def _on_step(self, request, response):
+        self._join()
         st = self.world.state
         if not self.p["paused"]:
             response.success = False
@@ -547,6 +598,8 @@ class SimNode(Node):
                     print(f"[atom_previz]: {text}", file=sys.stderr)
 
     def destroy_node(self):
+        self._join()
+        self._stepper.shutdown(wait=True)
         self._close_recorder()  # Ctrl-C / SIGTERM end here too: the bag is finished properly
         fox, self.fox = self.fox, None
         if fox is not None:
@@ -615,6 +668,7 @@ class SimNode(Node):
     def _on_clicked_point(self, msg: PointStamped) -> None:
         """A click in Foxglove's 3D panel (publish tool, point): the component of the atom nearest the point
         gets a velocity change of POKE_SPEED, away from the point (towards that atom's centre)."""
+        self._join()
         p = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
         if not np.all(np.isfinite(p)):
             self.rejected += 1
@@ -640,6 +694,7 @@ class SimNode(Node):
 
     # --- parameters at run time -----------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
+        self._join()
         new = {}
         for prm in params:
             if prm.name not in DEFAULTS:
