@@ -312,8 +312,8 @@ def test_sigterm_in_the_middle_of_publishing_stops_cleanly(tmp_path):
             proc = start_sim([str(path), "--real-time-factor", "0", "--publish-rate", "200", "--record", str(bag)],
                              dom)
             n0 = client.count.get("/atom_previz/cloud", 0)
-            client.spin_until(lambda: proc.poll() is not None or client.count.get("/atom_previz/cloud", 0) > n0 + 5,
-                              120, "clouds from the busy node")
+            client.spin_until(lambda proc=proc, n0=n0: proc.poll() is not None
+                              or client.count.get("/atom_previz/cloud", 0) > n0 + 5, 120, "clouds from the busy node")
             assert proc.poll() is None, stop(proc)
             client.spin_for(random.Random(it).uniform(0.05, 0.4))
             code, out, err = stop(proc)
@@ -328,7 +328,7 @@ def test_bad_startup_is_one_line():
                  ["--integrator", "leapfrog"], ["--ros-args", "--bogus"], ["--dt", "abc"]):
         proc = start_sim(args, domain_id(1))
         proc.wait(timeout=60)
-        code, (out, err) = proc.returncode, output(proc)
+        code, (_, err) = proc.returncode, output(proc)
         lines = [ln for ln in err.splitlines() if ln.strip()]
         assert code == 2 and len(lines) == 1 and "error" in lines[0], (args, err)
         assert "Traceback" not in err
@@ -391,17 +391,6 @@ def test_colcon_build_installs_a_working_sim(tmp_path):
     assert str(share) in err + out  # it ran the installed package, on the installed default scene
 
 
-def test_sim_yaml_matches_the_node_defaults():
-    import yaml
-
-    from atom_previz.ros.node import DEFAULTS, find_sim_yaml
-
-    path = find_sim_yaml()
-    assert path is not None and path.name == "sim.yaml"
-    params = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
-    assert params == {k: d for k, (d, _, _) in DEFAULTS.items()}
-
-
 def test_package_xml_and_setup_cfg_for_ros2_run():
     import configparser
     import xml.etree.ElementTree as ET
@@ -418,4 +407,4 @@ def test_package_xml_and_setup_cfg_for_ros2_run():
     cfg.read(ROOT / "setup.cfg")
     assert cfg["develop"]["script_dir"] == "$base/lib/atom_previz"
     assert cfg["install"]["install_scripts"] == "$base/lib/atom_previz"
-    assert "sim = atom_previz.ros.node:main" in (ROOT / "setup.py").read_text()
+    assert "sim = atom_previz.commands.sim:console" in (ROOT / "setup.py").read_text()

@@ -21,7 +21,7 @@ def add_arguments(p) -> None:
 def main(args) -> int:
     import math
 
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.record.reader import Bag, BagError
 
     if not (math.isfinite(args.rate) and args.rate > 0):
@@ -67,7 +67,7 @@ def main(args) -> int:
 
 def _play_foxglove(args, bag) -> int:
     """`play BAG --foxglove`: the Player's messages go to a Foxglove server; no DDS, no rclpy context."""
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
     from atom_previz.record.player import Player
     from atom_previz.ros.foxglove import PlaybackServer
     from atom_previz.ros.spin import stop_on_signals
@@ -104,7 +104,7 @@ def console() -> int:
     """Console script `play` (`ros2 run atom_previz play BAG [--ros-args ...]`)."""
     from rclpy.utilities import remove_ros_args
 
-    from atom_previz.cli import OneLineParser
+    from atom_previz.console import OneLineParser
 
     argv = list(sys.argv)
     parser = OneLineParser(prog="play", description=__doc__.split(":", 1)[1].strip())

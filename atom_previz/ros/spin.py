@@ -40,7 +40,7 @@ def stop_on_signals() -> tuple[threading.Event, dict]:
 
 def spin(make_node, ros_argv: list[str], user_errors: tuple = ()) -> int:
     """rclpy.init(ros_argv); node = make_node(); spin. A user error while starting is one line (exit 2)."""
-    from atom_previz.cli import fail
+    from atom_previz.console import fail
 
     stop, old = stop_on_signals()
     try:
