@@ -43,7 +43,7 @@ def _parser():
 def test_every_parameter_has_a_flag_that_sets_it():
     parser = _parser()
     assert sim.overrides(parser.parse_args([])) == {}
-    samples = {float: ("2.5", 2.5), str: ("x", "x")}
+    samples = {float: ("2.5", 2.5), int: ("7", 7), str: ("x", "x")}
     for p in PARAMETERS:
         if p.name == "scene":
             argv, want = ["some_scene"], "some_scene"
@@ -95,7 +95,7 @@ def test_good_values_pass_and_numbers_become_floats():
 
 def test_only_the_documented_parameters_change_at_run_time():
     fixed = {p.name for p in PARAMETERS if not p.run_time}
-    assert fixed == {"scene", "integrator", "dt", "record", "record_rate"}
+    assert fixed == {"scene", "integrator", "dt", "record", "record_rate", "foxglove_port", "foxglove_host"}
 
 
 def test_an_integer_parameter_checks_as_the_others():

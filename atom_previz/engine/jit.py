@@ -35,8 +35,9 @@ def serial_and_parallel(py_func, **options):
 
 def with_globals(py_func, suffix: str, **bindings):
     """Compile a copy of py_func named py_func.__name__ + "_" + suffix, with some of its globals rebound
-    (e.g. the step kernel a run loop calls): one compiled loop per callee, no dispatch inside it.
+    (e.g. the step kernel a run loop calls): one compiled loop per callee, no dispatch inside it. nogil: the
+    node steps on a thread of its own while it publishes.
     Call this after every global the function uses is defined (the copy snapshots the module globals)."""
     g = dict(py_func.__globals__)
     g.update(bindings)
-    return njit(cache=True)(_copy(py_func, f"{py_func.__name__}_{suffix}", g))
+    return njit(cache=True, nogil=True)(_copy(py_func, f"{py_func.__name__}_{suffix}", g))

@@ -245,7 +245,7 @@ def _record_fault(euler, x, v, J, dt, vmax2, fault, done):
     fault[0] = done
 
 
-run_inplace = njit(cache=True)(_run_inplace)  # serial or parallel kernels by system.blocks.parallel
+run_inplace = njit(cache=True, nogil=True)(_run_inplace)  # serial or parallel kernels by system.blocks.parallel
 # the generic loop, one compiled copy per integrator kernel (a new entry in integrators.METHODS gets its own)
 RUN_STEPS = {m.name: with_globals(_run_steps, m.name, take_step=m.kernel) for m in integrators.METHODS.values()}
 

@@ -5,26 +5,32 @@ atom_previz/ros/params.py; started by atom_previz/commands/sim.py:
     ros2 run atom_previz sim [SCENE] [flags] [--ros-args ...]
     python -m atom_previz sim [SCENE] [flags] [--ros-args ...]
 
-Everything runs in one executor thread (the numba step holds the GIL anyway):
-a steady-clock timer ticks at max(publish_rate, 100) Hz; each tick advances
-the simulation to where the schedule says it should be (within a time budget,
-dropping any backlog instead of queueing it), then publishes what is due.
+A steady-clock timer ticks at max(publish_rate, 100) Hz on the executor thread. Each tick
+finishes the batch of steps started by the last one, publishes what is due (the messages are
+built from that state first), then starts the next batch towards where the schedule says the
+simulation should be (within a time budget, dropping any backlog instead of queueing it) on a
+stepping thread; the kernel releases the GIL, so the batch runs while the executor sends the
+messages and serves DDS and Foxglove. Everything else that touches the world (commands,
+services, parameters) first waits for the batch in flight (`_join`), so only one thread ever
+touches the world at a time.
 """
 from __future__ import annotations
 
 import math
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from rclpy.exceptions import ParameterException
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PointStamped, WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
@@ -35,11 +41,14 @@ from visualization_msgs.msg import MarkerArray
 from atom_previz.engine import SceneError, SimulationError, World, load_scene
 from atom_previz.ros import messages
 from atom_previz.ros.commands import CommandError, Commands
-from atom_previz.ros.params import PARAMETERS, ParamError, check, load_defaults, validate
+from atom_previz.ros.params import BY_NAME, PARAMETERS, ParamError, check, load_defaults, validate
 from atom_previz.ros.schedule import RateMeter, Schedule
 
 NODE_NAME = "atom_previz"
 
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+CLICKED_POINT = "/clicked_point"  # Foxglove's 3D panel publishes clicked points here (geometry_msgs/PointStamped)
+POKE_SPEED = 1.0  # velocity change (atom radii per time unit) a click gives the nearest component
 MIN_LOOP_RATE = 100.0  # Hz: the stepping granularity when publish_rate is lower
 DIAGNOSTICS_PERIOD = 1.0  # s wall
 RTF_WINDOW = 2.0  # s wall over which the achieved real-time factor is measured
@@ -98,18 +107,21 @@ class SimNode(Node):
         self.commands = Commands(self.model, self.p["command_timeout"], self.p["max_force"],
                                  wrench_topic=self.sub_wrench.topic_name,
                                  actuators_topic=self.sub_actuators.topic_name)
-        self.create_service(Trigger, "~/reset", self._on_reset)
-        self.create_service(SetBool, "~/pause", self._on_pause)
-        self.create_service(Trigger, "~/step", self._on_step)
+        self._srv = {"reset": self.create_service(Trigger, "~/reset", self._on_reset),
+                         "pause": self.create_service(SetBool, "~/pause", self._on_pause),
+                         "step": self.create_service(Trigger, "~/step", self._on_step)}
 
         self.accepted = 0
         self.rejected = 0
         self.clamped = 0
         self.fault = ""
+        self.foxglove_rejected = 0  # client messages refused before the command path (size, channel, bytes)
+        self.pokes = 0
         self._last_warn: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
         self._step_cost = None  # s per step (EMA)
         self._publish_cost = 0.0  # s per publication (EMA)
+        self._build_cost = 0.0  # s building the last publication
         self._last_clock_step = -1
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         now = time.monotonic()
@@ -122,6 +134,8 @@ class SimNode(Node):
         self._next_pub = now
         self._next_diag = now
         self._timer = None
+        self._stepper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="atom_previz_step")
+        self._batch = None  # (future of the steps in flight, number of steps)
         self.recorder = None
         self._recording_faulted = False  # a fault finished the bag; ~/reset starts the next episode's
         self._episode = 0
@@ -129,6 +143,7 @@ class SimNode(Node):
         self._make_timer()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        self.fox = self._start_foxglove()
         self.get_logger().info(
             f"scene {self.model.name} ({self.model.source}): {self.model.n_atoms} atoms in "
             f"{len(self.model.components)} component(s), {len(self.model.actuators)} actuator(s); "
@@ -149,18 +164,22 @@ class SimNode(Node):
         self._timer = self.create_timer(period, self._tick, clock=self._steady)
 
     def _tick(self) -> None:
-        now = time.monotonic()
-        if not self.p["paused"] and not self.fault:
-            self._advance(now)
+        self._join()
+        if self.fox is not None:
+            self.fox.serve()  # what Foxglove clients sent since the last tick, on this thread
+        running = not self.p["paused"] and not self.fault
+        if running:
+            self._settle()
         st = self.world.state
         published = st.step != self._last_clock_step
         if published:
             self._publish_clock()
         now = time.monotonic()
+        sends = []
         if now >= self._next_pub:
             if not published:
                 self._publish_clock()  # paused: the time stays, but late joiners hear it
-            self._publish_state()
+            sends = self._build_state()
             period = 1.0 / self.p["publish_rate"]
             self._next_pub += period
             if self._next_pub < now:  # missed publications are skipped, never queued
@@ -168,36 +187,54 @@ class SimNode(Node):
         if now >= self._next_diag:
             self._publish_diagnostics(now)
             self._next_diag = max(self._next_diag + DIAGNOSTICS_PERIOD, now)
+        if running and not self.fault:
+            self._launch(time.monotonic())
+        self._send(sends)  # while the batch steps
 
-    def _advance(self, now: float) -> None:
+    def _launch(self, now: float) -> None:
+        """Start the next batch of steps towards the schedule's target on the stepping thread."""
         w = self.world
         st = w.state
-        budget_end = now + 0.8 * self._tick_period
         target = self.schedule.target(now)
-        while st.step < target:
-            t = time.monotonic()
-            if t >= budget_end and self._step_cost is not None:
-                break
-            if self._step_cost is None:
-                k = 1
-            else:
-                k = int(max(1, min(target - st.step, (budget_end - t) / self._step_cost)))
-            expiry = self.commands.next_expiry()
-            if expiry < math.inf:
-                k = max(1, min(k, int(math.ceil((expiry - st.time) / w.dt - 1e-9))))
-            if self.recorder is not None:
-                k = min(k, self.recorder.steps_until_due())
-            self.commands.apply(st.x, st.time, w.control.force)
-            t0 = time.perf_counter()
-            try:
-                w.step(k)
-            except SimulationError as e:
-                self._on_fault(e)
-                return
-            self._record_state()
-            cost = (time.perf_counter() - t0) / k
-            self._step_cost = cost if self._step_cost is None else 0.8 * self._step_cost + 0.2 * cost
+        if st.step >= target:
+            return
+        if self._step_cost is None:
+            k = 1
+        else:
+            k = int(max(1, min(target - st.step, 0.8 * self._tick_period / self._step_cost)))
+        expiry = self.commands.next_expiry()
+        if expiry < math.inf:
+            k = max(1, min(k, int(math.ceil((expiry - st.time) / w.dt - 1e-9))))
+        if self.recorder is not None:
+            k = min(k, self.recorder.steps_until_due())
         self.commands.apply(st.x, st.time, w.control.force)
+        self._batch = (self._stepper.submit(self._run_batch, k), k)
+
+    def _run_batch(self, k: int) -> float:
+        t0 = time.perf_counter()
+        self.world.step(k)
+        return time.perf_counter() - t0
+
+    def _join(self) -> None:
+        """Wait for the batch in flight (if any) and take its result: the world is this thread's again."""
+        batch, self._batch = self._batch, None
+        if batch is None:
+            return
+        fut, k = batch
+        try:
+            elapsed = fut.result()
+        except SimulationError as e:
+            self._on_fault(e)
+            return
+        self._record_state()
+        cost = elapsed / k
+        self._step_cost = cost if self._step_cost is None else 0.8 * self._step_cost + 0.2 * cost
+        st = self.world.state
+        self.commands.apply(st.x, st.time, self.world.control.force)
+
+    def _settle(self) -> None:
+        w = self.world
+        st = w.state
         end = time.monotonic()
         # cannot keep up: run as fast as we can and drop the backlog (never queue work)
         # a late tick (a publication, the executor, another process) is caught up over the next ticks;
@@ -233,27 +270,71 @@ class SimNode(Node):
         return messages.time_msg(self.world.state.time)
 
     def _publish_clock(self) -> None:
-        self.pub_clock.publish(messages.clock(self._stamp()))
+        msg = messages.clock(self._stamp())
+        self.pub_clock.publish(msg)
+        if self.fox is not None and self.fox.wanted("/clock"):
+            self.fox.log("/clock", serialize_message(msg), self._time_ns())
         self._last_clock_step = self.world.state.step
 
+    def _time_ns(self) -> int:
+        t = self._stamp()
+        return t.sec * 1_000_000_000 + t.nanosec
+
     def _publish_state(self, force: bool = False) -> None:
+        self._send(self._build_state(force))
+
+    def _send(self, sends: list) -> None:
+        """Publish built messages (DDS and/or Foxglove); reads nothing of the world."""
+        if not sends:
+            return
+        t0 = time.perf_counter()
+        for pub, data, dds, web, ns in sends:
+            if dds:
+                pub.publish(data)
+            if web:
+                self.fox.log(pub.topic_name, data, ns)
+        if self.fox is not None:
+            self.fox.time(sends[0][4])  # the server's time is simulation time
+        # publish_time_ms: building and sending one publication, as an EMA
+        cost = self._build_cost + time.perf_counter() - t0
+        self._publish_cost = 0.8 * self._publish_cost + 0.2 * cost
+
+    def _build_state(self, force: bool = False) -> list:
+        """The due messages as (publisher, CDR bytes, to DDS, to Foxglove, stamp ns), built from the world now."""
         t0 = time.perf_counter()
         st = self.world.state
         stamp = self._stamp()
         fid = self.p["frame_id"]
+        fox = self.fox
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        sends = []
         # nothing is built for a topic nobody listens to (a late joiner still gets the last frame, then fresh ones)
-        if self.p["markers"] and (force or self.pub_markers.get_subscription_count()):
-            self.pub_markers.publish(messages.marker_array_cdr(self.model, st, stamp, fid, self.p["bonds"]))
-        if self.p["cloud"] and (force or self.pub_cloud.get_subscription_count()):
-            self.pub_cloud.publish(messages.point_cloud_cdr(self.model, st, stamp, fid))
-            self._clouds += 1
-            self.cloud_meter.add(time.monotonic(), self._clouds)
-        self._publish_cost = 0.8 * self._publish_cost + 0.2 * (time.perf_counter() - t0)
+        for pub, on, make in ((self.pub_markers, self.p["markers"],
+                               lambda: messages.marker_array_cdr(self.model, st, stamp, fid, self.p["bonds"])),
+                              (self.pub_cloud, self.p["cloud"],
+                               lambda: messages.point_cloud_cdr(self.model, st, stamp, fid))):
+            if not on:
+                continue
+            dds = force or pub.get_subscription_count() > 0
+            web = fox is not None and fox.wanted(pub.topic_name)
+            if not (dds or web):
+                continue
+            sends.append((pub, make(), dds, web, ns))
+            if pub is self.pub_cloud:
+                self._clouds += 1
+                self.cloud_meter.add(time.monotonic(), self._clouds)
+        if not sends and fox is not None:
+            fox.time(ns)
+        self._build_cost = time.perf_counter() - t0
+        return sends
 
     def _publish_diagnostics(self, now: float) -> None:
         extra = {"faulted": bool(self.fault), "commands_clamped": self.clamped, "commands_active": self.commands.active,
                  "step_time_ms": (self._step_cost or 0.0) * 1e3, "publish_time_ms": self._publish_cost * 1e3,
                  "cloud_rate_hz": self._cloud_rate(now)}
+        if self.fox is not None:
+            extra.update(foxglove_rejected=self.foxglove_rejected, foxglove_dropped=self.fox.dropped(),
+                         pokes=self.pokes)
         msg = messages.diagnostics(self.world, self._stamp(), real_time_factor=self.achieved_rtf(),
                                    target_real_time_factor=self.p["real_time_factor"], accepted=self.accepted,
                                    rejected=self.rejected, paused=self.p["paused"] or bool(self.fault),
@@ -263,6 +344,8 @@ class SimNode(Node):
             msg.status[0].level = msg.status[0].ERROR
             msg.status[0].message = self.fault
         self.pub_diag.publish(msg)
+        if self.fox is not None and self.fox.wanted("/diagnostics"):
+            self.fox.log("/diagnostics", serialize_message(msg), self._time_ns())
 
     def _publish_all(self) -> None:
         self._publish_clock()
@@ -283,6 +366,7 @@ class SimNode(Node):
 
     # --- commands ---------------------------------------------------------------------------------
     def _on_wrench(self, msg: WrenchStamped) -> None:
+        self._join()
         if self.recorder is not None:
             self.recorder.record_command("wrench", msg)  # every command received, accepted or not
         f, t = msg.wrench.force, msg.wrench.torque
@@ -296,6 +380,7 @@ class SimNode(Node):
         self._accept(clamped, self.sub_wrench.topic_name, "wrench.force/wrench.torque")
 
     def _on_actuators(self, msg: Float64MultiArray) -> None:
+        self._join()
         if self.recorder is not None:
             self.recorder.record_command("actuators", msg)
         try:
@@ -316,6 +401,7 @@ class SimNode(Node):
 
     # --- services ---------------------------------------------------------------------------------
     def _on_reset(self, request, response):
+        self._join()
         if self.recorder is not None or self._recording_faulted:  # time restarts at 0: a new bag
             self._close_recorder()
             self._recording_faulted = False
@@ -334,6 +420,7 @@ class SimNode(Node):
         return response
 
     def _on_pause(self, request, response):
+        self._join()
         result = self.set_parameters([Parameter("paused", value=bool(request.data))])[0]
         response.success = result.successful
         st = self.world.state
@@ -342,6 +429,7 @@ class SimNode(Node):
         return response
 
     def _on_step(self, request, response):
+        self._join()
         st = self.world.state
         if not self.p["paused"]:
             response.success = False
@@ -412,8 +500,100 @@ class SimNode(Node):
                     print(f"[atom_previz]: {text}", file=sys.stderr)
 
     def destroy_node(self):
+        self._join()
+        self._stepper.shutdown(wait=True)
         self._close_recorder()  # Ctrl-C / SIGTERM end here too: the bag is finished properly
+        fox, self.fox = self.fox, None
+        if fox is not None:
+            fox.stop()
         return super().destroy_node()
+
+    # --- Foxglove (atom_previz.ros.foxglove; docs/foxglove.md) ------------------------------------------
+    def _start_foxglove(self):
+        """The Foxglove server on foxglove_host:foxglove_port, or None (port 0, or it cannot bind: one warning)."""
+        port, host = self.p["foxglove_port"], self.p["foxglove_host"]
+        if not port:
+            return None
+        from atom_previz.ros import foxglove
+
+        if host not in LOOPBACK:
+            self.get_logger().warning(f"foxglove_host {host}: the Foxglove server is open beyond this machine; "
+                                      "anyone who can reach it can push the atoms and reset the simulation")
+        inputs = {self.sub_wrench.topic_name: (WrenchStamped, self._on_wrench),
+                  self.sub_actuators.topic_name: (Float64MultiArray, self._on_actuators),
+                  CLICKED_POINT: (PointStamped, self._on_clicked_point)}
+        kinds = {"reset": ("std_srvs/srv/Trigger", Trigger), "pause": ("std_srvs/srv/SetBool", SetBool),
+                 "step": ("std_srvs/srv/Trigger", Trigger)}
+        handlers = {"reset": self._on_reset, "pause": self._on_pause, "step": self._on_step}
+        services = {self.resolve_service_name(srv.srv_name): (*kinds[k], handlers[k]) for k, srv in self._srv.items()}
+        try:
+            fox = foxglove.FoxgloveServer(host, port, name=self.get_fully_qualified_name(), inputs=inputs,
+                                          services=services, get_params=self._foxglove_params,
+                                          set_param=self._foxglove_set_param, reject=self._foxglove_reject)
+        except RuntimeError as e:
+            reason = " ".join(str(e).split()).replace("FoxgloveError: ", "")
+            self.get_logger().warning(f"foxglove: cannot serve on {host}:{port} ({reason}); running without the "
+                                      "Foxglove server (--foxglove-port PORT to choose another, 0 for none)")
+            return None
+        for pub, type_name in ((self.pub_markers, "visualization_msgs/msg/MarkerArray"),
+                               (self.pub_cloud, "sensor_msgs/msg/PointCloud2"),
+                               (self.pub_diag, "diagnostic_msgs/msg/DiagnosticArray"),
+                               (self.pub_clock, "rosgraph_msgs/msg/Clock")):
+            fox.channel(pub.topic_name, type_name)
+        from atom_previz.engine.scene import packaged_file
+
+        layout = packaged_file("foxglove/atom_previz.json")
+        self.get_logger().info(f"Foxglove: open ws://{host}:{fox.port} (Open connection > Foxglove WebSocket)"
+                               + (f", layout {layout}" if layout is not None else ""))
+        return fox
+
+    def _foxglove_params(self) -> dict:
+        return dict(self.p)
+
+    def _foxglove_set_param(self, name: str, value) -> str:
+        """A parameter set from Foxglove's Parameters panel, through the same path as `ros2 param set`:
+        '' when applied, else the reason it was refused."""
+        prm = BY_NAME.get(name)
+        if prm is None:
+            return f"unknown parameter {name} (parameters: {', '.join(BY_NAME)})"
+        if prm.type is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)  # the panel sends 2 for 2.0
+        try:
+            result = self.set_parameters([Parameter(name, value=value)])[0]
+        except Exception as e:  # noqa: BLE001 - e.g. a value type rclpy has no parameter type for
+            return f"parameter {name}: {' '.join(str(e).split())}"
+        return "" if result.successful else (result.reason or f"parameter {name}: refused")
+
+    def _foxglove_reject(self, kind: str, text: str) -> None:
+        self.foxglove_rejected += 1
+        self._warn(f"foxglove {kind}", f"rejected: {text}")
+
+    def _on_clicked_point(self, msg: PointStamped) -> None:
+        """A click in Foxglove's 3D panel (publish tool, point): the component of the atom nearest the point
+        gets a velocity change of POKE_SPEED, away from the point (towards that atom's centre)."""
+        self._join()
+        p = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
+        if not np.all(np.isfinite(p)):
+            self.rejected += 1
+            self._warn(CLICKED_POINT, f"rejected: {CLICKED_POINT}: point is {p.tolist()}; every value must be finite")
+            return
+        if msg.header.frame_id and msg.header.frame_id != self.p["frame_id"]:
+            self.rejected += 1
+            self._warn(CLICKED_POINT, f"rejected: {CLICKED_POINT}: header.frame_id {msg.header.frame_id!r}, "
+                                      f"expected {self.p['frame_id']!r} (no transforms here)")
+            return
+        st = self.world.state
+        d = st.x - p
+        i = int(np.argmin(np.einsum("ij,ij->i", d, d)))
+        comp = next(c for c in self.model.components if c.start <= i < c.stop)
+        away = d[i] / np.linalg.norm(d[i]) if np.linalg.norm(d[i]) > 0 else np.array([0.0, 0.0, 1.0])
+        v = st.v.copy()
+        v[comp.start:comp.stop] += POKE_SPEED * away
+        self.world.set_state(st.x, v, st.time, st.step)
+        self.accepted += 1
+        self.pokes += 1
+        self.get_logger().info(f"{CLICKED_POINT}: poked {comp.name} (atom {i}) by {POKE_SPEED:g} along "
+                               f"[{away[0]:.3g}, {away[1]:.3g}, {away[2]:.3g}]")
 
     # --- parameters at run time -----------------------------------------------------------------
 
@@ -430,6 +610,7 @@ class SimNode(Node):
 
     def _apply_parameters(self, params) -> None:
         """Post-set callback: the accepted values take effect."""
+        self._join()
         now = time.monotonic()
         for prm in params:
             if prm.name not in self.p:
