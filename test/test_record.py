@@ -222,10 +222,22 @@ def test_unwritable_path_is_reported_and_simulation_goes_on(tmp_path):
     assert not rec.ok and len(errors) == 1 and "/proc/atom_previz_no/bag" in errors[0]
     w.step(10)
     assert rec.record_state() is False and rec.close() is None
+
+
+@pytest.mark.parametrize("where", ["unwritable", "exists", "file"])
+def test_run_into_an_unusable_record_folder_fails_before_the_first_step(tmp_path, where):
+    d = {"unwritable": Path("/proc/atom_previz_no/bag"), "exists": tmp_path / "full", "file": tmp_path / "f"}[where]
+    if where == "exists":
+        d.mkdir()
+        (d / "keep.txt").write_text("mine")
+    elif where == "file":
+        d.write_text("mine")
     p = subprocess.run([sys.executable, "-m", "atom_previz", "run", "paper_4_1_bond", "--steps", "50",
-                        "--record", "/proc/atom_previz_no/bag"], capture_output=True, text=True, cwd=ROOT)
-    assert p.returncode == 4 and "ran         50 steps" in p.stdout
-    assert p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
+                        "--record", str(d)], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 2 and p.stdout == ""  # no summary: not one step was taken
+    assert p.stderr.count("\n") == 1 and str(d) in p.stderr and "Traceback" not in p.stderr
+    if where != "unwritable":  # what was there is untouched
+        assert (d / "keep.txt" if where == "exists" else d).read_text() == "mine"
 
 
 def test_disk_full_is_reported_once_and_simulation_goes_on(tmp_path):
@@ -353,8 +365,23 @@ def test_render_filmstrip_plot_and_gif_from_a_bag_and_a_scene(bag_dir, tmp_path,
 
     traj = render.from_bag(Bag(bag_dir))
     assert traj.components == ["left", "right"] and traj.steps[0] == 0 and traj.steps[-1] == 600
-    assert render.choose_frames(traj, at=[0, 300, 600]) == [0, int(np.argmin(np.abs(traj.steps - 300))),
-                                                          len(traj.steps) - 1]
+    mid = int(traj.steps[len(traj.steps) // 2])
+    assert render.choose_frames(traj, at=[0, mid, 600]) == [0, len(traj.steps) // 2, len(traj.steps) - 1]
+
+
+def test_render_at_a_step_the_bag_does_not_hold_names_the_steps_it_holds(bag_dir, tmp_path):
+    p = subprocess.run([sys.executable, "-m", "atom_previz", "render", str(bag_dir), "--at", "0,100,99999",
+                        "-o", str(tmp_path / "f.png")], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 2 and not (tmp_path / "f.png").exists()
+    assert p.stderr.count("\n") == 1 and "--at 99999" in p.stderr and "Traceback" not in p.stderr
+    assert "holds steps 0, " in p.stderr and ", 600 (" in p.stderr  # the first and the last recorded step
+    from atom_previz.record import render
+
+    s = int(render.from_bag(Bag(bag_dir)).steps[37])
+    traj = render.from_bag(Bag(bag_dir), max_states=5, keep=[s])  # a strided read keeps the steps asked for
+    assert s in traj.steps.tolist() and len(traj.steps) < 15
+    traj = render.from_scene(load_scene("paper_4_1_bond"), 300, every=100, keep=[7, 250])
+    assert traj.steps.tolist() == [0, 7, 100, 200, 250, 300]
 
 
 def test_a_real_write_error_mid_run_is_reported_and_the_run_completes(tmp_path):

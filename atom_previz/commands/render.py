@@ -46,7 +46,7 @@ def main(args) -> int:
     if not gif and out.suffix.lower() not in (".png", ".svg", ".pdf", ".jpg", ".jpeg"):
         return fail(f"-o {args.output}: use .png, .svg, .pdf or .jpg (or .gif with --gif)")
     try:
-        traj = _trajectory(args)
+        traj = _trajectory(args, at or ())
         if args.plot:
             r.coordinate_plot(traj, str(out), args.plot, args.atoms, args.title)
         elif gif:
@@ -61,7 +61,7 @@ def main(args) -> int:
     return 0
 
 
-def _trajectory(args):
+def _trajectory(args, keep=()):
     from atom_previz.engine import SceneError, SimulationError, load_scene
     from atom_previz.record import render as r
     from atom_previz.record.reader import Bag, BagError
@@ -69,7 +69,7 @@ def _trajectory(args):
     src = Path(args.source)
     if src.is_dir() or src.suffix == ".mcap":
         try:
-            return r.from_bag(Bag(src))
+            return r.from_bag(Bag(src), keep=keep)
         except BagError as e:
             raise r.RenderError(str(e)) from None
     try:
@@ -77,6 +77,6 @@ def _trajectory(args):
     except SceneError as e:
         raise r.RenderError(f"{e} (and it is not a bag directory)") from None
     try:
-        return r.from_scene(model, args.steps)
+        return r.from_scene(model, args.steps, keep=keep)
     except SimulationError as e:
         raise r.RenderError(f"{model.source}: {e}") from None

@@ -50,7 +50,18 @@ def main(args) -> int:
     if args.record:
         from atom_previz.record.session import WorldRecorder
 
-        args._recorder = WorldRecorder(world, args.record, rate=args.record_rate, compression=args.record_compression)
+        errors = []
+
+        def on_error(text):  # later I/O errors are reported as they happen; the run goes on without its bag
+            errors.append(text)
+            if args._recorder is not None:
+                print(f"atom_previz: recording error: {text}", file=sys.stderr)
+
+        args._recorder = None
+        args._recorder = WorldRecorder(world, args.record, rate=args.record_rate, compression=args.record_compression,
+                                       on_error=on_error)
+        if errors:  # an unusable folder: an error before the first step, not a whole run without its bag
+            return fail(f"--record: {errors[0]}")
     t0 = time.perf_counter()
     if args.record:
         code = _run_recorded(world, steps, args)
@@ -75,7 +86,8 @@ def main(args) -> int:
     print(f"integrator  {world.integrator}, dt {world.dt:g} (tau {model.tau:g})")
     print(f"ran         {st.step} steps to t = {st.time:.6g} in {wall * 1e3:.1f} ms "
           f"({st.step / wall if wall > 0 else float('inf'):.0f} steps/s)")
-    print(f"energy      {e0:.6g} -> {e1:.6g} (kinetic {world.kinetic_energy():.6g})")
+    terms = ", ".join(f"{k} {v:.6g}" for k, v in world.energy_terms().items())
+    print(f"energy      {e0:.6g} -> {e1:.6g} ({terms})")
     print(f"momentum    {np.round(p0, 6).tolist()} -> {np.round(p1, 6).tolist()}")
     print(f"contacts    {world.contacts()} now; {world.neighbor_builds} neighbour-list builds, "
           f"{world.force_evaluations} force evaluations")

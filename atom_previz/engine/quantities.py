@@ -1,9 +1,13 @@
 """Conserved and monitored quantities: energies and momentum (unit-mass atoms).
 
-Potentials are those whose gradients give the accelerations J / tau:
+The energy is E = kinetic + bond + contact + gravity, the terms of ENERGY_TERMS:
+  kinetic         sum |v|^2 / 2
   nonlinear bond  U(s) = ((s^2 - r^2)/2 - r^2 ln(s/r)) / tau   (Eq. 3)
   linear bond     U(s) = (s - r)^2 / (2 tau)
-  collision       U(s) = ((s^2 - 4)/2 - 4 ln(s/2)) / tau for s < 2, else 0   (Eq. 4)
+  contact         U(s) = ((s^2 - 4)/2 - 4 ln(s/2)) / tau for s < 2, else 0   (Eq. 4)
+  gravity         -g . x per atom
+Each potential's gradient is minus its acceleration (J / tau, or g), so E is conserved
+by the exact motion without damping or external forces.
 """
 from __future__ import annotations
 
@@ -37,8 +41,25 @@ def collision_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:
     return float(_nonlinear_potential(s, np.full_like(s, r)).sum()) / model.tau
 
 
+def gravity_energy(model, x: np.ndarray) -> float:
+    """-g . x summed over the (unit-mass) atoms; exactly 0.0 without gravity."""
+    if not model.gravity.any():
+        return 0.0
+    return -float(x.sum(axis=0) @ model.gravity)
+
+
 def potential_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:
-    return bond_energy(model, x) + collision_energy(model, x, pairs)
+    """Bond + contact + gravity potentials (without gravity: the sum of the first two, bit for bit)."""
+    return bond_energy(model, x) + collision_energy(model, x, pairs) + gravity_energy(model, x)
+
+
+ENERGY_TERMS = ("kinetic", "bond", "contact", "gravity")
+
+
+def energy_terms(model, x: np.ndarray, v: np.ndarray, pairs: np.ndarray) -> dict:
+    """{term: value} for ENERGY_TERMS; their sum in that order is the energy."""
+    return dict(kinetic=kinetic_energy(v), bond=bond_energy(model, x), contact=collision_energy(model, x, pairs),
+                gravity=gravity_energy(model, x))
 
 
 def kinetic_energy(v: np.ndarray) -> float:

@@ -606,11 +606,17 @@ class World:
         return self.state.v.sum(axis=0)
 
     def potential_energy(self) -> float:
-        """Potential of the bond and collision forces (as accelerations J / tau)."""
+        """Bond, contact and gravitational potential (quantities.py; external forces have none)."""
         from .quantities import potential_energy
 
         return potential_energy(self.model, self.state.x, self.neighbor_pairs())
 
     def energy(self) -> float:
-        """Kinetic plus potential energy (gravity and external forces excluded)."""
+        """Kinetic + bond + contact + gravitational potential energy (quantities.py)."""
         return self.kinetic_energy() + self.potential_energy()
+
+    def energy_terms(self) -> dict:
+        """{"kinetic", "bond", "contact", "gravity": value}: the terms of energy()."""
+        from .quantities import energy_terms
+
+        return energy_terms(self.model, self.state.x, self.state.v, self.neighbor_pairs())

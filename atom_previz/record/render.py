@@ -37,16 +37,20 @@ class Trajectory:
         return self.x.shape[1]
 
 
-def from_scene(model, steps: int | None = None, every: int | None = None) -> Trajectory:
-    """Run a scene headless, keeping every `every`-th state (default: about 2000 states)."""
+def from_scene(model, steps: int | None = None, every: int | None = None, keep=()) -> Trajectory:
+    """Run a scene headless, keeping every `every`-th state (default: about 2000 states) and the steps in keep."""
     from atom_previz.engine import World
 
     steps = model.steps if steps is None else steps
     every = every or max(1, steps // 2000)
+    stops = sorted({int(k) for k in keep if 0 < k < steps})
     w = World(model)
     xs, ss, ts = [w.state.x.copy()], [0], [0.0]
     while w.state.step < steps:
-        w.step(min(every, steps - w.state.step))
+        nxt = (w.state.step // every + 1) * every
+        while stops and stops[0] <= w.state.step:
+            stops.pop(0)
+        w.step(min(nxt, stops[0] if stops else steps, steps) - w.state.step)
         xs.append(w.state.x.copy())
         ss.append(w.state.step)
         ts.append(w.state.time)
@@ -54,11 +58,11 @@ def from_scene(model, steps: int | None = None, every: int | None = None) -> Tra
                       [c.name for c in model.components])
 
 
-def from_bag(bag, max_states: int = 2000) -> Trajectory:
+def from_bag(bag, max_states: int = 2000, keep=()) -> Trajectory:
     """The cloud topic of a bag (atom, component fields), times from log times, steps from dt.
 
-    Keeps at most about `max_states` states (evenly strided, the last one always), so that a long
-    bag of a large scene does not fill the memory."""
+    Keeps at most about `max_states` states (evenly strided, the last one always, and those at the
+    steps in keep), so that a long bag of a large scene does not fill the memory."""
     from atom_previz.ros.messages import cloud_array
 
     cloud_topics = [t for t, ty in bag.topics.items() if ty == "sensor_msgs/msg/PointCloud2"]
@@ -67,10 +71,13 @@ def from_bag(bag, max_states: int = 2000) -> Trajectory:
     topic = sorted(cloud_topics, key=lambda t: (not t.endswith("/cloud"), t))[0]
     total = bag.counts().get(topic, 0)
     stride = max(1, math.ceil(total / max_states))
+    info = bag.info
+    dt = float(info.get("dt", "nan")) if info.get("dt") else float("nan")
+    keep_ns = {round(int(s) * dt * 1e9) for s in keep} if keep and math.isfinite(dt) and dt > 0 else set()
     xs, ts = [], []
     group = None
     for k, (_, _, log_ns, data) in enumerate(bag.raw_messages(topics=[topic])):
-        if k % stride and k != total - 1:
+        if k % stride and k != total - 1 and not (keep_ns and _near(log_ns, keep_ns, dt)):
             continue
         try:
             a = cloud_array(data)
@@ -86,8 +93,6 @@ def from_bag(bag, max_states: int = 2000) -> Trajectory:
         raise RenderError(f"{bag.directory}: {topic} has no messages")
     if len({x.shape[0] for x in xs}) != 1:
         raise RenderError(f"{bag.directory}: {topic}: the number of atoms changes during the bag")
-    info = bag.info
-    dt = float(info.get("dt", "nan")) if info.get("dt") else float("nan")
     times = np.array(ts)
     steps = np.rint(times / dt).astype(np.int64) if math.isfinite(dt) and dt > 0 else np.arange(len(ts))
     try:
@@ -159,10 +164,32 @@ def _colors(traj: Trajectory) -> np.ndarray:
     return comp[traj.group]
 
 
+def _near(log_ns: int, keep_ns: set, dt: float) -> bool:
+    """True when log_ns is the log time of one of the kept steps (to a tenth of a step)."""
+    return any(abs(log_ns - k) < 0.1 * dt * 1e9 for k in keep_ns)
+
+
+def held_steps(steps) -> str:
+    """The steps a trajectory holds, briefly: '0, 4, 7, ..., 4000 (1201 states)'."""
+    steps = [int(s) for s in steps]
+    if len(steps) <= 8:
+        return ", ".join(map(str, steps))
+    gaps = set(np.diff(steps).tolist())
+    every = f" every {gaps.pop()}" if len(gaps) == 1 else ""
+    return f"{', '.join(map(str, steps[:3]))}, ..., {steps[-1]} ({len(steps)} states{every})"
+
+
 def choose_frames(traj: Trajectory, frames: int | None = None, at: list[int] | None = None) -> list[int]:
-    """Indices into the trajectory: the states nearest the requested steps, or `frames` evenly spaced."""
+    """Indices into the trajectory: the states at the requested steps, or `frames` evenly spaced.
+
+    A requested step the trajectory does not hold is an error naming the steps it holds."""
     if at:
-        return [int(np.argmin(np.abs(traj.steps - s))) for s in at]
+        where = {int(s): i for i, s in enumerate(traj.steps)}
+        missing = [s for s in at if s not in where]
+        if missing:
+            raise RenderError(f"--at {','.join(map(str, missing))}: no such step in {traj.name}; "
+                              f"it holds steps {held_steps(traj.steps)}")
+        return [where[s] for s in at]
     frames = max(1, min(frames or 8, len(traj.steps)))
     return [int(round(i)) for i in np.linspace(0, len(traj.steps) - 1, frames)]
 
