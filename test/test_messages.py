@@ -98,7 +98,15 @@ def test_clock_time_and_diagnostics(world):
     assert values["step"] == "7" and values["commands_rejected"] == "2" and values["commands_accepted"] == "3"
     assert float(values["real_time_factor"]) == 0.5 and float(values["kinetic_energy"]) > 0
     assert values["momentum"].startswith("[") and "contacts" in values
-    assert st.level == st.WARN
+    assert st.level == st.WARN  # rejections of unknown age count
+    terms = world.energy_terms()
+    assert float(values["energy"]) == pytest.approx(world.energy(), rel=1e-8)
+    assert float(values["bond_energy"]) == pytest.approx(terms["bond"], rel=1e-8)
+    why = "/atom_previz/wrench: wrench.force.x is nan; every value must be finite"
+    st = M.diagnostics(world, 0.0, rejected=2, last_rejection=why, since_rejection=1.0).status[0]
+    assert st.level == st.WARN and st.message == f"2 command(s) rejected, the last: {why}"
+    st = M.diagnostics(world, 0.0, rejected=2, last_rejection=why, since_rejection=M.REJECTION_QUIET).status[0]
+    assert st.level == st.OK and {kv.key: kv.value for kv in st.values}["last_rejection"] == why
 
 
 def test_builders_are_thread_safe_and_templates_per_model():

@@ -215,9 +215,52 @@ def test_bad_commands_are_rejected_and_counted(sim):
     t = sim_time(sim)
     sim.spin_for(0.3)
     assert sim_time(sim) > t  # still running
-    for key in ("step", "sim_time", "real_time_factor", "kinetic_energy", "momentum", "contacts",
-                "commands_accepted"):
+    for key in ("step", "sim_time", "real_time_factor", "energy", "kinetic_energy", "bond_energy", "contact_energy",
+                "gravity_energy", "momentum", "contacts", "commands_accepted"):
         assert key in d
+    # the last rejection's reason is in /diagnostics itself (topic, field, why), not only in the log
+    assert d["last_rejection"].startswith("/atom_previz/") and " is " in d["last_rejection"], d
+    assert sim.last["/diagnostics"].status[0].message.startswith(f"{int(d['commands_rejected'])} command(s) rejected")
+
+
+def test_diagnostics_return_to_ok_after_the_quiet_window(tmp_path, monkeypatch):
+    import time
+
+    import rclpy
+
+    from atom_previz.ros import messages
+    from atom_previz.ros.node import SimNode
+
+    path = tmp_path / "two_strings.yaml"
+    path.write_text(SCENE)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id(160))
+    node = SimNode({"scene": str(path)}, context=ctx)
+    sent = []
+    monkeypatch.setattr(node.pub_diag, "publish", sent.append)
+    monkeypatch.setattr(messages, "REJECTION_QUIET", 0.5)
+    try:
+        node._publish_diagnostics(time.monotonic())
+        assert sent[-1].status[0].level == sent[-1].status[0].OK and diag_values(sent[-1])["last_rejection"] == ""
+        m = WrenchStamped()
+        m.header.frame_id = "no_such_part"
+        node._on_wrench(m)
+        node._publish_diagnostics(time.monotonic())
+        st = sent[-1].status[0]
+        v = diag_values(sent[-1])
+        assert st.level == st.WARN and "header.frame_id 'no_such_part' is not a component" in st.message
+        assert v["last_rejection"].startswith("/atom_previz/wrench: header.frame_id 'no_such_part'")
+        assert v["commands_rejected"] == "1" and float(v["last_rejection_age_s"]) < 0.5
+        time.sleep(0.6)
+        node._publish_diagnostics(time.monotonic())
+        st = sent[-1].status[0]
+        v = diag_values(sent[-1])
+        assert st.level == st.OK and st.message == "running"  # quiet for the window: OK again
+        assert v["commands_rejected"] == "1" and "no_such_part" in v["last_rejection"]  # the reason stays readable
+        assert float(v["last_rejection_age_s"]) >= 0.5
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
 
 
 def set_param(client, name, value):

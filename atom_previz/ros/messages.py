@@ -306,33 +306,45 @@ def _fmt(v) -> str:
     return str(v)
 
 
+REJECTION_QUIET = 5.0  # s wall without a rejected command before the level returns to OK
+
+
 def diagnostics(world, stamp, *, real_time_factor: float = float("nan"), target_real_time_factor: float = 1.0,
                 accepted: int = 0, rejected: int = 0, paused: bool = False, name: str = "atom_previz",
-                scene: str = "", extra: dict | None = None) -> DiagnosticArray:
+                scene: str = "", extra: dict | None = None, last_rejection: str = "",
+                since_rejection: float | None = None) -> DiagnosticArray:
     """diagnostic_msgs/DiagnosticArray with one status "<name>: simulation".
 
-    Values: step, sim_time, real_time_factor (achieved), target_real_time_factor, kinetic_energy,
-    momentum ([x, y, z]), contacts, atoms, bonds, integrator, dt, paused, commands_accepted,
-    commands_rejected, plus ``extra``. Level WARN when running slower than 90% of the target, or
-    when commands were rejected; OK otherwise.
+    Values: step, sim_time, real_time_factor (achieved), target_real_time_factor, energy and its terms
+    (kinetic_energy, bond_energy, contact_energy, gravity_energy: engine/quantities.py), momentum
+    ([x, y, z]), contacts, atoms, bonds, integrator, dt, paused, commands_accepted, commands_rejected,
+    last_rejection ("topic field: why", "" if none), last_rejection_age_s, plus ``extra``. Level WARN
+    when running slower than 90% of the target, or when a command was rejected less than
+    REJECTION_QUIET s ago (since_rejection; None = unknown, then any rejection counts); OK otherwise.
     """
     st = world.state
     rtf = float(real_time_factor)
     slow = (not paused and target_real_time_factor > 0 and math.isfinite(rtf)
             and rtf < 0.9 * target_real_time_factor)
+    recent = rejected and (since_rejection is None or since_rejection < REJECTION_QUIET)
     if slow:
         level = DiagnosticStatus.WARN
         message = f"running slower than requested ({rtf:.3g}x of {target_real_time_factor:g}x)"
-    elif rejected:
+    elif recent:
         level, message = DiagnosticStatus.WARN, f"{rejected} command(s) rejected"
+        message += f", the last: {last_rejection}" if last_rejection else ""
     else:
         level, message = DiagnosticStatus.OK, "paused" if paused else "running"
+    terms = world.energy_terms()
     values = {"step": st.step, "sim_time": float(st.time), "real_time_factor": rtf,
               "target_real_time_factor": float(target_real_time_factor),
-              "kinetic_energy": world.kinetic_energy(), "momentum": world.momentum(),
+              "energy": terms["kinetic"] + (terms["bond"] + terms["contact"] + terms["gravity"]), "kinetic_energy": terms["kinetic"], "bond_energy": terms["bond"],
+              "contact_energy": terms["contact"], "gravity_energy": terms["gravity"], "momentum": world.momentum(),
               "contacts": world.contacts(), "atoms": world.model.n_atoms, "bonds": world.model.n_bonds,
               "integrator": world.integrator, "dt": float(world.dt), "paused": bool(paused),
-              "commands_accepted": int(accepted), "commands_rejected": int(rejected)}
+              "commands_accepted": int(accepted), "commands_rejected": int(rejected),
+              "last_rejection": last_rejection,
+              "last_rejection_age_s": float(since_rejection) if since_rejection is not None and rejected else math.nan}
     if extra:
         values.update(extra)
     status = DiagnosticStatus(level=level, name=f"{name}: simulation", message=message,

@@ -195,6 +195,7 @@ class SimNode(Node):
 
         self.accepted = 0
         self.rejected = 0
+        self._last_rejection = None  # (monotonic time, "topic field: why") of the last rejected command
         self.clamped = 0
         self.fault = ""
         self._last_warn: dict[str, float] = {}
@@ -347,8 +348,7 @@ class SimNode(Node):
         msg = messages.diagnostics(self.world, self._stamp(), real_time_factor=self.achieved_rtf(),
                                    target_real_time_factor=self.p["real_time_factor"], accepted=self.accepted,
                                    rejected=self.rejected, paused=self.p["paused"] or bool(self.fault),
-                                   name=self.get_name(),
-                                   extra=extra)
+                                   name=self.get_name(), extra=extra, **self._rejection_values())
         if self.fault:
             msg.status[0].level = msg.status[0].ERROR
             msg.status[0].message = self.fault
@@ -372,6 +372,19 @@ class SimNode(Node):
         self.get_logger().warning(text + (f" (and {held} more like it)" if held else ""))
 
     # --- commands ---------------------------------------------------------------------------------
+    def _rejected(self, e: CommandError) -> None:
+        """Count a rejected command; its reason goes to the log and into /diagnostics (last_rejection)."""
+        self.rejected += 1
+        self._last_rejection = (time.monotonic(), str(e))
+        self._warn(f"{e.topic} {e.field}", f"rejected: {e}")
+
+    def _rejection_values(self) -> dict:
+        """last_rejection and since_rejection for messages.diagnostics."""
+        if self._last_rejection is None:
+            return {}
+        at, text = self._last_rejection
+        return dict(last_rejection=text, since_rejection=time.monotonic() - at)
+
     def _on_wrench(self, msg: WrenchStamped) -> None:
         if self.recorder is not None:
             self.recorder.record_command("wrench", msg)  # every command received, accepted or not
@@ -380,8 +393,7 @@ class SimNode(Node):
             clamped = self.commands.set_wrench(msg.header.frame_id, (f.x, f.y, f.z), (t.x, t.y, t.z),
                                                self.world.state.time)
         except CommandError as e:
-            self.rejected += 1
-            self._warn(f"{e.topic} {e.field}", f"rejected: {e}")
+            self._rejected(e)
             return
         self._accept(clamped, self.sub_wrench.topic_name, "wrench.force/wrench.torque")
 
@@ -391,8 +403,7 @@ class SimNode(Node):
         try:
             clamped = self.commands.set_actuators(np.asarray(msg.data, dtype=np.float64), self.world.state.time)
         except CommandError as e:
-            self.rejected += 1
-            self._warn(f"{e.topic} {e.field}", f"rejected: {e}")
+            self._rejected(e)
             return
         self._accept(clamped, self.sub_actuators.topic_name, "data")
 
@@ -485,7 +496,7 @@ class SimNode(Node):
         if rec.due():
             rec.record_state(real_time_factor=self.achieved_rtf(), target_real_time_factor=self.p["real_time_factor"],
                              accepted=self.accepted, rejected=self.rejected, paused=self.p["paused"],
-                             name=self.get_name())
+                             name=self.get_name(), **self._rejection_values())
 
     def _close_recorder(self) -> None:
         rec, self.recorder = self.recorder, None
