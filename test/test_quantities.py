@@ -31,18 +31,24 @@ def _positions(x1):
 def test_bond_term_is_minus_the_work_of_the_bond_force(law):
     m = _model(bonds=[[0, 1, 2.0]], bond_law=law)
     a, b = np.array([3.5, 0.4, -0.3]), np.array([1.2, 0.9, 0.5])  # through the rest length, stretched to squeezed
-    accel = lambda x1: -fb(np.zeros(3), x1, 2.0, linear=law == "linear") / TAU  # force on atom 1 = -fb(0 <- 1)
+
+    def accel(x1):  # on atom 1: -fb(0 <- 1)
+        return -fb(np.zeros(3), x1, 2.0, linear=law == "linear") / TAU
+
     u = [energy_terms(m, _positions(x), np.zeros((2, 3)), np.zeros((0, 2), np.int64))["bond"] for x in (a, b)]
     assert u[1] - u[0] == pytest.approx(-_work(accel, a, b), rel=1e-9)
-    assert energy_terms(m, _positions(np.array([2.0, 0, 0])), np.zeros((2, 3)), np.zeros((0, 2)))["bond"] \
-        == pytest.approx(0.0, abs=1e-12)  # zero at rest length
+    at_rest = energy_terms(m, _positions(np.array([2.0, 0, 0])), np.zeros((2, 3)), np.zeros((0, 2)))
+    assert at_rest["bond"] == pytest.approx(0.0, abs=1e-12)  # zero at rest length
 
 
 def test_contact_term_is_minus_the_work_of_the_collision_force():
     m = _model(collisions="all")
     pairs = np.array(allowed_pairs(m), dtype=np.int64)
     a, b = np.array([2.6, 0.3, 0.0]), np.array([0.9, 0.6, 0.4])  # from out of reach to deep contact
-    accel = lambda x1: -fc(np.zeros(3), x1) / TAU
+
+    def accel(x1):
+        return -fc(np.zeros(3), x1) / TAU
+
     u = [energy_terms(m, _positions(x), np.zeros((2, 3)), pairs)["contact"] for x in (a, b)]
     assert u[0] == 0.0
     # the force's kink where contact starts (s = 2) costs Simpson's rule its order: more points
@@ -65,7 +71,7 @@ def test_kinetic_term_and_the_sum():
     terms = w.energy_terms()
     assert tuple(terms) == ENERGY_TERMS
     assert terms["kinetic"] == pytest.approx(0.5 * (v * v).sum())
-    assert terms["gravity"] == pytest.approx(-(-1.0) * (0.0 + -0.2))
+    assert terms["gravity"] == pytest.approx(-0.2)  # -g.x = 1 * (0 + -0.2)
     assert w.energy() == pytest.approx(sum(terms.values()), rel=1e-14)
 
 

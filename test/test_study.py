@@ -149,3 +149,48 @@ def test_advise_reports_unreachable_tolerance_and_bad_scene(capsys):
     assert cli.main(["advise", "no_such_scene", "--tol", "0.1", "--serial"]) == 2
     assert "no such scene" in capsys.readouterr().err
     assert cli.main(["advise", "paper_4_1_bond", "--tol", "-1"]) == 2
+
+
+FALL = "gravity: [0, 0, -1]\nsteps: 200\natoms:\n  positions: [[0, 0, 0], [5, 0, 0]]\n"
+CHAIN = ("gravity: [0, 0, -1]\nsteps: 200\ncomponents:\n  - name: chain\n"
+         "    string: {count: 6, start: [0, 0, 0], step: [2, 0, 0]}\n    bonds: {nearest: 1}\n"
+         "    atom_velocities: {-1: [0, 0, 1.5]}\n")
+BOX = ("steps: 200\ncomponents:\n  - name: box\n    block: {counts: [3, 3, 3], start: [0, 0, 0], spacing: 2}\n"
+       "    bonds: {within: 3}\n")
+
+
+def _advise(capsys, path, tol, *more):
+    capsys.readouterr()
+    code = cli.main(["advise", str(path), "--tol", str(tol), "--serial", "--json", *more])
+    return code, json.loads(capsys.readouterr().out)
+
+
+def test_advise_free_fall_finds_velocity_verlet_exact(tmp_path, capsys):
+    (tmp_path / "fall.yaml").write_text(FALL)
+    code, rec = _advise(capsys, tmp_path / "fall.yaml", 1e-6)
+    # constant acceleration: velocity Verlet is exact at any dt, so the coarsest swept dt wins
+    assert code == 0 and rec["integrator"] == "velocity_verlet" and rec["dt"] == 0.08, rec
+    assert rec["error"] < 1e-9 and rec["stable_dt"] >= rec["dt"]
+    assert "--integrator velocity_verlet --dt 0.08" in rec["apply"] and "dt: 0.08" in rec["apply"]
+    capsys.readouterr()
+    assert cli.main(["advise", str(tmp_path / "fall.yaml"), "--tol", "1e-6", "--serial"]) == 0
+    out = capsys.readouterr().out
+    assert "use integrator velocity_verlet with dt 0.08" in out and "apply: python -m atom_previz run " in out
+
+
+@pytest.mark.parametrize("scene", [CHAIN, BOX], ids=["swinging_chain_under_gravity", "resting_box"])
+def test_advise_answers_within_its_own_stability_limit(tmp_path, capsys, scene):
+    (tmp_path / "s.yaml").write_text(scene)
+    for tol in (0.01, 1.0):
+        code, rec = _advise(capsys, tmp_path / "s.yaml", tol)
+        assert code == 0 and rec["integrator"], rec
+        assert rec["error"] <= tol and rec["dt"] <= rec["stable_dt"], rec
+
+
+def test_advise_says_why_nothing_meets_the_tolerance(capsys):
+    code, rec = _advise(capsys, "paper_4_1_bond", 1e-15, "--steps", "100")
+    assert code == 1 and rec["integrator"] is None
+    b = rec["best"]
+    assert b["pos_err"] > 1e-15 and b["integrator"] in ("rk4", "velocity_verlet")
+    assert f"the smallest error reached is {b['pos_err']:.3g} > tol 1e-15" in rec["note"]
+    assert f"at t = {b['pos_err_t']:.6g} on atom {b['pos_err_atom']}" in rec["note"]

@@ -42,8 +42,10 @@ def main(args) -> int:
         return 1
     print(f"use integrator {rec['integrator']} with dt {rec['dt']:g}: max position error {rec['error']:.3g} "
           f"(tol {args.tol:g}), {rec['evals_per_s']:.4g} force evaluations per simulated second")
-    if rec["stable_dt"]:
-        print(f"stability limit of {rec['integrator']} on this scene: dt <= {rec['stable_dt']:.4g} "
-              f"(margin x{rec['stable_dt'] / rec['dt']:.3g})")
+    print(f"stability limit of {rec['integrator']} on this scene: dt <= {rec['stable_dt']:.4g} "
+          f"(the recommended dt is {rec['dt'] / rec['stable_dt']:.3g} of it; {rec['stable_note']})")
     print(f"reference: rk4 dt {rec['reference_dt']:.3g}, its error about {rec['reference_error']:.2g}")
+    if rec["note"]:
+        print(f"note: {rec['note']}")
+    print(f"apply: {rec['apply']}")
     return 0

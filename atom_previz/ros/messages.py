@@ -338,7 +338,8 @@ def diagnostics(world, stamp, *, real_time_factor: float = float("nan"), target_
     terms = world.energy_terms()
     values = {"step": st.step, "sim_time": float(st.time), "real_time_factor": rtf,
               "target_real_time_factor": float(target_real_time_factor),
-              "energy": terms["kinetic"] + (terms["bond"] + terms["contact"] + terms["gravity"]), "kinetic_energy": terms["kinetic"], "bond_energy": terms["bond"],
+              "energy": terms["kinetic"] + (terms["bond"] + terms["contact"] + terms["gravity"]),
+              "kinetic_energy": terms["kinetic"], "bond_energy": terms["bond"],
               "contact_energy": terms["contact"], "gravity_energy": terms["gravity"], "momentum": world.momentum(),
               "contacts": world.contacts(), "atoms": world.model.n_atoms, "bonds": world.model.n_bonds,
               "integrator": world.integrator, "dt": float(world.dt), "paused": bool(paused),

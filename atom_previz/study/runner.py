@@ -10,10 +10,15 @@ dt is larger) the runner applies the study's failure criterion:
   blowup   the engine raised SimulationError (non-finite state, or an atom
            faster than the scene's max_speed);
   energy   (checked ENERGY_CHECKS times per run, at the trajectory samples)
-           the total energy grew beyond ENERGY_GROSS times its initial value,
-           or the largest energy over the last third of the run exceeds
-           ENERGY_SECULAR times the largest over the first third (growth that
-           does not stop: bounded oscillation of the energy error is allowed);
+           measured on the shifted energy E~(t) = E(t) - E0 + S, where S is the
+           scene's energy scale (energy_scale: its internal energy at the start,
+           plus what gravity gives a free fall over the run, never below a floor),
+           so the criterion reads the same on any scene, with or without gravity
+           and wherever its origin is: E~ grew beyond ENERGY_GROSS times S (the
+           energy rose by more than 99 S), or the largest E~ over the last third
+           of the run exceeds ENERGY_SECULAR times the largest over the first
+           third (growth that does not stop: bounded oscillation is allowed).
+           Without gravity and above the floor S = E0, so E~ = E;
   slip     two atoms went through each other: the separation of a bonded pair,
            or of a colliding pair closer than 2, turned by more than 90 degrees
            between two checks; for declared `watch` pairs (head-on scenes) any
@@ -34,6 +39,21 @@ import numpy as np
 ENERGY_GROSS = 100.0
 ENERGY_SECULAR = 2.0
 ENERGY_CHECKS = 256
+# the energy scale's floor per atom: a linear bond stretched by 1/100 of a radius, (0.01)^2 / (2 tau)
+ENERGY_FLOOR_STRETCH = 0.01
+
+
+def energy_scale(world, T: float) -> float:
+    """S: kinetic + bond + contact energy at the start, plus N |g|^2 T^2 / 2 (the kinetic energy gravity
+    gives N atoms falling freely for T), at least N ENERGY_FLOOR_STRETCH^2 / (2 tau). Without gravity
+    and above the floor it is world.energy() itself, to the bit."""
+    m = world.model
+    terms = world.energy_terms()
+    internal = world.energy() - terms["gravity"]  # E0 - 0.0 == E0 exactly without gravity
+    g2 = float(m.gravity @ m.gravity)
+    fall = 0.5 * m.n_atoms * g2 * T * T if g2 else 0.0
+    floor = m.n_atoms * ENERGY_FLOOR_STRETCH ** 2 / (2.0 * m.tau)
+    return max(internal + fall if fall else internal, floor)
 
 _MODEL_CACHE: dict = {}
 
@@ -105,9 +125,10 @@ def run(task: dict) -> dict:
 
     e0 = w.energy()
     p0 = w.momentum().copy()
-    e_ref = max(abs(e0), 1e-12)
+    e_ref = energy_scale(w, T)
+    shift = e_ref - e0  # 0.0 without gravity above the floor: then the criterion reads E itself
     third = T / 3.0
-    emax_first = e0
+    emax_first = e0 + shift
     emax_last = -math.inf
     emax = e0
     status, reason, fail_time = "ok", "", None
@@ -141,12 +162,13 @@ def run(task: dict) -> dict:
         if done % energy_stride == 0 or done == total:
             e = w.energy()
             emax = max(emax, e)
+            es_ = e + shift
             if t <= third + 1e-12:
-                emax_first = max(emax_first, e)
+                emax_first = max(emax_first, es_)
             if t >= 2 * third - 1e-12:
-                emax_last = max(emax_last, e)
-            if not math.isfinite(e) or e > ENERGY_GROSS * e_ref:
-                failed = f"energy grew {e / e_ref:.3g}x (bound {ENERGY_GROSS:g}x)"
+                emax_last = max(emax_last, es_)
+            if not math.isfinite(e) or es_ > ENERGY_GROSS * e_ref:
+                failed = f"energy grew {es_ / e_ref:.3g}x its scale (bound {ENERGY_GROSS:g}x)"
                 status = "energy"
         if not failed:
             slip = _slipped(w, x_prev, x, bonds, declared, rule_based, watch, watch_dir)
@@ -164,16 +186,18 @@ def run(task: dict) -> dict:
             es.append(e if e is not None else w.energy())
             ps.append(w.momentum().copy())
 
-    if status == "ok" and emax_last > ENERGY_SECULAR * max(emax_first, 1e-300) and emax_last > e0 * (1 + 1e-9):
+    if (status == "ok" and emax_last > ENERGY_SECULAR * max(emax_first, 1e-300)
+            and emax_last > (e0 + shift) * (1 + 1e-9)):
         status = "energy"
-        reason = (f"energy keeps growing: max over last third {emax_last / e_ref:.3g}x E0, "
+        reason = (f"energy keeps growing: max over last third {emax_last / e_ref:.3g}x its scale, "
                   f"over first third {emax_first / e_ref:.3g}x")
         fail_time = T
     steps = w.state.step
     out = dict(tag=task.get("tag"), scene=task["scene"] if isinstance(task["scene"], str) else task["scene"].get("name"),
                integrator=task["integrator"], dt=dt, T=T, status=status, reason=reason, fail_time=fail_time,
                steps=steps, force_evals=w.force_evaluations, wall=wall,
-               sim_time=steps * dt, e0=e0, emax=emax, p0=p0, v_final=w.state.v.copy(), x_final=w.state.x.copy())
+               sim_time=steps * dt, e0=e0, e_scale=e_ref, emax=emax, p0=p0, v_final=w.state.v.copy(),
+               x_final=w.state.x.copy())
     if sample_stride:
         out.update(t=np.array(ts), x=np.array(xs), e=np.array(es), p=np.array(ps))
     return out

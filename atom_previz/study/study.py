@@ -243,12 +243,15 @@ def markdown(results: dict) -> str:
              "position difference from rk4 at twice that dt (an upper bound: rk4 at 2h). Errors below "
              f"max({sw.ERROR_FLOOR:g}, 10 x that estimate) are not used for orders.")
     L.append("- Errors: max position error over the run (at common sample times, up to 256 per run), final "
-             "velocity error, energy error |E(t) - E_ref(t)| / E0, momentum error |P(t) - P0|.")
+             "velocity error, energy error |E(t) - E_ref(t)| / S (S = E0 without gravity), momentum error |P(t) - P0|.")
     L.append(f"- Stability criterion (slip checked every tau, or every step above tau; energy at 256 points per "
              "run): **blowup** = non-finite state or an "
-             f"atom faster than max_speed (the engine's SimulationError); **energy** = energy above {ENERGY_GROSS:g} "
-             f"x E0, or max energy in the last third of the run above {ENERGY_SECULAR:g} x that of the first third "
-             "(unbounded growth); **slip** = a bonded pair, or a colliding pair closer than 2, whose separation turns "
+             f"atom faster than max_speed (the engine's SimulationError); **energy** = E - E0 + S above "
+             f"{ENERGY_GROSS:g} x S, or its max in the last third of the run above {ENERGY_SECULAR:g} x that of the "
+             "first third (unbounded growth), where E is kinetic + bond + contact + gravitational energy and S the "
+             "scene's energy scale (its kinetic + bond + contact energy at the start, plus N |g|^2 T^2 / 2 under "
+             "gravity; S = E0 on every scene here); **slip** = a bonded pair, or a colliding pair closer than 2, "
+             "whose separation turns "
              "by more than 90 degrees between checks (atoms went through each other), or for head-on scenes a sign "
              "change of the separation along its start direction, or a colliding pair never seen in contact whose "
              "straight path between two checks passes within 1 (a skipped collision). The largest stable dt is "

@@ -114,9 +114,12 @@ def metrics(res: dict, ref: dict) -> dict:
     keep = idx < len(ref["t"])
     idx = idx[keep]
     xr = ref["x"][idx]
-    out["pos_err"] = float(np.max(np.linalg.norm(res["x"][keep] - xr, axis=2)))
+    dist = np.linalg.norm(res["x"][keep] - xr, axis=2)
+    out["pos_err"] = float(np.max(dist))
+    at_sample, at_atom = np.unravel_index(int(np.argmax(dist)), dist.shape)
+    out["pos_err_t"], out["pos_err_atom"] = float(res["t"][keep][at_sample]), int(at_atom)  # where it is largest
     out["vel_err"] = float(np.max(np.linalg.norm(res["v_final"] - ref["v_final"], axis=1)))
-    e0 = max(abs(ref["e0"]), 1e-300)
+    e0 = max(abs(ref.get("e_scale", ref["e0"])), 1e-300)  # the energy scale (runner.energy_scale): E0 without gravity
     out["energy_err"] = float(np.max(np.abs(res["e"][keep] - ref["e"][idx])) / e0)
     out["energy_drift"] = float(np.max(np.abs(res["e"] - res["e0"])) / e0)
     out["mom_err"] = float(np.max(np.linalg.norm(res["p"] - res["p0"], axis=1)))
@@ -141,9 +144,14 @@ def fit_order(dts, errs, floor: float) -> tuple[float, int]:
 
 
 # --------------------------------------------------------------------------- stability
-def stability_task(scene, integrator, lo, hi, T, tau, bisections, tag=None, overrides=None, watch=None):
-    return dict(kind="stability", scene=scene, integrator=integrator, lo=lo, hi=hi, T=T, check_dt=tau,
-                bisections=bisections, tag=tag, overrides=overrides or {}, watch=watch or [])
+def stability_task(scene, integrator, lo, hi, T, tau, bisections, tag=None, overrides=None, watch=None,
+                   sample_dt=None):
+    """sample_dt: check the energy at the samples a sweep run takes (as it did), not at ENERGY_CHECKS points."""
+    t = dict(kind="stability", scene=scene, integrator=integrator, lo=lo, hi=hi, T=T, check_dt=tau,
+             bisections=bisections, tag=tag, overrides=overrides or {}, watch=watch or [])
+    if sample_dt:
+        t["sample_dt"] = sample_dt
+    return t
 
 
 def run_stability(task: dict) -> dict:
@@ -156,7 +164,8 @@ def run_stability(task: dict) -> dict:
     """
     def probe(dt):
         r = run(dict(scene=task["scene"], integrator=task["integrator"], dt=dt, T=task["T"],
-                     check_dt=task["check_dt"], overrides=task.get("overrides", {}), watch=task.get("watch", [])))
+                     check_dt=task["check_dt"], overrides=task.get("overrides", {}), watch=task.get("watch", []),
+                     sample_dt=task.get("sample_dt")))
         return r["status"] == "ok", r
 
     lo, hi = task["lo"], task["hi"]
