@@ -10,8 +10,10 @@ boundaries, and it caps its chunks at command arrivals and expiries. Exception: 
 torque is re-spread from the current positions at each of the node's chunk boundaries, which
 depend on wall-clock timing, so such replays agree only approximately (reported, not failed).
 
-States are compared as the cloud stores them (float32): exact equality of float32(replayed
-float64) with the recorded float32 is the check.
+States are compared as the cloud stores them (float32): at every recorded state, each atom's
+x, y, z, vx, vy, vz rounded to float32 from the replayed float64 must equal the recorded float32
+exactly. The first difference is reported by step, atom and field. This is exact agreement at
+float32 resolution (relative 6e-8), not of the float64 state: the bag does not hold that.
 """
 from __future__ import annotations
 
@@ -19,6 +21,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+
+FIELDS = ("x", "y", "z", "vx", "vy", "vz")  # the cloud's float32 fields that verify compares
 
 
 @dataclass
@@ -47,6 +52,8 @@ class ReplayReport:
     fault: str = ""
     recorded_fault: str = ""
     first_mismatch_step: int | None = None
+    energy: dict = field(default_factory=dict)  # the replayed final state's energy terms (World.energy_terms)
+    first_mismatch: str = ""  # "step S, atom A (scene order), field F: recorded R, replayed P"
     notes: list = field(default_factory=list)
 
     @property
@@ -156,7 +163,7 @@ def replay_bag(bag_path) -> ReplayReport:
         if rec is None:
             return
         got = np.concatenate([w.state.x, w.state.v], axis=1).astype(np.float32)
-        want = np.stack([rec[k] for k in ("x", "y", "z", "vx", "vy", "vz")], axis=1)
+        want = np.stack([rec[k] for k in FIELDS], axis=1)
         rep.states_compared += 1
         if np.array_equal(got, want):
             rep.states_equal += 1
@@ -165,9 +172,14 @@ def replay_bag(bag_path) -> ReplayReport:
             rep.max_abs_diff = max(rep.max_abs_diff, d if math.isfinite(d) else math.inf)
             if rep.first_mismatch_step is None:
                 rep.first_mismatch_step = w.state.step
+                atom_row = rec["atom"].astype(np.int64)  # the cloud's atom field: scene index of each row
+                row, col = np.argwhere(~((got == want) | (np.isnan(got) & np.isnan(want))))[0]
+                rep.first_mismatch = (f"step {w.state.step}, atom {int(atom_row[row])}, field {FIELDS[col]}: "
+                                      f"recorded {want[row, col]!r}, replayed {got[row, col]!r}")
 
     _, rep.rejected, rep.fault = run_commands(world, commands, last, timeout, max_force, on_step=compare)
     rep.last_step = world.state.step
+    rep.energy = world.energy_terms()
     return rep
 
 
