@@ -21,8 +21,8 @@ def test_trained_controller_pushes_the_puck_to_the_target(task):
     net, meta = MLP.load(WEIGHTS)
     assert meta["task"] == "push" and "command" in meta and "seed" in meta
     assert task.episode(net)["success"]
-    results = [task.episode(net, seed=s) for s in range(10)]
-    assert np.mean([r["success"] for r in results]) >= 0.8, [round(r["score"], 2) for r in results]
+    results = [task.episode(net, seed=s) for s in range(20)]  # the README's 20 of 20 (seeds 0-19)
+    assert all(r["success"] for r in results), [round(r["score"], 2) for r in results]
 
 
 def test_zero_and_random_controllers_fail(task):

@@ -96,7 +96,7 @@ PAPER_4_4 = {
 @pytest.mark.parametrize("name", sorted(PAPER_4_4))
 def test_4_4_final_velocities_match_the_paper(name):
     m, w = run(name)
-    np.testing.assert_allclose(w.state.v, PAPER_4_4[name], rtol=0, atol=2e-4)
+    np.testing.assert_allclose(w.state.v, PAPER_4_4[name], rtol=0, atol=1e-4)  # measured at most 7.1e-5
     # and they conserve momentum componentwise, energy to the integrator's accuracy
     np.testing.assert_allclose(w.momentum(), m.v0.sum(axis=0), atol=1e-12)
     assert abs(w.kinetic_energy() / (0.5 * (m.v0 ** 2).sum()) - 1) < 5e-3  # the paper's numbers too
@@ -107,7 +107,7 @@ def test_4_4_printed_eq_1_does_not_reproduce_the_paper(name):
     """Eq. 1 as printed (position with the old velocity) misses the paper's numbers by far;
     Appendix A's order (velocity first) is what the paper ran."""
     m, w = run(name, integrator="euler")
-    assert np.abs(w.state.v - np.array(PAPER_4_4[name])).max() > 0.1
+    assert np.abs(w.state.v - np.array(PAPER_4_4[name])).max() > 0.7  # measured 0.73-1.06
 
 
 def test_symplectic_euler_at_dt_tau_is_the_papers_update():

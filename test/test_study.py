@@ -194,3 +194,18 @@ def test_advise_says_why_nothing_meets_the_tolerance(capsys):
     assert b["pos_err"] > 1e-15 and b["integrator"] in ("rk4", "velocity_verlet")
     assert f"the smallest error reached is {b['pos_err']:.3g} > tol 1e-15" in rec["note"]
     assert f"at t = {b['pos_err_t']:.6g} on atom {b['pos_err_atom']}" in rec["note"]
+
+
+def test_committed_study_velocity_verlet_never_less_accurate_than_symplectic_euler():
+    """The README's reading of docs/study/results.csv (the full study's output): at every dt where both ran
+    stably, velocity Verlet's max position error is at most symplectic Euler's (to 0.01% for round-off)."""
+    from pathlib import Path
+
+    rows = list(csv.DictReader(open(Path(__file__).resolve().parent.parent / "docs" / "study" / "results.csv")))
+    by = {(r["scene"], r["integrator"], r["dt"]): r for r in rows}
+    pairs = [(r, by[(r["scene"], "symplectic_euler", r["dt"])]) for r in rows
+             if r["integrator"] == "velocity_verlet" and (r["scene"], "symplectic_euler", r["dt"]) in by]
+    pairs = [(vv, se) for vv, se in pairs if vv["status"] == se["status"] == "ok" and vv["pos_err"] and se["pos_err"]]
+    assert len(pairs) > 100
+    worse = [(vv["scene"], vv["dt"]) for vv, se in pairs if float(vv["pos_err"]) > 1.0001 * float(se["pos_err"])]
+    assert not worse, worse
