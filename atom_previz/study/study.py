@@ -19,7 +19,7 @@ import numpy as np
 from atom_previz.engine.integrators import EVALS_PER_STEP, ORDER
 
 from . import sweep as sw
-from .runner import ENERGY_GROSS, ENERGY_SECULAR, scene_model
+from .runner import ENERGY_GROSS, ENERGY_SECULAR, n_steps, scene_model
 from .scenes import approach_scene, bond_omega
 
 LONG_SCENE = "paper_4_1_bond"
@@ -30,7 +30,7 @@ def _cost(task) -> float:
     if task.get("kind") == "stability":
         return 1e9
     m = scene_model(task["scene"])
-    return sw.n_steps(task["T"], task["dt"]) * EVALS_PER_STEP[task["integrator"]] * (m.n_atoms + m.n_bonds + 10)
+    return n_steps(task["T"], task["dt"]) * EVALS_PER_STEP[task["integrator"]] * (m.n_atoms + m.n_bonds + 10)
 
 
 # --------------------------------------------------------------------------- task lists
