@@ -150,7 +150,8 @@ def bench_node(sizes, seconds: float, foxglove: bool = False, targets=(1.0, 0.0)
                 try:
                     if foxglove:
                         end = time.monotonic() + 180
-                        while proc.poll() is None and "Foxglove: open" not in output(proc)[1] and time.monotonic() < end:
+                        while (proc.poll() is None and "Foxglove: open" not in output(proc)[1]
+                               and time.monotonic() < end):
                             time.sleep(0.1)
                         fox = FoxgloveCounter(port)
                         end = time.monotonic() + 30

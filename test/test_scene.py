@@ -110,7 +110,8 @@ BAD = [
     ("[1, 2]\n", "a scene must be a mapping"),
     ("tau: 0.01\n", "needs 'atoms'"),
     ("atoms: {positions: [[0,0,0]]}\ncomponents: []\n", "not both"),
-    ("components:\n  - {name: a, string: {count: 3, start: [0,0,0], step: [1,0,0]}, bonds: {nearest: 1, rigid: true}}\n",
+    ("components:\n  - {name: a, string: {count: 3, start: [0,0,0], step: [1,0,0]},"
+     " bonds: {nearest: 1, rigid: true}}\n",
      "components[0](a).bonds: needs exactly one of"),
     ("components:\n  - {name: a, string: {count: 3, start: [0,0,0]}}\n", "components[0](a).string.step: required"),
     ("components:\n  - {name: a, block: {counts: [2,2,2], start: [0,0,0], spacing: 1}, bonds: {nearest: 1}}\n",

@@ -21,7 +21,8 @@ def main(args) -> int:
     except KeyError as e:
         return fail(f"{args.bag}: not an atom_previz bag (no {e} in its atom_previz metadata)")
     print(f"{args.bag}: {r.commands} commands ({r.rejected} rejected again), {r.states_equal}/{r.states_compared} "
-          f"recorded states reproduced exactly (x y z vx vy vz of every atom, as float32), max |diff| {r.max_abs_diff:.3g}, up to step {r.last_step}")
+          f"recorded states reproduced exactly (x y z vx vy vz of every atom, as float32), "
+          f"max |diff| {r.max_abs_diff:.3g}, up to step {r.last_step}")
     if r.recorded_fault:
         print(f"recorded fault: {r.recorded_fault}\nreplayed fault: {r.fault or 'none'}")
     if r.energy:

@@ -30,11 +30,11 @@ def _drop_stale_numba_cache() -> None:
         pass
 
 
-_drop_stale_numba_cache()
-from .model import BOND_LAWS, INTEGRATORS, Actuator, Component, Model
-from .scene import SceneError, build_model, load_scene, load_scene_text, packaged_scenes, resolve_scene
-from .state import Control, State
-from .world import SimulationError, World
+_drop_stale_numba_cache()  # before any kernel module is imported
+from .model import BOND_LAWS, INTEGRATORS, Actuator, Component, Model  # noqa: E402
+from .scene import SceneError, build_model, load_scene, load_scene_text, packaged_scenes, resolve_scene  # noqa: E402
+from .state import Control, State  # noqa: E402
+from .world import SimulationError, World  # noqa: E402
 
 __all__ = ["BOND_LAWS", "INTEGRATORS", "Actuator", "Component", "Model", "SceneError", "build_model",
            "load_scene", "load_scene_text", "packaged_scenes", "resolve_scene", "Control", "State",

@@ -108,7 +108,7 @@ def load_scene(spec: str | os.PathLike) -> Model:
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
-        raise SceneError(f"{path}: cannot read scene file: {e}")
+        raise SceneError(f"{path}: cannot read scene file: {e}") from None
     return load_scene_text(text, str(path), base=path.parent)
 
 
@@ -117,9 +117,9 @@ def parse_scene_text(text: str, source: str = "<scene>", c: bool = True, rows: b
     try:
         return scene_yaml.parse(text, c=c, rows=rows)
     except yaml.YAMLError as e:
-        raise _yaml_error(source, e)
+        raise _yaml_error(source, e) from None
     except RecursionError:
-        raise SceneError(f"{source}: not valid YAML: nested too deeply")
+        raise SceneError(f"{source}: not valid YAML: nested too deeply") from None
 
 
 def load_scene_text(text: str, source: str = "<scene>", base: str | os.PathLike | None = None) -> Model:
@@ -178,7 +178,7 @@ def _number(ctx: _Ctx, v, lo=None, hi=None, lo_open=False) -> float:
     try:
         f = float(v)
     except OverflowError:  # an integer beyond float range
-        raise ctx.error(f"must be finite, got {v!r}")
+        raise ctx.error(f"must be finite, got {v!r}") from None
     if not math.isfinite(f):
         raise ctx.error(f"must be finite, got {v!r}")
     if lo is not None and (f < lo or (lo_open and f == lo)):
@@ -215,7 +215,8 @@ def _string(ctx: _Ctx, v) -> str:
 
 def _vec3(ctx: _Ctx, v) -> np.ndarray:
     if not isinstance(v, list) or len(v) != 3:
-        raise ctx.error(f"must be a list of 3 numbers [x, y, z], got {_kind(v) if not isinstance(v, list) else f'{len(v)} items'}")
+        got = _kind(v) if not isinstance(v, list) else f"{len(v)} items"
+        raise ctx.error(f"must be a list of 3 numbers [x, y, z], got {got}")
     return np.array([_number(ctx.at(i), c) for i, c in enumerate(v)])
 
 

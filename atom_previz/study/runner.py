@@ -193,7 +193,8 @@ def run(task: dict) -> dict:
                   f"over first third {emax_first / e_ref:.3g}x")
         fail_time = T
     steps = w.state.step
-    out = dict(tag=task.get("tag"), scene=task["scene"] if isinstance(task["scene"], str) else task["scene"].get("name"),
+    scene = task["scene"] if isinstance(task["scene"], str) else task["scene"].get("name")
+    out = dict(tag=task.get("tag"), scene=scene,
                integrator=task["integrator"], dt=dt, T=T, status=status, reason=reason, fail_time=fail_time,
                steps=steps, force_evals=w.force_evaluations, wall=wall,
                sim_time=steps * dt, e0=e0, e_scale=e_ref, emax=emax, p0=p0, v_final=w.state.v.copy(),
