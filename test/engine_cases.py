@@ -26,15 +26,23 @@ def brute_impulses(model, x: np.ndarray, pairs: np.ndarray) -> np.ndarray:
 
 
 def brute_run(model, steps: int):
-    """symplectic_euler (Appendix A) with brute-force impulses."""
+    """symplectic_euler (Appendix A) with brute-force impulses; fixed atoms (model.fixed) held where they are
+    at zero velocity, planes' impulses (reference.plane_impulses) added."""
     pairs = allowed_pairs(model)
     x, v = model.x0.copy(), model.v0.copy()
     s = model.dt / model.tau
     m = model.damping[:, None]
+    held = model.fixed.any()
     for _ in range(steps):
         j = brute_impulses(model, x, pairs)
-        v = v + s * (j - m * v) + model.dt * model.gravity
-        x = x + model.dt * v
+        if model.plane_point.shape[0]:
+            j = j + reference.plane_impulses(model, x)
+        vn = v + s * (j - m * v) + model.dt * model.gravity
+        xn = x + model.dt * vn
+        if held:
+            xn[model.fixed] = x[model.fixed]
+            vn[model.fixed] = 0.0
+        x, v = xn, vn
     return x, v
 
 

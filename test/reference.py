@@ -63,6 +63,18 @@ def impulses(model, x, pairs=None) -> np.ndarray:
     return j
 
 
+def plane_impulses(model, x) -> np.ndarray:
+    """Each plane's impulse per tick on every atom in front of it (s > 0): Eq. 4 from the atom's mirror image
+    c - 2 s n, as if the plane held it."""
+    j = np.zeros_like(x)
+    for p, n in zip(model.plane_point, model.plane_normal):
+        for i in range(x.shape[0]):
+            s = float((x[i] - p) @ n)
+            if s > 0:
+                j[i] += fc(x[i], x[i] - 2.0 * s * n)
+    return j
+
+
 def paper_step(model, x, v, pairs):
     """Appendix A's Atom::move() after summing impulses: v += j; c += tick * v."""
     j = impulses(model, x, pairs) - model.damping[:, None] * v

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from atom_previz.engine import SceneError, World, load_scene
-from atom_previz.engine.model import UnsupportedModel
 from atom_previz.engine.parts import MAX_DEPTH, rpy_matrix
 
 RPY = [0.3, -0.7, 1.9]
@@ -242,7 +241,7 @@ def test_group_names_reach_inside(tmp_path):
     assert m.rule[names.index("g/base"), names.index("g/tip")] == 0  # the part's collide: none
 
 
-def test_fixed_and_planes_reach_the_model_and_world_refuses_them(tmp_path):
+def test_fixed_and_planes_reach_the_model_and_the_world(tmp_path):
     f = write(tmp_path / "scene.yaml", """
         components:
           - {name: floor, shape: {box: {size: [4, 4, 0]}}, fixed: true}
@@ -254,20 +253,22 @@ def test_fixed_and_planes_reach_the_model_and_world_refuses_them(tmp_path):
     np.testing.assert_array_equal(m.plane_normal, [[0, 0, 1.0]])
     np.testing.assert_array_equal(m.plane_point, [[0, 0, -1.0]])
     assert m.plane_names == ("ground",)
-    with pytest.raises(UnsupportedModel, match="fixed atoms / planes are not yet supported by the engine"):
-        World(m)
+    w = World(m)  # the engine steps them (test_fixed_planes.py)
+    w.step(400)
+    np.testing.assert_array_equal(w.state.x[:9], m.x0[:9])
+    assert w.state.v[9, 2] > 0  # the ball bounced off the floor's centre atom
     old = load_scene("paper_4_2_string_2bonds")
     assert not old.fixed.any() and old.plane_point.shape == (0, 3)
 
 
-def test_run_refuses_a_plane_scene_in_one_line(tmp_path):
+def test_run_steps_a_plane_scene(tmp_path):
     f = write(tmp_path / "scene.yaml", """
         components: [{name: ball, positions: [[0, 0, 3]]}]
         planes: [{name: ground, point: [0, 0, 0], normal: [0, 0, 1]}]
     """)
-    r = subprocess.run([sys.executable, "-m", "atom_previz", "run", str(f)], capture_output=True, text=True)
-    assert r.returncode == 2
-    assert r.stderr.strip().count("\n") == 0 and "not yet supported" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "atom_previz", "run", str(f), "--steps", "10"], capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stderr
 
 
 # --------------------------------------------------------------------------- bad input

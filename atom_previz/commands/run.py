@@ -30,7 +30,6 @@ def main(args) -> int:
 
     from atom_previz.console import fail
     from atom_previz.engine import SceneError, SimulationError, World, load_scene
-    from atom_previz.engine.model import UnsupportedModel
 
     if args.steps is not None and args.steps < 0:
         return fail(f"--steps must be >= 0, got {args.steps}")
@@ -44,10 +43,7 @@ def main(args) -> int:
         model = load_scene(args.scene)
     except SceneError as e:
         return fail(str(e))
-    try:
-        world = World(model, integrator=args.integrator, dt=args.dt)
-    except UnsupportedModel as e:
-        return fail(str(e))
+    world = World(model, integrator=args.integrator, dt=args.dt)
     steps = model.steps if args.steps is None else args.steps
     e0 = world.energy()
     p0 = world.momentum()

@@ -43,12 +43,25 @@ hit, hidx (written)."""
 ParallelBlocks = namedtuple("ParallelBlocks", "parallel bounds")
 ParallelBlocks.__doc__ = """How a step is shared out: parallel (bool) picks the parallel kernels (the list build of
 upper rows, forces.block_step_parallel); bounds: T + 1 ascending atom indices, the T blocks of
-atoms of the block step (T = 1 serially)."""
+moving atoms of the block step (T = 1 serially; bounds[-1] = FixedAtoms.moving)."""
 
-System = namedtuple("System", "bonds bond_pairs rules verlet cells small blocks")
+FixedAtoms = namedtuple("FixedAtoms", "moving bonds members cells pairs meta")
+FixedAtoms.__doc__ = """The atoms that never move (`fixed: true`), in the kernels' order after the moving ones:
+atoms 0 <= i < moving move, the others are fixed (never integrated, velocity 0, not in
+CollisionRules.members). bonds: BondPairs of the bonds from a moving atom i to a fixed atom k
+(i < k; fixed-fixed bonds are dropped). members: the fixed atoms in some collision rule (int32,
+ascending); cells: their CellGrid, binned once (neighbors.bin_fixed), cells of side >= the largest
+cutoff. pairs (2, capacity, written): the contact candidates (i moving, k fixed), sorted by (i, k),
+meta[FIXED_PAIRS] of them (neighbors.build_fixed); meta: neighbors.FIXED_* (written)."""
+
+Planes = namedtuple("Planes", "point normal")
+Planes.__doc__ = """The scene's planes: point (P, 3) a point of each, normal (P, 3) its unit normal, towards
+the side the atoms live on (laws.plane_impulse). (0, 3) without planes."""
+
+System = namedtuple("System", "bonds bond_pairs rules verlet cells small blocks fixed planes")
 System.__doc__ = """What a force evaluation needs: Bonds, BondPairs, CollisionRules, VerletList, CellGrid,
-SmallBuild and ParallelBlocks. forces.evaluate(x, system, out) keeps the list valid and sums the
-impulses."""
+SmallBuild, ParallelBlocks, FixedAtoms and Planes. forces.evaluate(x, system, out) keeps the list
+valid and sums the impulses."""
 
 Work = namedtuple("Work", "j j_cached xs vs kx kv")
 Work.__doc__ = """The integrators' (n, 3) work arrays (written); those an integrator does not use are (0, 3)

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import neighbors
-from .laws import bond_coefficient, contact_coefficient, damping_impulse, in_contact
+from .laws import bond_coefficient, contact_coefficient, damping_impulse, in_contact, plane_impulse
 from .jit import serial_and_parallel
 
 
@@ -150,6 +150,32 @@ def _impulses(x, bonds, nbr, nbr_n, out):
 
 
 @njit(cache=True, inline="always")
+def _fixed_arrays(fixed, planes, bonds, pairs, x):
+    """The arrays of fixed (data.FixedAtoms) and planes (data.Planes) a step reads, unpacked (a parallel loop
+    takes arrays, not named tuples): the bonds to fixed atoms, their count, the moving-fixed pairs, their
+    count, the planes' points and normals, their count. Without them (None): empty counts, stand-in arrays."""
+    if fixed is None:
+        fb_i, fb_k, fb_rest, fb_law, _ = bonds
+        nfb = 0
+        fpairs = pairs
+        nfp = 0
+    else:
+        fb_i, fb_k, fb_rest, fb_law, _ = fixed.bonds
+        nfb = fb_i.shape[0]
+        fpairs = fixed.pairs
+        nfp = fixed.meta[neighbors.FIXED_PAIRS]
+    if planes is None:
+        point = x
+        normal = x
+        npl = 0
+    else:
+        point = planes.point
+        normal = planes.normal
+        npl = point.shape[0]
+    return fb_i, fb_k, fb_rest, fb_law, nfb, fpairs, nfp, point, normal, npl
+
+
+@njit(cache=True, inline="always")
 def _first_at_least(a, n, v):
     """The first index p < n with a[p] >= v (a[:n] ascending), n if none."""
     lo = 0
@@ -163,8 +189,55 @@ def _first_at_least(a, n, v):
     return lo
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _anchor_sums(xf, of, bond_i, bond_k, bond_rest, bond_law, e0, e1):
+    """of[i] += Eq. 3 of the bonds e0 <= e < e1 from a moving atom i to a fixed atom (data.FixedAtoms.bonds):
+    the fixed end takes no impulse."""
+    for e in range(e0, e1):
+        i = np.uint32(3 * bond_i[e])
+        k = np.uint32(3 * bond_k[e])
+        dx = xf[k] - xf[i]
+        dy = xf[k + 1] - xf[i + 1]
+        dz = xf[k + 2] - xf[i + 2]
+        c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
+        of[i] += c * dx
+        of[i + 1] += c * dy
+        of[i + 2] += c * dz
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _fixed_contact_sums(xf, of, pairs, p0, p1):
+    """of[i] += Eq. 4 of the contact candidates p0 <= p < p1 (i moving, k fixed: data.FixedAtoms.pairs)."""
+    for p in range(p0, p1):
+        i = np.uint32(3 * pairs[0, p])
+        k = np.uint32(3 * pairs[1, p])
+        dx = xf[k] - xf[i]
+        dy = xf[k + 1] - xf[i + 1]
+        dz = xf[k + 2] - xf[i + 2]
+        c = contact_coefficient(dx * dx + dy * dy + dz * dz)
+        of[i] += c * dx
+        of[i + 1] += c * dy
+        of[i + 2] += c * dz
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _plane_sums(xf, of, point, normal, lo, hi):
+    """of[i] += each plane's impulse (laws.plane_impulse) on atoms lo <= i < hi, planes in order."""
+    for i in range(lo, hi):
+        b = 3 * i
+        for q in range(point.shape[0]):
+            n0 = normal[q, 0]
+            n1 = normal[q, 1]
+            n2 = normal[q, 2]
+            j = plane_impulse((xf[b] - point[q, 0]) * n0 + (xf[b + 1] - point[q, 1]) * n1
+                              + (xf[b + 2] - point[q, 2]) * n2)
+            of[b] += j * n0
+            of[b + 1] += j * n1
+            of[b + 2] += j * n2
+
+
 def _block_step(x, bonds, pairs, n_pairs, pair_gap, bounds, vo, kick, v, damping, gravity, ext, s, dt, vmax2, x_out,
-                euler, push, qhi, qlo):
+                euler, push, qhi, qlo, fixed=None, planes=None):
     """step_pairs' result, bit for bit, in parallel over contiguous blocks of atoms, each pair still computed
     once (but for the few between blocks). kick=False: vo gets the impulse sums only (pair_sums' result),
     v .. qlo are not read, and the counts are 0.
@@ -183,8 +256,14 @@ def _block_step(x, bonds, pairs, n_pairs, pair_gap, bounds, vo, kick, v, damping
 
     bonds: data.BondPairs. One block, [0, n), gives step_pairs' bits too, but serial worlds keep
     step_pairs: it is faster on one thread (docs/performance.md).
+
+    fixed (data.FixedAtoms), planes (data.Planes): the blocks cover the moving atoms (bounds[-1] =
+    fixed.moving); each block adds its atoms' bonds and contacts to fixed atoms after its own bonds and
+    pairs, and its atoms' plane impulses last: step_pairs' order.
     """
     bond_i, bond_k, bond_rest, bond_law, bond_gap = bonds
+    fb_i, fb_k, fb_rest, fb_law, nfb, fpairs, nfp, point, normal, npl = _fixed_arrays(fixed, planes, bonds, pairs, x)
+    fpi = fpairs[0]
     xf = x.reshape(-1)
     of = vo.reshape(-1)
     nb = bond_i.shape[0]
@@ -227,6 +306,9 @@ def _block_step(x, bonds, pairs, n_pairs, pair_gap, bounds, vo, kick, v, damping
                 of[k3] -= c * dx
                 of[k3 + 1] -= c * dy
                 of[k3 + 2] -= c * dz
+        # this block's bonds to fixed atoms
+        _anchor_sums(xf, of, fb_i, fb_k, fb_rest, fb_law, _first_at_least(fb_i, nfb, lo),
+                     _first_at_least(fb_i, nfb, hi))
         p0 = _first_at_least(pi, n_pairs, lo - pair_gap)
         p1 = _first_at_least(pi, n_pairs, lo)
         p2 = _first_at_least(pi, n_pairs, hi)
@@ -257,6 +339,10 @@ def _block_step(x, bonds, pairs, n_pairs, pair_gap, bounds, vo, kick, v, damping
                 of[k3] -= c * dx
                 of[k3 + 1] -= c * dy
                 of[k3 + 2] -= c * dz
+        # this block's contacts with fixed atoms, then its atoms' planes
+        _fixed_contact_sums(xf, of, fpairs, _first_at_least(fpi, nfp, lo), _first_at_least(fpi, nfp, hi))
+        if npl > 0:
+            _plane_sums(xf, of, point, normal, lo, hi)
         if kick:
             r = kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, lo, hi)
             nbad += r[0]
@@ -286,17 +372,26 @@ def _scatter(out, i, k, fx, fy, fz):
 
 
 @njit(cache=True, error_model="numpy")
-def pair_sums(x, bonds, pairs, n_pairs, out):
+def pair_sums(x, bonds, pairs, n_pairs, out, fixed=None, planes=None):
     """out[i] = atom i's sum of bond (Eq. 3), then contact (Eq. 4) impulses, each pair computed once: a flat
     loop over the bonds, then one over the contact pairs (see step_pairs).
 
     The (n, 3) arrays are read through flat views, atom i at 3 i: a constant stride (numba indexes x[i, c]
     by the array's runtime row length), which lets the zeroing and step_pairs' kick vectorise.
-    bonds: data.BondPairs; pairs[:, :n_pairs]: the contact candidates (i, k), i < k, sorted."""
+    bonds: data.BondPairs; pairs[:, :n_pairs]: the contact candidates (i, k), i < k, sorted.
+
+    fixed (data.FixedAtoms), planes (data.Planes): out gets the moving atoms' sums only (the fixed atoms'
+    rows are not written); each moving atom adds its bonds to fixed atoms after its other bonds, its
+    contacts with fixed atoms after its other contacts (fixed atoms are numbered last: each row's
+    ascending order), then the planes."""
     bond_i, bond_k, bond_rest, bond_law, _ = bonds
+    fb_i, fb_k, fb_rest, fb_law, nfb, fpairs, nfp, point, normal, npl = _fixed_arrays(fixed, planes, bonds, pairs, x)
     xf = x.reshape(-1)
     of = out.reshape(-1)
-    for j in range(of.shape[0]):
+    n3 = of.shape[0]
+    if fixed is not None:
+        n3 = 3 * fixed.moving
+    for j in range(n3):
         of[j] = 0.0
     for e in range(bond_i.shape[0]):
         i = np.uint32(3 * bond_i[e])  # unsigned: no negative-index wrap-around code; numpy's error model: no
@@ -306,6 +401,7 @@ def pair_sums(x, bonds, pairs, n_pairs, out):
         dz = xf[k + 2] - xf[i + 2]
         c = bond_coefficient(dx * dx + dy * dy + dz * dz, bond_rest[e], bond_law[e])
         _scatter(of, i, k, c * dx, c * dy, c * dz)
+    _anchor_sums(xf, of, fb_i, fb_k, fb_rest, fb_law, 0, nfb)
     for p in range(n_pairs):
         i = np.uint32(3 * pairs[0, p])
         k = np.uint32(3 * pairs[1, p])
@@ -314,10 +410,14 @@ def pair_sums(x, bonds, pairs, n_pairs, out):
         dz = xf[k + 2] - xf[i + 2]
         c = contact_coefficient(dx * dx + dy * dy + dz * dz)
         _scatter(of, i, k, c * dx, c * dy, c * dz)
+    _fixed_contact_sums(xf, of, fpairs, 0, nfp)
+    if npl > 0:
+        _plane_sums(xf, of, point, normal, 0, n3 // 3)
 
 
 @njit(cache=True, error_model="numpy")
-def step_pairs(x, bonds, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt, vmax2, x_out, push, qhi, qlo):
+def step_pairs(x, bonds, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt, vmax2, x_out, push, qhi, qlo,
+               fixed=None, planes=None):
     """One euler / symplectic_euler step from the Verlet pairs: the gather's impulse sums (impulses), bit for
     bit, with each pair computed once (Newton's third law), then the kick (kick_range; its result returned).
 
@@ -331,17 +431,23 @@ def step_pairs(x, bonds, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s,
     order; and each term is exactly the gather's: fb(k, r, i) = -fb(i, r, k) in
     IEEE arithmetic and a + (-b) == a - b. Each atom's one sum (in vo) takes its
     bonds first, then its contacts, as the gather's does.
+
+    fixed, planes: as in pair_sums; the kick takes the moving atoms only (fixed.moving).
     """
-    pair_sums(x, bonds, pairs, n_pairs, vo)
-    return kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, 0, x.shape[0])
+    pair_sums(x, bonds, pairs, n_pairs, vo, fixed, planes)
+    n = x.shape[0]
+    if fixed is not None:
+        n = fixed.moving
+    return kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, 0, n)
 
 
 @njit(cache=True)
-def max_speed2(v):
-    """The largest squared speed in v (NaN ignored: the run's speed check counts it)."""
+def max_speed2(v, n=-1):
+    """The largest squared speed in v (NaN ignored: the run's speed check counts it); of its first n rows
+    (the moving atoms) when n >= 0."""
     vf = v.reshape(-1)
     q = 0.0
-    for i in range(v.shape[0]):
+    for i in range(v.shape[0] if n < 0 else n):
         b = 3 * i
         s = vf[b] * vf[b] + vf[b + 1] * vf[b + 1] + vf[b + 2] * vf[b + 2]
         q = s if s > q else q
@@ -366,6 +472,21 @@ def count_contacts(x, nbr, nbr_n):
 
 
 @njit(cache=True)
+def count_fixed_contacts(x, pairs, n_pairs):
+    """Number of touching pairs among the moving-fixed candidates pairs[:, :n_pairs]."""
+    c = 0
+    for p in range(n_pairs):
+        i = pairs[0, p]
+        k = pairs[1, p]
+        dx = x[k, 0] - x[i, 0]
+        dy = x[k, 1] - x[i, 1]
+        dz = x[k, 2] - x[i, 2]
+        if in_contact(dx * dx + dy * dy + dz * dz):
+            c += 1
+    return c
+
+
+@njit(cache=True)
 def ensure_list(x, system):
     """Keep the Verlet list valid for x; False if it needs wider rows or more pairs (the caller grows them)."""
     verlet = system.verlet
@@ -374,6 +495,8 @@ def ensure_list(x, system):
         if grid[neighbors.GRID_AUTO] > 0.0:
             neighbors.auto_skin(x, verlet.x_ref, system.rules.members, verlet.meta, grid)
         if not build_list(x, system):
+            return False
+        if not neighbors.build_fixed(x, system.rules, system.bonds, grid[neighbors.GRID_CUTOFF], verlet, system.fixed):
             return False
         if not neighbors.upper_pairs(verlet):
             return False
@@ -406,8 +529,10 @@ def evaluate(x, system, out):
     if system.blocks.parallel:  # pair_sums' result, in parallel over blocks of atoms
         block_step_parallel(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS],
                             meta[neighbors.META_GAP], system.blocks.bounds, out, False, out, system.bonds.rest,
-                            system.bonds.rest, out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0)
+                            system.bonds.rest, out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0, system.fixed,
+                            system.planes)
     else:  # impulses()'s result, bit for bit, each pair once, from the pairs ensure_list wrote
-        pair_sums(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS], out)
+        pair_sums(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS], out, system.fixed,
+                  system.planes)
     meta[neighbors.META_EVALS] += 1
     return True

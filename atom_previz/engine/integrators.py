@@ -13,6 +13,9 @@ impulse-scaled updates below reduce exactly to the paper's when dt == tau.
 system is data.System (what forces.evaluate needs); ws is data.Work, the (N, 3)
 work arrays: World allocates only those its integrator's entry in METHODS
 names (the others are (0, 3)). Damping is laws.damping_impulse (Eq. 2).
+Only the moving atoms, 0 <= i < system.fixed.moving, are integrated: the fixed
+ones (numbered last) are never written, and World keeps their rows of every
+state buffer at their positions and zero velocity.
 
 World steps each integrator through world.RUN_STEPS[name] (one compiled loop
 per kernel), except those marked `inplace` in METHODS: euler and
@@ -40,7 +43,7 @@ def euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     if not forces.evaluate(x, system, j):
         return False
     s = dt / tau
-    for i in range(x.shape[0]):
+    for i in range(system.fixed.moving):
         m = damping[i]
         for d in range(3):
             x1[i, d] = x[i, d] + dt * v[i, d]
@@ -56,7 +59,7 @@ def symplectic_euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     if not forces.evaluate(x, system, j):
         return False
     s = dt / tau
-    for i in range(x.shape[0]):
+    for i in range(system.fixed.moving):
         m = damping[i]
         for d in range(3):
             vn = v[i, d] + s * (j[i, d] + damping_impulse(m, v[i, d])) + dt * (gravity[d] + ext[i, d])
@@ -79,7 +82,8 @@ def velocity_verlet(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
         meta[META_FCACHE] = 1
     h = 0.5 * dt / tau
     hd = 0.5 * dt
-    for i in range(x.shape[0]):
+    n = system.fixed.moving
+    for i in range(n):
         m = damping[i]
         for d in range(3):
             vh = v[i, d] + h * (jc[i, d] + damping_impulse(m, v[i, d])) + hd * (gravity[d] + ext[i, d])
@@ -88,7 +92,7 @@ def velocity_verlet(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     meta[META_FCACHE] = 0
     if not forces.evaluate(x1, system, jc):
         return False
-    for i in range(x.shape[0]):
+    for i in range(n):
         den = 1.0 + h * damping[i]  # the second half kick's damping (Eq. 2), solved for the new velocity
         for d in range(3):
             v1[i, d] = (v1[i, d] + h * jc[i, d] + hd * (gravity[d] + ext[i, d])) / den
@@ -97,10 +101,10 @@ def velocity_verlet(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
 
 
 @njit(cache=True)
-def _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, w, c, first):
-    """k = f(xs, vs); accumulate w * k into (kx, kv); then next stage point x + c * k."""
+def _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, w, c, first, n):
+    """k = f(xs, vs); accumulate w * k into (kx, kv); then next stage point x + c * k (atoms i < n)."""
     inv = 1.0 / tau
-    for i in range(x.shape[0]):
+    for i in range(n):
         m = damping[i]
         for d in range(3):
             ax = vs[i, d]
@@ -123,23 +127,24 @@ def rk4(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     vs = ws.vs
     kx = ws.kx
     kv = ws.kv
-    xs[:, :] = x
-    vs[:, :] = v
+    n = system.fixed.moving
+    xs[:n] = x[:n]  # the fixed atoms' rows of xs hold their positions (World)
+    vs[:n] = v[:n]
     # stage 1 at (x, v); stage points for 2 and 3 at half step, 4 at full step
     if not forces.evaluate(xs, system, j):
         return False
-    _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, 1.0, 0.5 * dt, True)
+    _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, 1.0, 0.5 * dt, True, n)
     if not forces.evaluate(xs, system, j):
         return False
-    _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, 2.0, 0.5 * dt, False)
+    _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, 2.0, 0.5 * dt, False, n)
     if not forces.evaluate(xs, system, j):
         return False
-    _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, 2.0, dt, False)
+    _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, 2.0, dt, False, n)
     if not forces.evaluate(xs, system, j):
         return False
-    _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, 1.0, 0.0, False)
+    _rk4_stage(x, v, xs, vs, kx, kv, j, damping, gravity, ext, tau, 1.0, 0.0, False, n)
     sixth = dt / 6.0
-    for i in range(x.shape[0]):
+    for i in range(n):
         for d in range(3):
             x1[i, d] = x[i, d] + sixth * kx[i, d]
             v1[i, d] = v[i, d] + sixth * kv[i, d]

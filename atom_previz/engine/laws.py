@@ -6,6 +6,8 @@ Impulses per tick tau on atom i from its partner k, d = c_k - c_i, d2 = |d|^2:
     bond       fb(i, r, k) = d (1 - r^2 / d2)    nonlinear           (Eq. 3)
                            = d (1 - r / |d|)     linear (for comparison)
     contact    fc(i, k)    = d min{0, 1 - 4 / d2} = min{0, fb(i, 2, k)}  (Eq. 4)
+    plane      fc(i, i')   with i' = c_i - 2 s n, i's mirror image in a plane (unit normal n)
+                           at signed distance s = (c_i - p) . n: d = -2 s n, d2 = 4 s^2
 
 A pair collides only when the scene's collision rules allow it
 (collision_allowed) and only while closer than COLLISION_DISTANCE; the
@@ -53,6 +55,16 @@ def contact_coefficient(d2):
     No branch (about half the listed partners touch: a branch would mispredict); a partner not
     touching adds an exact zero."""
     return min(1.0 - COLLISION_DISTANCE2 / d2, 0.0)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def plane_impulse(s):
+    """Eq. 4 from a plane, along its normal: the contact impulse of the atom's mirror image (a fixed atom at
+    distance 2 s), d * contact_coefficient(d2) with d = -2 s n. Nonzero for 0 < s < 1.
+
+    Behind the plane (s <= 0) an exact zero: a plane is one-sided, it pushes only the atoms in front
+    of it (docs/scenes.md)."""
+    return -2.0 * s * contact_coefficient(4.0 * s * s) if s > 0.0 else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -122,6 +134,15 @@ def contact_potential(s):
     s = np.asarray(s, dtype=np.float64)
     u = _nonlinear_potential(s, np.full_like(s, COLLISION_DISTANCE))
     return np.where(s < COLLISION_DISTANCE, u, 0.0)
+
+
+def plane_potential(s):
+    """U of a plane per atom at signed distance s, times tau: half the contact potential at the mirror image's
+    distance 2 s (the image mirrors the atom's motion, so the pair's distance changes twice as fast);
+    0 behind the plane (s <= 0), as plane_impulse."""
+    s = np.asarray(s, dtype=np.float64)
+    front = s > 0
+    return np.where(front, 0.5 * contact_potential(np.where(front, 2.0 * s, COLLISION_DISTANCE)), 0.0)
 
 
 def _nonlinear_potential(s, r):

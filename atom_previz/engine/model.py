@@ -37,10 +37,6 @@ class Actuator:
     atoms: np.ndarray  # int64 global atom indices
 
 
-class UnsupportedModel(ValueError):
-    """A valid model that needs what the engine cannot step yet (fixed atoms, planes)."""
-
-
 @dataclass(frozen=True)
 class Model:
     """The immutable part of a scene: atoms' initial state, bonds, collision rules."""
@@ -76,8 +72,13 @@ class Model:
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
+        n = self.x0.shape[0]
+        if self.fixed is not None and self.fixed.shape[0] != n:
+            if self.fixed.any():
+                raise ValueError(f"fixed has {self.fixed.shape[0]} entries for {n} atoms")
+            object.__setattr__(self, "fixed", None)  # a model without fixed atoms whose atoms were replaced
         if self.fixed is None:
-            fixed = np.zeros(self.x0.shape[0], dtype=bool)
+            fixed = np.zeros(n, dtype=bool)
             fixed.setflags(write=False)
             object.__setattr__(self, "fixed", fixed)
         for key in ("plane_point", "plane_normal"):
@@ -85,12 +86,6 @@ class Model:
                 empty = np.zeros((0, 3))
                 empty.setflags(write=False)
                 object.__setattr__(self, key, empty)
-
-    def require_engine_support(self) -> None:
-        """Raise UnsupportedModel if the model has fixed atoms or planes (their kernels come later)."""
-        if self.fixed.any() or self.plane_point.shape[0]:
-            raise UnsupportedModel(f"{self.source or self.name}: fixed atoms / planes are not yet supported by "
-                                   "the engine")
 
     @property
     def n_atoms(self) -> int:

@@ -38,6 +38,12 @@ META_HALF = 9  # 1: the rows hold only their upper half, partners k > i (the gri
 META_GAP = 10  # the largest k - i of the pairs upper_pairs wrote (how far back a block's incoming pairs start)
 META_SIZE = 11
 
+# FixedAtoms.meta layout (int64): the moving-fixed contact list's bookkeeping (build_fixed)
+FIXED_PAIRS = 0  # contact candidates (i moving, k fixed) in FixedAtoms.pairs
+FIXED_NEED = 1  # > 0: the pairs' capacity a failed build needed (the caller grows them)
+FIXED_BINNED = 2  # 1 when FixedAtoms.cells bins the fixed atoms' current positions (bin_fixed)
+FIXED_SIZE = 3
+
 # grid array layout (float64): lo0 lo1 lo2, cell size, dims0 dims1 dims2 (bin_members), then
 GRID_CUTOFF = 7  # the cutoff (2 + skin) the next build lists pairs within
 GRID_AUTO = 8  # > 0: `skin: auto`, the cutoff is chosen at each build (auto_skin)
@@ -113,15 +119,16 @@ def moved(x, x_ref, members):
 
 
 @njit(cache=True)
-def beyond(x, x_ref):
+def beyond(x, x_ref, n=-1):
     """How many atoms moved farther than their allowance x_ref[:, 3] since the build: the run loop's margin
     check (world._run_inplace). Over all atoms, through flat views: a loop that vectorises (moved's float
     maximum and member indices keep it scalar). Atoms outside every collision
-    rule hold inf there (World sets it; builds write members only), so they never count."""
+    rule hold inf there (World sets it; builds write members only), so they never count. n: the first n atoms
+    only (the moving ones, data.FixedAtoms; default all)."""
     xf = x.reshape(-1)
     rf = x_ref.reshape(-1)
     c = 0
-    for i in range(x.shape[0]):
+    for i in range(x.shape[0] if n < 0 else n):
         dx = xf[3 * i] - rf[4 * i]
         dy = xf[3 * i + 1] - rf[4 * i + 1]
         dz = xf[3 * i + 2] - rf[4 * i + 2]
@@ -142,14 +149,15 @@ def auto_skin(x, x_ref, members, meta, grid):
 
 
 @njit(cache=True)
-def reach(x, v, x_ref, members):
+def reach(x, v, x_ref, members, n):
     """(d, hmin, vmax2, xabs): the largest displacement of a member since the build, the smallest
     displacement a member may make (sqrt of min x_ref[:, 3]), the largest squared speed and the largest
-    absolute coordinate of any atom (for the serial loop's displacement bound, world._run_inplace)."""
+    absolute coordinate of the first n atoms (the moving ones: for the serial loop's displacement bound,
+    world._run_inplace)."""
     d2, h2, _ = moved(x, x_ref, members)
     q = 0.0
     xabs = 0.0
-    for i in range(x.shape[0]):
+    for i in range(n):
         q = max(q, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2])
         xabs = max(xabs, max(abs(x[i, 0]), max(abs(x[i, 1]), abs(x[i, 2]))))
     return np.sqrt(d2), np.sqrt(h2), q, xabs
@@ -408,6 +416,102 @@ def commit_list(x, x_ref, meta, used, most, width):
     meta[META_USED] = used
     meta[META_VALID] = 1
     meta[META_BUILDS] += 1
+    return True
+
+
+@njit(cache=True)
+def bin_fixed(x, fixed):
+    """Bin the fixed members into fixed.cells (once: until their positions are set again, FIXED_BINNED)."""
+    start, atoms, grid = fixed.cells
+    bin_members(x, fixed.members, grid[GRID_CUTOFF], start, atoms, grid)
+    fixed.meta[FIXED_BINNED] = 1
+
+
+@njit(cache=True, error_model="numpy")
+def build_fixed(x, rules, bonds, cutoff, verlet, fixed):
+    """The contact candidates between moving members and fixed ones (fixed.pairs), after a build of the
+    moving members' own list: each moving member looks up the static grid of the fixed members (bin_fixed;
+    never re-binned) in the 3x3x3 cells around it and lists the allowed fixed partners within the cutoff,
+    ascending. Its allowance x_ref[i, 3] becomes the smaller of the build's and the full gap to its nearest
+    fixed partner left out (a fixed partner does not move: the moving atom may close all of it).
+    Fixed-fixed pairs are never examined. False (the list marked invalid, fixed.meta[FIXED_NEED] the count)
+    when fixed.pairs has too few columns: the caller grows it. Cost: the moving members only."""
+    members, group, group_index, rule, self_gap, pair_start, pair_other = rules
+    bond_start = bonds.start
+    bond_other = bonds.other
+    x_ref = verlet.x_ref
+    fmeta = fixed.meta
+    pairs = fixed.pairs
+    cap = pairs.shape[1]
+    fmeta[FIXED_PAIRS] = 0
+    if fixed.members.shape[0] == 0 or members.shape[0] == 0:
+        return True
+    if fmeta[FIXED_BINNED] == 0:
+        bin_fixed(x, fixed)
+    cell_start, cell_atoms, grid = fixed.cells
+    has_pairs = pair_start[x.shape[0]] > 0
+    cutoff2 = cutoff * cutoff
+    lo0 = grid[0]
+    lo1 = grid[1]
+    lo2 = grid[2]
+    cs = grid[3]
+    d0 = np.int64(grid[4])
+    d1 = np.int64(grid[5])
+    d2 = np.int64(grid[6])
+    cnt = 0
+    for a in range(members.shape[0]):
+        i = members[a]
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        c0 = cell_coord(xi0, lo0, cs, d0)
+        c1 = cell_coord(xi1, lo1, cs, d1)
+        c2 = cell_coord(xi2, lo2, cs, d2)
+        face = _face_bound(xi0, lo0, cs, c0, d0, np.inf)  # fixed atoms outside the 3x3x3 block are farther
+        face = _face_bound(xi1, lo1, cs, c1, d1, face)
+        face = _face_bound(xi2, lo2, cs, c2, d2, face)
+        face -= 1e-9 * cs  # cell rounding
+        near2 = face * face if face < np.inf else np.inf
+        gi = group[i]
+        gxi = group_index[i]
+        gap_i = self_gap[gi]
+        row = cnt
+        z_lo = max(c2 - 1, 0)
+        z_hi = min(c2 + 1, d2 - 1)
+        for q0 in range(max(c0 - 1, 0), min(c0 + 1, d0 - 1) + 1):
+            for q1 in range(max(c1 - 1, 0), min(c1 + 1, d1 - 1) + 1):
+                base = (q0 * d1 + q1) * d2
+                for p in range(cell_start[base + z_lo], cell_start[base + z_hi + 1]):
+                    k = cell_atoms[p]
+                    dx = x[k, 0] - xi0
+                    dy = x[k, 1] - xi1
+                    dz = x[k, 2] - xi2
+                    dd = dx * dx + dy * dy + dz * dz
+                    if dd > cutoff2 and dd >= near2:
+                        continue
+                    if not collision_allowed(i, k, gi, gxi, gap_i, group, group_index, rule, bond_start, bond_other,
+                                             pair_start, pair_other, has_pairs):
+                        continue
+                    if dd > cutoff2:  # the nearest allowed fixed partner left out sets the margin
+                        near2 = dd
+                        continue
+                    if cnt < cap:  # insert into i's sorted run of pairs
+                        pairs[0, cnt] = i
+                        q = cnt
+                        while q > row and pairs[1, q - 1] > k:
+                            pairs[1, q] = pairs[1, q - 1]
+                            q -= 1
+                        pairs[1, q] = k
+                    cnt += 1
+        gap = np.sqrt(near2) - COLLISION_DISTANCE
+        allowance = gap * gap * (1.0 - 1e-12) if gap < np.inf else np.inf
+        x_ref[i, 3] = min(x_ref[i, 3], allowance)
+    fmeta[FIXED_PAIRS] = cnt
+    if cnt > cap:
+        fmeta[FIXED_NEED] = cnt
+        verlet.meta[META_VALID] = 0
+        return False
+    fmeta[FIXED_NEED] = 0
     return True
 
 

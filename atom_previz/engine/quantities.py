@@ -4,12 +4,14 @@ Potentials (laws.bond_potential, laws.contact_potential) are those whose gradien
   nonlinear bond  U(s) = ((s^2 - r^2)/2 - r^2 ln(s/r)) / tau   (Eq. 3)
   linear bond     U(s) = (s - r)^2 / (2 tau)
   collision       U(s) = ((s^2 - 4)/2 - 4 ln(s/2)) / tau for s < 2, else 0   (Eq. 4)
+  plane           U(2s) / 2 at distance s in front of it (laws.plane_potential)
+Fixed atoms never move: no kinetic energy; a fixed-fixed bond's potential is a constant, left out.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .laws import COLLISION_DISTANCE, bond_potential, contact_potential
+from .laws import COLLISION_DISTANCE, bond_potential, contact_potential, plane_potential
 
 
 def bond_energy(model, x: np.ndarray) -> float:
@@ -18,7 +20,18 @@ def bond_energy(model, x: np.ndarray) -> float:
     b = model.bonds
     s = np.linalg.norm(x[b[:, 1]] - x[b[:, 0]], axis=1)
     u = bond_potential(s, model.bond_rest, model.bond_law)
+    if model.fixed.any():  # fixed-fixed bonds: a constant (the kernels drop them)
+        u = u[~(model.fixed[b[:, 0]] & model.fixed[b[:, 1]])]
     return float(u.sum()) / model.tau
+
+
+def plane_energy(model, x: np.ndarray) -> float:
+    """The planes' potential over the moving atoms."""
+    if model.plane_point.shape[0] == 0:
+        return 0.0
+    xm = x[~model.fixed]
+    s = np.einsum("apd,pd->ap", xm[:, None, :] - model.plane_point[None, :, :], model.plane_normal)
+    return float(plane_potential(s).sum()) / model.tau
 
 
 def collision_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:
@@ -31,10 +44,13 @@ def collision_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:
 
 
 def potential_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:
-    return bond_energy(model, x) + collision_energy(model, x, pairs)
+    return bond_energy(model, x) + collision_energy(model, x, pairs) + plane_energy(model, x)
 
 
-def kinetic_energy(v: np.ndarray) -> float:
+def kinetic_energy(v: np.ndarray, fixed: np.ndarray | None = None) -> float:
+    """Sum of v^2 / 2 (unit masses); fixed (Model.fixed) atoms' rows left out (they never move)."""
+    if fixed is not None and fixed.any():
+        v = v[~fixed]
     return 0.5 * float(np.einsum("ij,ij->", v, v))
 
 

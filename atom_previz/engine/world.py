@@ -14,12 +14,14 @@ import numba
 from numba import njit
 
 from . import forces, integrators, neighbors
-from .data import BondPairs, Bonds, CellGrid, CollisionRules, ParallelBlocks, SmallBuild, System, VerletList, Work
-from .forces import count_contacts
+from .data import (BondPairs, Bonds, CellGrid, CollisionRules, FixedAtoms, ParallelBlocks, Planes, SmallBuild, System,
+                   VerletList, Work)
+from .forces import count_contacts, count_fixed_contacts
 from .jit import with_globals
 from .laws import list_cutoff
 from .model import Model
-from .neighbors import META_BUILDS, META_EVALS, META_FCACHE, META_NEED, META_PAIRS, META_SIZE, META_VALID
+from .neighbors import (FIXED_BINNED, FIXED_NEED, FIXED_PAIRS, FIXED_SIZE, META_BUILDS, META_EVALS, META_FCACHE,
+                        META_NEED, META_PAIRS, META_SIZE, META_VALID)
 from .state import Control, State
 
 STATUS_OK = 0
@@ -37,10 +39,11 @@ class SimulationError(RuntimeError):
 
 
 @njit(cache=True)
-def _bad_atoms(x1, v1, vmax2, fault):
-    """Record up to three atoms whose new state is non-finite or faster than max_speed."""
+def _bad_atoms(x1, v1, vmax2, fault, n):
+    """Record up to three of the first n atoms (the moving ones) whose new state is non-finite or faster than
+    max_speed."""
     nbad = 0
-    for i in range(x1.shape[0]):
+    for i in range(n):
         s = v1[i, 0] * v1[i, 0] + v1[i, 1] * v1[i, 1] + v1[i, 2] * v1[i, 2]
         ok = s <= vmax2  # False for NaN too
         for d in range(3):
@@ -72,7 +75,7 @@ def _run_steps(n_steps, x, v, xb, vb, system, ws, damping, gravity, ext, tau, dt
         if not take_step(xa, va, xo, vo, system, ws, damping, gravity, ext, tau, dt):  # noqa: F821 (with_globals)
             status = STATUS_GROW
             break
-        if _bad_atoms(xo, vo, vmax2, fault) > 0:
+        if _bad_atoms(xo, vo, vmax2, fault, system.fixed.moving) > 0:
             fault[0] = done
             status = STATUS_FAULT
             break
@@ -110,6 +113,9 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
     x_ref = system.verlet.x_ref
     members = system.rules.members
     bonds = system.bond_pairs
+    fixed = system.fixed
+    planes = system.planes
+    nm = fixed.moving  # the atoms that move (the fixed ones, numbered last, are never integrated)
     par = system.blocks.parallel
     s = dt / tau
     vmax2 = max_speed * max_speed
@@ -141,7 +147,7 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
                 break
         if meta[META_BUILDS] != builds:  # a new list, or the first step of this call
             builds = meta[META_BUILDS]
-            d, hmin, qprev, xabs = neighbors.reach(xa, va, x_ref, members)
+            d, hmin, qprev, xabs = neighbors.reach(xa, va, x_ref, members, nm)
             hmin *= 1.0 - 1e-9
             qhi = qprev * QBOUND_STEP
         # the step reports how many new squared speeds exceed qhi and qlo: the smallest of qlo, qhi and
@@ -150,17 +156,18 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
         if par:  # the same step in parallel over blocks of atoms
             nbad, nhi, nlo = forces.block_step_parallel(xa, bonds, system.verlet.pairs, meta[META_PAIRS],
                                                         meta[neighbors.META_GAP], system.blocks.bounds, vo, True, va,
-                                                        damping, gravity, ext, s, dt, vmax2, xo, euler, push, qhi, qlo)
+                                                        damping, gravity, ext, s, dt, vmax2, xo, euler, push, qhi, qlo,
+                                                        fixed, planes)
         else:
             nbad, nhi, nlo = forces.step_pairs(xa, bonds, system.verlet.pairs, meta[META_PAIRS], vo, euler, va,
-                                               damping, gravity, ext, s, dt, vmax2, xo, push, qhi, qlo)
+                                               damping, gravity, ext, s, dt, vmax2, xo, push, qhi, qlo, fixed, planes)
         if nlo == 0:
             qmax = qlo
             qhi = qlo  # speeds fell: a tighter bound next step
         elif nhi == 0:
             qmax = qhi
         else:
-            qmax = forces.max_speed2(vo)
+            qmax = forces.max_speed2(vo, nm)
             qhi = qmax * QBOUND_STEP
         # this step moved an atom by at most dt * sqrt(qmax): the old speeds for euler, the new ones for
         # symplectic_euler
@@ -168,7 +175,7 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
         d += dt * np.sqrt(qprev if euler else qmax) * (1.0 + 1e-15) + 2.0 * eps
         moved = 0
         if d > hmin:  # an atom may have left its margin: the check, as a pass
-            moved = neighbors.beyond(xo, x_ref)
+            moved = neighbors.beyond(xo, x_ref, nm)
         qprev = qmax
         if nbad > 0:
             _record_fault(euler, xa, va, vo, dt, vmax2, fault, done)
@@ -279,6 +286,20 @@ REORDER_MIN_ATOMS = 16384
 REORDER_SCATTER = 0.5  # reorder when more than this fraction of consecutive atoms are not in adjacent cells
 
 
+def atom_order(model: Model, reorder: bool | None = None) -> np.ndarray | None:
+    """The kernels' atom order (kernel atom j is scene atom perm[j]), or None for the scene's own: the moving
+    atoms first, then the fixed ones (so every per-atom pass of a step runs over the moving atoms only), each
+    in locality_order's order (or the scene's)."""
+    perm = locality_order(model, reorder)
+    if not model.fixed.any():
+        return perm
+    n = model.n_atoms
+    base = np.arange(n) if perm is None else perm
+    f = model.fixed[base]
+    perm = np.concatenate([base[~f], base[f]])
+    return None if np.array_equal(perm, np.arange(n)) else perm
+
+
 def locality_order(model: Model, force: bool | None = None) -> np.ndarray | None:
     """The atoms in cell order (cells of side 2 + skin, row-major, scene order within a cell), or None.
 
@@ -328,7 +349,8 @@ def _put_rows(perm, xs, vs, x, v):
 def _permuted(model: Model, perm: np.ndarray, inv: np.ndarray) -> Model:
     """The model with its atoms renumbered: internal atom j is scene atom perm[j] (inv[perm[j]] = j)."""
     fields = dict(x0=model.x0[perm], v0=model.v0[perm], damping=model.damping[perm], group=model.group[perm],
-                  group_index=model.group_index[perm], bonds=inv[model.bonds], pairs=inv[model.pairs])
+                  group_index=model.group_index[perm], bonds=inv[model.bonds], pairs=inv[model.pairs],
+                  fixed=model.fixed[perm])
     for a in fields.values():
         a.setflags(write=False)
     return model.replace(components=(), actuators=(), **fields)
@@ -342,6 +364,9 @@ class World:
 
     `reorder`: None (default) steps a big scene whose atom order is not spatially
     local in cell order internally (locality_order); True / False forces it.
+    Fixed atoms (Model.fixed) are numbered after the moving ones internally
+    (atom_order) and never integrated: they keep their positions bit for bit
+    and zero velocity; the planes (Model.plane_*) push every moving atom.
     Everything public stays in scene order: state, control, impulses, pairs,
     errors. A reordered scene sums each atom's forces in another order, so its
     results differ from the scene-order ones by rounding (1e-12), and are still
@@ -350,37 +375,46 @@ class World:
 
     def __init__(self, model: Model, integrator: str | None = None, dt: float | None = None,
                  reorder: bool | None = None):
-        model.require_engine_support()  # fixed atoms and planes: parsed, not yet stepped
         if integrator is not None or dt is not None:
             model = model.replace(**{k: val for k, val in (("integrator", integrator), ("dt", dt)) if val is not None})
         self.model = model
         self.parallel = None
-        self._perm = locality_order(model, reorder)  # kernel atom j is scene atom perm[j]
+        self._perm = atom_order(model, reorder)  # kernel atom j is scene atom perm[j]
         if self._perm is not None:
             self._inv = np.empty_like(self._perm)
             self._inv[self._perm] = np.arange(self._perm.shape[0])
             model = _permuted(model, self._perm, self._inv)  # what the kernels see from here on
         self._m = model
         n = model.n_atoms
+        nm = self._moving = n - int(model.fixed.sum())  # atoms 0 <= i < nm move; the fixed ones follow
         b = model.bonds
+        live = ~(model.fixed[b[:, 0]] & model.fixed[b[:, 1]])  # a fixed-fixed bond has no effect: dropped
+        b = b[live]
+        b_rest = model.bond_rest[live]
+        b_law = model.bond_law[live]
         rows = np.concatenate([b[:, 0], b[:, 1]]).astype(np.int64)
         cols = np.concatenate([b[:, 1], b[:, 0]]).astype(np.int64)
-        rest = np.concatenate([model.bond_rest, model.bond_rest]).astype(np.float64)
-        law = np.concatenate([model.bond_law, model.bond_law]).astype(np.int8)
+        rest = np.concatenate([b_rest, b_rest]).astype(np.float64)
+        law = np.concatenate([b_law, b_law]).astype(np.int8)
         self._bond_start, self._bond_other, self._bond_rest, self._bond_law = _csr(n, rows, cols, rest, law)
-        up = rows < cols  # each bond once, as (i, k) with i < k, sorted (the serial step's Newton half)
+        up = (rows < cols) & (cols < nm)  # each bond once, as (i, k) with i < k, sorted (the serial step's Newton half)
         bup_start, self._bup_other, self._bup_rest, self._bup_law = _csr(n, rows[up], cols[up], rest[up], law[up])
         self._bup_i = np.repeat(np.arange(n, dtype=np.int64), np.diff(bup_start))
         self._bond_gap = int((self._bup_other - self._bup_i).max()) if self._bup_i.size else 0
-        del up, bup_start
+        up = (rows < cols) & (cols >= nm)  # the bonds from a moving atom to a fixed one, once, sorted
+        a_start, a_other, a_rest, a_law = _csr(n, rows[up], cols[up], rest[up], law[up])
+        self._anchors = BondPairs(np.repeat(np.arange(n, dtype=np.int64), np.diff(a_start)), a_other, a_rest, a_law, 0)
+        del up, bup_start, a_start, b, b_rest, b_law
         del rows, cols, rest, law
         p = model.pairs
         self._pair_start, self._pair_other = _csr(
             n, np.concatenate([p[:, 0], p[:, 1]]).astype(np.int64), np.concatenate([p[:, 1], p[:, 0]]).astype(np.int64))
-        self._members = np.flatnonzero(model.collidable).astype(np.int32)  # int32: 4 B per atom less at 10^6 atoms
+        moving = ~model.fixed
+        self._members = np.flatnonzero(model.collidable & moving).astype(np.int32)  # int32: 4 B per atom less at 10^6
+        fmembers = np.flatnonzero(model.collidable & model.fixed).astype(np.int32)  # the static grid's atoms
         m = self._members.shape[0]
         self._x_ref = np.zeros((n, 4))  # build positions, then each atom's allowed squared displacement
-        self._x_ref[:, 3] = np.where(model.collidable, 0.0, np.inf)  # never beyond it outside every rule
+        self._x_ref[:, 3] = np.where(model.collidable & moving, 0.0, np.inf)  # never beyond it outside every rule
         # small scenes build their lists over all pairs (neighbors.build_small)
         self._rules = CollisionRules(self._members, model.group, model.group_index, model.rule, model.self_gap,
                                      self._pair_start, self._pair_other)
@@ -411,6 +445,18 @@ class World:
         self._xb = np.zeros((n, 3))  # the second state buffer (a blow-up keeps the last good state)
         self._vb = np.zeros((n, 3))
         self._fault = np.zeros(5, dtype=np.int64)
+        # the fixed members' grid, binned once, of cells no smaller than any cutoff a build may use
+        fcut = max(float(model.skin), neighbors.AUTO_SKIN_MAX) if model.skin_auto else float(model.skin)
+        fgrid = np.zeros(neighbors.GRID_SIZE)
+        fgrid[neighbors.GRID_CUTOFF] = list_cutoff(fcut)
+        fm = fmembers.shape[0]
+        self._fcells = CellGrid(np.zeros((neighbors.cell_capacity(fm) if fm else 0) + 1, dtype=np.int32),
+                                np.zeros(fm, dtype=np.int32), fgrid)
+        self._fmembers = fmembers
+        self._fpairs = np.zeros((2, 64 if fm else 0), dtype=np.int32)
+        self._fmeta = np.zeros(FIXED_SIZE, dtype=np.int64)
+        self._planes = Planes(np.ascontiguousarray(model.plane_point, dtype=np.float64),
+                              np.ascontiguousarray(model.plane_normal, dtype=np.float64))
         self._gravity = np.ascontiguousarray(model.gravity, dtype=np.float64)
         self._damping = np.ascontiguousarray(model.damping, dtype=np.float64)
         self.control = Control(n)
@@ -447,22 +493,35 @@ class World:
     def _pack(self, parallel: bool) -> None:
         """The kernels' named data (data.System), from this world's arrays: the one place it is built."""
         m = self._m
-        blocks = max(1, min(numba.get_num_threads(), m.n_atoms)) if parallel else 1
-        bounds = (np.arange(blocks + 1, dtype=np.int64) * m.n_atoms) // blocks  # the parallel step's atom blocks
+        nm = self._moving
+        blocks = max(1, min(numba.get_num_threads(), nm)) if parallel else 1
+        bounds = (np.arange(blocks + 1, dtype=np.int64) * nm) // blocks  # the parallel step's blocks of moving atoms
         self._system = System(
             bonds=self._bonds, bond_pairs=self._bond_pairs, rules=self._rules,
             verlet=VerletList(float(m.skin), self._x_ref, self._nbr, self._nbr_n, self._pairs, self._meta),
             cells=CellGrid(self._cell_start, self._cell_atoms, self._grid),
             small=SmallBuild(self._allow, self._sbuf, self._hit, self._hidx),
-            blocks=ParallelBlocks(bool(parallel), bounds))
+            blocks=ParallelBlocks(bool(parallel), bounds),
+            fixed=FixedAtoms(nm, self._anchors, self._fmembers, self._fcells, self._fpairs, self._fmeta),
+            planes=self._planes)
 
     def _use_parallel(self) -> bool:
         if self.parallel is not None:
             return bool(self.parallel)
-        return uses_parallel(self.model.n_atoms)
+        return uses_parallel(self._moving)  # the fixed atoms cost nothing per step
 
     def _grow_list(self) -> None:
-        """Widen the neighbour rows, or lengthen the serial step's pairs, to what the failed build needed."""
+        """Widen the neighbour rows, or lengthen the serial step's pairs or the moving-fixed pairs, to what the
+        failed build needed."""
+        fneed = int(self._fmeta[FIXED_NEED])
+        if fneed > 0:  # the moving-fixed pairs: longer, then a new build
+            self._fpairs = None
+            self._fpairs = np.zeros((2, fneed + fneed // 16 + 64), dtype=np.int32)
+            self._fmeta[FIXED_NEED] = 0
+            self._meta[META_VALID] = 0
+            self._meta[META_FCACHE] = 0
+            self._pack(self._system.blocks.parallel)
+            return
         pairs = int(self._meta[META_PAIRS])
         if pairs >= self._pairs.shape[1]:  # the rows were built: list their pairs again, no new build
             self._pairs = None
@@ -500,6 +559,8 @@ class World:
         self.state.step = int(step)
         self._meta[META_VALID] = 0
         self._meta[META_FCACHE] = 0
+        self._fmeta[FIXED_BINNED] = 0  # the fixed atoms may have been moved: bin them again
+        self.state.v[self.model.fixed] = 0.0
         if self.model.skin_auto:  # a new state: the next build starts from the scene's skin again
             self._meta[neighbors.META_BUILT_AT] = self._meta[META_EVALS]
             self._grid[neighbors.GRID_CUTOFF] = list_cutoff(float(self.model.skin))
@@ -514,6 +575,13 @@ class World:
             self._pack(par)
         st = self.state
         x, v, force = self._kernel_state()
+        nm = self._moving
+        if nm < x.shape[0]:  # the fixed atoms' rows of every buffer: their positions, zero velocity (never written)
+            v[nm:] = 0.0
+            self._xb[nm:] = x[nm:]
+            self._vb[nm:] = 0.0
+            if self._ws.xs.shape[0]:
+                self._ws.xs[nm:] = x[nm:]
         left = int(n)
         while left > 0:
             if method.inplace is not None:
@@ -554,6 +622,11 @@ class World:
         """The current Verlet list as (P, 2) pairs i < k in scene order, sorted (rebuilt if stale)."""
         self._ensure_neighbors()
         pairs = neighbors.rows_to_pairs(self._nbr, self._nbr_n)
+        nf = int(self._fmeta[FIXED_PAIRS])
+        if nf:  # the moving-fixed pairs (i < k: fixed atoms are numbered last)
+            pairs = np.concatenate([pairs, self._fpairs[:, :nf].T.astype(np.int64)])
+            if self._perm is None:
+                return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
         if self._perm is None:
             return pairs
         pairs = np.sort(self._perm[pairs], axis=1)
@@ -584,7 +657,8 @@ class World:
     def contacts(self) -> int:
         """Colliding pairs now (|c_k - c_i| < 2 among allowed pairs)."""
         x = self._ensure_neighbors()
-        return int(count_contacts(x, self._nbr, self._nbr_n))
+        return int(count_contacts(x, self._nbr, self._nbr_n)) + int(
+            count_fixed_contacts(x, self._fpairs, self._fmeta[FIXED_PAIRS]))
 
     def kinetic_energy(self) -> float:
         v = self.state.v
