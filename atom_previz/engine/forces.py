@@ -112,7 +112,8 @@ def _impulses(x, bonds, nbr, nbr_n, out):
 
     It reads full rows (both directions: the all-pairs build of small scenes, or build_parallel with
     upper=False) and defines the order of every sum: the steps (step_pairs, block_step) and pair_sums give
-    its bits (tested). prange over atoms in the parallel copy. bonds: data.Bonds.
+    its bits (tested). prange over atoms in the parallel copy. bonds: data.Bonds. Scenes without fixed
+    atoms or planes only (their terms are in pair_sums and block_step).
     """
     bond_start, bond_other, bond_rest, bond_law = bonds
     xf = x.reshape(-1)
