@@ -128,8 +128,13 @@ def rk4(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     kx = ws.kx
     kv = ws.kv
     n = system.fixed.moving
-    xs[:n] = x[:n]  # the fixed atoms' rows of xs hold their positions (World)
-    vs[:n] = v[:n]
+    xf = x.reshape(-1)
+    vf = v.reshape(-1)
+    xsf = xs.reshape(-1)
+    vsf = vs.reshape(-1)
+    for e in range(3 * n):  # the moving rows: the fixed atoms' rows of xs hold their positions (World)
+        xsf[e] = xf[e]
+        vsf[e] = vf[e]
     # stage 1 at (x, v); stage points for 2 and 3 at half step, 4 at full step
     if not forces.evaluate(xs, system, j):
         return False
