@@ -527,12 +527,20 @@ def evaluate(x, system, out):
     if not ensure_list(x, system):
         return False
     meta = system.verlet.meta
-    if system.blocks.parallel:  # pair_sums' result, in parallel over blocks of atoms
+    # without fixed atoms and planes, the kernels compiled without their terms (a measurably cheaper step)
+    plain = system.fixed.moving == x.shape[0] and system.planes.point.shape[0] == 0
+    if system.blocks.parallel and plain:  # pair_sums' result, in parallel over blocks of atoms
+        block_step_parallel(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS],
+                            meta[neighbors.META_GAP], system.blocks.bounds, out, False, out, system.bonds.rest,
+                            system.bonds.rest, out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0)
+    elif system.blocks.parallel:
         block_step_parallel(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS],
                             meta[neighbors.META_GAP], system.blocks.bounds, out, False, out, system.bonds.rest,
                             system.bonds.rest, out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0, system.fixed,
                             system.planes)
-    else:  # impulses()'s result, bit for bit, each pair once, from the pairs ensure_list wrote
+    elif plain:  # impulses()'s result, bit for bit, each pair once, from the pairs ensure_list wrote
+        pair_sums(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS], out)
+    else:
         pair_sums(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS], out, system.fixed,
                   system.planes)
     meta[neighbors.META_EVALS] += 1

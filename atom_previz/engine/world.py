@@ -116,6 +116,7 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
     fixed = system.fixed
     planes = system.planes
     nm = fixed.moving  # the atoms that move (the fixed ones, numbered last, are never integrated)
+    plain = nm == x.shape[0] and planes.point.shape[0] == 0  # no fixed atoms nor planes: the kernels without them
     par = system.blocks.parallel
     s = dt / tau
     vmax2 = max_speed * max_speed
@@ -153,11 +154,18 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
         # the step reports how many new squared speeds exceed qhi and qlo: the smallest of qlo, qhi and
         # the exact maximum (a pass of its own, when some exceed qhi) bounds them
         qlo = qhi / QBOUND_STEP
-        if par:  # the same step in parallel over blocks of atoms
+        if par and plain:  # the same step in parallel over blocks of atoms
+            nbad, nhi, nlo = forces.block_step_parallel(xa, bonds, system.verlet.pairs, meta[META_PAIRS],
+                                                        meta[neighbors.META_GAP], system.blocks.bounds, vo, True, va,
+                                                        damping, gravity, ext, s, dt, vmax2, xo, euler, push, qhi, qlo)
+        elif par:
             nbad, nhi, nlo = forces.block_step_parallel(xa, bonds, system.verlet.pairs, meta[META_PAIRS],
                                                         meta[neighbors.META_GAP], system.blocks.bounds, vo, True, va,
                                                         damping, gravity, ext, s, dt, vmax2, xo, euler, push, qhi, qlo,
                                                         fixed, planes)
+        elif plain:
+            nbad, nhi, nlo = forces.step_pairs(xa, bonds, system.verlet.pairs, meta[META_PAIRS], vo, euler, va,
+                                               damping, gravity, ext, s, dt, vmax2, xo, push, qhi, qlo)
         else:
             nbad, nhi, nlo = forces.step_pairs(xa, bonds, system.verlet.pairs, meta[META_PAIRS], vo, euler, va,
                                                damping, gravity, ext, s, dt, vmax2, xo, push, qhi, qlo, fixed, planes)
