@@ -6,6 +6,8 @@ Impulses per tick tau on atom i from its partner k, d = c_k - c_i, d2 = |d|^2:
     bond       fb(i, r, k) = d (1 - r^2 / d2)    nonlinear           (Eq. 3)
                            = d (1 - r / |d|)     linear (for comparison)
     contact    fc(i, k)    = d min{0, 1 - 4 / d2} = min{0, fb(i, 2, k)}  (Eq. 4)
+    plane      fc(i, i')   with i' = c_i - 2 s n, i's mirror image in a plane (unit normal n)
+                           at signed distance s = (c_i - p) . n: d = -2 s n, d2 = 4 s^2
 
 A pair collides only when the scene's collision rules allow it
 (collision_allowed) and only while closer than COLLISION_DISTANCE; the
@@ -55,6 +57,16 @@ def contact_coefficient(d2):
     return min(1.0 - COLLISION_DISTANCE2 / d2, 0.0)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def plane_impulse(s):
+    """Eq. 4 from a plane, along its normal: the contact impulse of the atom's mirror image (a fixed atom at
+    distance 2 s), d * contact_coefficient(d2) with d = -2 s n. Nonzero for 0 < s < 1.
+
+    Behind the plane (s <= 0) an exact zero: a plane is one-sided, it pushes only the atoms in front
+    of it (docs/scenes.md)."""
+    return -2.0 * s * contact_coefficient(4.0 * s * s) if s > 0.0 else 0.0
+
+
 @njit(cache=True, inline="always")
 def in_contact(d2):
     """True when two atoms at squared distance d2 touch (Eq. 4 acts)."""
@@ -85,30 +97,25 @@ def csr_contains(start, other, i, k):
 
 
 @njit(cache=True, inline="always")
-def collision_allowed(i, k, gi, gxi, gap_i, group, group_index, rule, bond_start, bond_other, pair_start,
-                      pair_other, has_pairs):
-    """The scene's collision rules for atoms i != k (symmetric in i, k); gi, gxi, gap_i are i's group, index
-    in its group and its group's self gap.
+def rule_verdict(r, same_group, gap, gap_i):
+    """The groups' collision rule for a pair, from scalars: 0 never, 1 collides, 2 collides unless bonded.
 
-    A pair may collide when its groups' rule lets it (within one group only when their indices are at least
-    the self gap apart; RULE_EXCEPT_BONDED: not bonded), or when the scene declares it."""
-    gk = group[k]
-    r = rule[gi, gk]
-    if r != RULE_NONE:
-        ok = True
-        if gi == gk:
-            gap = group_index[k] - gxi
-            if gap < 0:
-                gap = -gap
-            if gap < gap_i:
-                ok = False
-        if ok and r == RULE_EXCEPT_BONDED and csr_contains(bond_start, bond_other, i, k):
-            ok = False
-        if ok:
-            return True
-    if has_pairs:
-        return csr_contains(pair_start, pair_other, i, k)
-    return False
+    r is rule[g_i, g_k]; within one group (same_group) only pairs whose indices are gap >= gap_i apart (the
+    group's self gap). Scalars only: the list builds call it per candidate, where array arguments of an
+    inlined helper cost reference counting in the loop (docs/performance.md)."""
+    if r == RULE_NONE or (same_group and gap < gap_i):
+        return 0
+    return 2 if r == RULE_EXCEPT_BONDED else 1
+
+
+@njit(cache=True, inline="always")
+def collision_allowed(verdict, i, k, bond_start, bond_other, pair_start, pair_other, has_pairs):
+    """The scene's collision rules for atoms i != k (symmetric in i, k), given rule_verdict's verdict for the
+    pair: its groups' rule lets it collide (for except-bonded rules, when no bond joins it), or the scene
+    declares the pair. The hot list builds search the two sorted rows in place, in this order."""
+    if verdict == 1 or (verdict == 2 and not csr_contains(bond_start, bond_other, i, k)):
+        return True
+    return has_pairs and csr_contains(pair_start, pair_other, i, k)
 
 
 # --- potentials (numpy, over arrays of distances s): their gradients give the impulses above ----------
@@ -122,6 +129,15 @@ def contact_potential(s):
     s = np.asarray(s, dtype=np.float64)
     u = _nonlinear_potential(s, np.full_like(s, COLLISION_DISTANCE))
     return np.where(s < COLLISION_DISTANCE, u, 0.0)
+
+
+def plane_potential(s):
+    """U of a plane per atom at signed distance s, times tau: half the contact potential at the mirror image's
+    distance 2 s (the image mirrors the atom's motion, so the pair's distance changes twice as fast);
+    0 behind the plane (s <= 0), as plane_impulse."""
+    s = np.asarray(s, dtype=np.float64)
+    front = s > 0
+    return np.where(front, 0.5 * contact_potential(np.where(front, 2.0 * s, COLLISION_DISTANCE)), 0.0)
 
 
 def _nonlinear_potential(s, r):

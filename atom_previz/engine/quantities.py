@@ -1,20 +1,22 @@
 """Conserved and monitored quantities: energies and momentum (unit-mass atoms).
 
-The energy is E = kinetic + bond + contact + gravity, the terms of ENERGY_TERMS:
+The energy is E = kinetic + bond + contact + gravity + plane, the terms of ENERGY_TERMS:
   kinetic         sum |v|^2 / 2
   nonlinear bond  U(s) = ((s^2 - r^2)/2 - r^2 ln(s/r)) / tau   (Eq. 3)
   linear bond     U(s) = (s - r)^2 / (2 tau)
   contact         U(s) = ((s^2 - 4)/2 - 4 ln(s/2)) / tau for s < 2, else 0   (Eq. 4)
   gravity         -g . x per atom
+  plane           U(2s) / 2 at distance s in front of it (laws.plane_potential)
 Each potential's gradient is minus its acceleration (J / tau, or g), so E is conserved
-by the exact motion without damping or external forces. The potentials are laws.bond_potential
-and laws.contact_potential, next to the laws whose work they are.
+by the exact motion without damping or external forces. The potentials are laws.bond_potential,
+laws.contact_potential and laws.plane_potential, next to the laws whose work they are.
+Fixed atoms never move: no kinetic energy; a fixed-fixed bond's potential is a constant, left out.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .laws import COLLISION_DISTANCE, bond_potential, contact_potential
+from .laws import COLLISION_DISTANCE, bond_potential, contact_potential, plane_potential
 
 
 def bond_energy(model, x: np.ndarray) -> float:
@@ -23,7 +25,18 @@ def bond_energy(model, x: np.ndarray) -> float:
     b = model.bonds
     s = np.linalg.norm(x[b[:, 1]] - x[b[:, 0]], axis=1)
     u = bond_potential(s, model.bond_rest, model.bond_law)
+    if model.fixed.any():  # fixed-fixed bonds: a constant (the kernels drop them)
+        u = u[~(model.fixed[b[:, 0]] & model.fixed[b[:, 1]])]
     return float(u.sum()) / model.tau
+
+
+def plane_energy(model, x: np.ndarray) -> float:
+    """The planes' potential over the moving atoms."""
+    if model.plane_point.shape[0] == 0:
+        return 0.0
+    xm = x[~model.fixed]
+    s = np.einsum("apd,pd->ap", xm[:, None, :] - model.plane_point[None, :, :], model.plane_normal)
+    return float(plane_potential(s).sum()) / model.tau
 
 
 def collision_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:
@@ -43,20 +56,24 @@ def gravity_energy(model, x: np.ndarray) -> float:
 
 
 def potential_energy(model, x: np.ndarray, pairs: np.ndarray) -> float:
-    """Bond + contact + gravity potentials (without gravity: the sum of the first two, bit for bit)."""
-    return bond_energy(model, x) + collision_energy(model, x, pairs) + gravity_energy(model, x)
+    """Bond + contact + gravity + plane potentials (the terms a scene lacks are exactly 0.0)."""
+    return bond_energy(model, x) + collision_energy(model, x, pairs) + gravity_energy(model, x) + plane_energy(model, x)
 
 
-ENERGY_TERMS = ("kinetic", "bond", "contact", "gravity")
+ENERGY_TERMS = ("kinetic", "bond", "contact", "gravity", "plane")
 
 
 def energy_terms(model, x: np.ndarray, v: np.ndarray, pairs: np.ndarray) -> dict:
     """{term: value} for ENERGY_TERMS; their sum in that order is the energy."""
-    return dict(kinetic=kinetic_energy(v), bond=bond_energy(model, x), contact=collision_energy(model, x, pairs),
-                gravity=gravity_energy(model, x))
+    return dict(kinetic=kinetic_energy(v, model.fixed), bond=bond_energy(model, x),
+                contact=collision_energy(model, x, pairs), gravity=gravity_energy(model, x),
+                plane=plane_energy(model, x))
 
 
-def kinetic_energy(v: np.ndarray) -> float:
+def kinetic_energy(v: np.ndarray, fixed: np.ndarray | None = None) -> float:
+    """Sum of v^2 / 2 (unit masses); fixed (Model.fixed) atoms' rows left out (they never move)."""
+    if fixed is not None and fixed.any():
+        v = v[~fixed]
     return 0.5 * float(np.einsum("ij,ij->", v, v))
 
 

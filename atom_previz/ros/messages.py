@@ -316,7 +316,7 @@ def diagnostics(world, stamp, *, real_time_factor: float = float("nan"), target_
     """diagnostic_msgs/DiagnosticArray with one status "<name>: simulation".
 
     Values: step, sim_time, real_time_factor (achieved), target_real_time_factor, energy and its terms
-    (kinetic_energy, bond_energy, contact_energy, gravity_energy: engine/quantities.py), momentum
+    (kinetic_energy, bond_energy, contact_energy, gravity_energy, plane_energy: engine/quantities.py), momentum
     ([x, y, z]), contacts, atoms, bonds, integrator, dt, paused, commands_accepted, commands_rejected,
     last_rejection ("topic field: why", "" if none), last_rejection_age_s, plus ``extra``. Level WARN
     when running slower than 90% of the target, or when a command was rejected less than
@@ -338,9 +338,10 @@ def diagnostics(world, stamp, *, real_time_factor: float = float("nan"), target_
     terms = world.energy_terms()
     values = {"step": st.step, "sim_time": float(st.time), "real_time_factor": rtf,
               "target_real_time_factor": float(target_real_time_factor),
-              "energy": terms["kinetic"] + (terms["bond"] + terms["contact"] + terms["gravity"]),
+              "energy": terms["kinetic"] + (terms["bond"] + terms["contact"] + terms["gravity"] + terms["plane"]),
               "kinetic_energy": terms["kinetic"], "bond_energy": terms["bond"],
-              "contact_energy": terms["contact"], "gravity_energy": terms["gravity"], "momentum": world.momentum(),
+              "contact_energy": terms["contact"], "gravity_energy": terms["gravity"], "plane_energy": terms["plane"],
+              "momentum": world.momentum(),
               "contacts": world.contacts(), "atoms": world.model.n_atoms, "bonds": world.model.n_bonds,
               "integrator": world.integrator, "dt": float(world.dt), "paused": bool(paused),
               "commands_accepted": int(accepted), "commands_rejected": int(rejected),
