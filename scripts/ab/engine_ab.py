@@ -1,6 +1,7 @@
 """A/B of the engine's speed between two trees (docs/performance.md): one JSON line of best-of figures.
 
-Run from each tree's root in turn: cd TREE && PYTHONPATH=. python scripts/ab/engine_ab.py LABEL [46 chain1 chain2 block1]
+Run from each tree's root in turn:
+    cd TREE && PYTHONPATH=. python scripts/ab/engine_ab.py LABEL [46 chain1 chain2 block1]
 """
 import json
 import sys
