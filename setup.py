@@ -13,7 +13,9 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/scenes", glob("config/scenes/*.yaml")),
-        ("share/" + package_name + "/config/controllers", glob("config/controllers/*.json")),
+        ("share/" + package_name + "/config/controllers", glob("config/controllers/*.json")
+         + glob("config/controllers/*.yaml")),
+        ("share/" + package_name + "/config/parts", glob("config/parts/*.yaml")),
         ("share/" + package_name + "/config/meshes", glob("config/meshes/*.stl")),
         ("share/" + package_name + "/config/foxglove", glob("config/foxglove/*.json")),
     ],
