@@ -1,4 +1,4 @@
-"""`controller`: the MLP controller node (same as `ros2 run atom_previz controller`). Needs rclpy."""
+"""`controller`: the controller node: the pusher MLP, or a script (--script) (same as `ros2 run atom_previz controller`). Needs rclpy."""
 from __future__ import annotations
 
 import argparse
@@ -7,6 +7,8 @@ import sys
 
 def add_arguments(p) -> None:
     p.add_argument("--weights", help="controller weights (JSON; default: the packaged pusher_mlp.json)")
+    p.add_argument("--script", help="a scripted controller instead of the MLP: a script file or a packaged script's "
+                                    "name (config/controllers/NAME.yaml, e.g. gripper_lift)")
     p.add_argument("--rate", type=float, default=20.0, help="commands per second of simulation time (20)")
     p.add_argument("--sim", default="/atom_previz", help="the sim node's name (its topics lie under it)")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None,
@@ -17,7 +19,8 @@ def run(args, ros_argv) -> int:
     from atom_previz.ros.controller import ControllerNode, StartupError
     from atom_previz.ros.spin import spin
 
-    return spin(lambda: ControllerNode(args.weights, args.rate, args.sim), ros_argv, (StartupError,))
+    return spin(lambda: ControllerNode(args.weights, args.rate, args.sim,
+                                                script=args.script), ros_argv, (StartupError,))
 
 
 def main(args) -> int:
@@ -32,7 +35,7 @@ def console(argv=None) -> int:
     from atom_previz.console import OneLineParser
 
     argv = list(sys.argv if argv is None else argv)
-    parser = OneLineParser(prog="controller", description="the atom_previz MLP controller node")
+    parser = OneLineParser(prog="controller", description="the atom_previz controller node (MLP or --script)")
     add_arguments(parser)
     args = parser.parse_args(remove_ros_args(argv)[1:])
     return run(args, argv)

@@ -24,6 +24,9 @@ def add_arguments(p) -> None:
     p.add_argument("--save-scene", metavar="PATH",
                    help="write the final state as a scene: PATH (YAML) and its arrays in PATH-stem.*.npz next to "
                         "it; `run PATH` continues the run")
+    p.add_argument("--controller", metavar="SCRIPT",
+                   help="a scripted controller drives the scene's actuators: a script file or a packaged script's "
+                        "name (config/controllers/NAME.yaml, e.g. gripper_lift); recorded commands go on ~/actuators")
     p.add_argument("--record-compression", choices=("none", "zstd", "lz4"), default="none",
                    help="MCAP chunk compression (default none, as rosbag2)")
 
@@ -50,6 +53,15 @@ def main(args) -> int:
     except SceneError as e:
         return fail(str(e))
     world = World(model, integrator=args.integrator, dt=args.dt)
+    args._step = world.step
+    if args.controller:
+        from atom_previz.control.scripted import ScriptedRun, Script, ScriptError
+
+        try:
+            runner = ScriptedRun(world, Script.load(args.controller).controller(model))
+        except ScriptError as e:
+            return fail(f"--controller: {e}")
+        args._step = runner.step
     steps = model.steps if args.steps is None else args.steps
     e0 = world.energy()
     p0 = world.momentum()
@@ -68,6 +80,13 @@ def main(args) -> int:
                                        on_error=on_error)
         if errors:  # an unusable folder: an error before the first step, not a whole run without its bag
             return fail(f"--record: {errors[0]}")
+        if args.controller:
+            from std_msgs.msg import Float64MultiArray
+
+            def record_command(f, rec=args._recorder):  # each command as the node would have received it
+                rec.record_command("actuators", Float64MultiArray(data=[float(c) for c in f.ravel()]))
+
+            runner.on_command = record_command
     t0 = time.perf_counter()
     if args.record:
         code = _run_recorded(world, steps, args)
@@ -75,7 +94,7 @@ def main(args) -> int:
             return code
     else:
         try:
-            world.step(steps)
+            args._step(steps)
         except SimulationError as e:
             return fail(f"{model.source}: {e}", 3)
     wall = time.perf_counter() - t0
@@ -151,7 +170,7 @@ def _run_recorded(world, steps, args):
         while world.state.step < end:
             if stopped:
                 raise _Stop(stopped[0])
-            world.step(min(end - world.state.step, rec.steps_until_due()))
+            args._step(min(end - world.state.step, rec.steps_until_due()))
             if rec.ok and rec.due():
                 wall = time.perf_counter() - t0
                 rec.record_state(real_time_factor=world.state.time / wall if wall > 0 else float("inf"))

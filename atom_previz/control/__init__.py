@@ -1,4 +1,4 @@
-"""Controllers in the loop, without ROS: an in-process API, a small MLP policy, scripted keyframe servos, tasks, training."""
+"""Controllers in the loop, without ROS: an in-process API, an MLP policy, scripted servos, tasks, training."""
 from .env import Env, Observation
 from .mlp import MLP
 from .scripted import Script, ScriptedController, ScriptedRun, ScriptError

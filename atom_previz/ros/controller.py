@@ -1,10 +1,12 @@
-"""The `controller` node: a trained MLP policy in the loop over ROS 2.
+"""The `controller` node: a trained MLP policy, or a scripted controller, in the loop over ROS 2.
 
     ros2 run atom_previz controller [--weights FILE] [--rate HZ] [--sim /atom_previz]
+    ros2 run atom_previz controller --script gripper_lift      (a scripted controller, control/scripted.py)
     python -m atom_previz controller ...          (both start in atom_previz/commands/controller.py)
 
 Subscribes the sim's `~/cloud` (atom positions and velocities, component
-index per point), computes the task's features, and publishes one force
+index per point), computes the task's features (or the script's servo forces
+at the cloud's time), and publishes one force
 3-vector per actuator on the sim's `~/actuators` at `rate` Hz of simulation
 time (the cloud's stamps). It waits for a sim that is not up yet, and when the
 sim is reset (its time goes backwards) it simply carries on from the new state.
@@ -19,7 +21,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 
-from atom_previz.control import MLP, tasks
+from atom_previz.control import MLP, Script, ScriptError, tasks
 from atom_previz.engine import SceneError, load_scene
 from atom_previz.ros import messages
 
@@ -41,13 +43,38 @@ def default_weights() -> str:
 
 
 class ControllerNode(Node):
-    def __init__(self, weights: str | None = None, rate: float = 20.0, sim: str = "/atom_previz", **kw):
+    def __init__(self, weights: str | None = None, rate: float = 20.0, sim: str = "/atom_previz",
+                 script: str | None = None, **kw):
         super().__init__("atom_previz_controller", **kw)
         weights = self.declare_parameter("weights", weights or default_weights()).value
+        script = str(self.declare_parameter("script", script or "").value)
         self.rate = float(self.declare_parameter("rate", float(rate)).value)
         sim = str(self.declare_parameter("sim", sim).value).rstrip("/")
         if not (math.isfinite(self.rate) and self.rate > 0):
             raise StartupError(f"parameter rate: must be a positive number of Hz, got {self.rate!r}")
+        self.last = -math.inf
+        self.sent = 0
+        self.script = None
+        if script:
+            self._load_script(script)
+            what = f"script {script}"
+        else:
+            self._load_weights(weights)
+            what = str(weights)
+        self.pub = self.create_publisher(Float64MultiArray, f"{sim}/actuators", COMMAND_QOS)
+        self.sub = self.create_subscription(PointCloud2, f"{sim}/cloud", self._on_cloud, CLOUD_QOS)
+        self.get_logger().info(f"controller: {what} -> {sim}/actuators at {self.rate:g} Hz (sim time)")
+
+    def _load_script(self, script: str) -> None:
+        try:
+            s = Script.load(script)
+            model = load_scene(s.scene)
+            self.script = s.controller(model)
+        except (ScriptError, SceneError) as e:
+            raise StartupError(f"parameter script: {e}") from None
+        self.n_atoms = model.n_atoms
+
+    def _load_weights(self, weights: str) -> None:
         try:
             self.net, meta = MLP.load(weights)
         except ValueError as e:
@@ -62,11 +89,6 @@ class ControllerNode(Node):
         names = [c.name for c in model.components]
         self.hand, self.puck = names.index("hand"), names.index("puck")
         self.n_actuators = len(model.actuators)
-        self.last = -math.inf
-        self.sent = 0
-        self.pub = self.create_publisher(Float64MultiArray, f"{sim}/actuators", COMMAND_QOS)
-        self.sub = self.create_subscription(PointCloud2, f"{sim}/cloud", self._on_cloud, CLOUD_QOS)
-        self.get_logger().info(f"controller: {weights} -> {sim}/actuators at {self.rate:g} Hz (sim time)")
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         t = messages.to_seconds(msg.header.stamp)
@@ -82,11 +104,23 @@ class ControllerNode(Node):
         comp = a["component"]
         x = np.stack([a["x"], a["y"], a["z"]], axis=1).astype(np.float64)
         v = np.stack([a["vx"], a["vy"], a["vz"]], axis=1).astype(np.float64)
+        if self.script is not None:
+            atom = np.asarray(a["atom"], dtype=np.int64)
+            if atom.size != self.n_atoms or atom.min() < 0 or atom.max() >= self.n_atoms:
+                self.get_logger().warning(f"~/cloud: {atom.size} atoms, the script's scene has {self.n_atoms}; "
+                                          "skipped", throttle_duration_sec=2.0)
+                return
+            xs, vs = np.empty_like(x), np.empty_like(v)
+            xs[atom], vs[atom] = x, v
+            self._publish(self.script.forces_from_atoms(t, xs, vs), t)
+            return
         h, p = comp == self.hand, comp == self.puck
         if not h.any() or not p.any():
             return
         f = tasks.features(x[p].mean(axis=0), v[p].mean(axis=0), x[h].mean(axis=0), v[h].mean(axis=0))
-        forces = tasks.forces_from_action(self.net(f))
+        self._publish(tasks.forces_from_action(self.net(f)), t)
+
+    def _publish(self, forces: np.ndarray, t: float) -> None:
         self.pub.publish(Float64MultiArray(data=[float(c) for c in forces.ravel()]))
         self.last = t
         self.sent += 1
