@@ -15,7 +15,7 @@ from atom_previz.console import OneLineParser
 COMMANDS = {
     "run": ("atom_previz.commands.run", "run a scene headless and print a summary or the final state"),
     "scenes": ("atom_previz.commands.scenes", "list the packaged scenes"),
-    "controller": ("atom_previz.commands.controller", "the ROS 2 controller node: the pusher's MLP or a script (--script)"),
+    "controller": ("atom_previz.commands.controller", "the ROS 2 controller node: an MLP or a script (--script)"),
     "demo": ("atom_previz.commands.demo", "sim + controller on one ROS graph: the pusher task end to end"),
     "render": ("atom_previz.commands.render", "draw a bag or a scene: filmstrip, coordinate plot (--plot) or GIF"),
     "play": ("atom_previz.commands.play", "republish a bag's topics with /clock at recorded speed (needs rclpy)"),

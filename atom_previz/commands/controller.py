@@ -1,4 +1,4 @@
-"""`controller`: the controller node: the pusher MLP, or a script (--script) (same as `ros2 run atom_previz controller`). Needs rclpy."""
+"""`controller`: the controller node, the pusher MLP or a script (as `ros2 run atom_previz controller`). Needs rclpy."""
 from __future__ import annotations
 
 import argparse
