@@ -73,6 +73,8 @@ def test_neighbour_list_equals_brute_force_along_each_packaged_scene(name):
     for _ in range(samples):
         w.step(per)
         ref = reference.impulses(m, w.state.x, pairs)
+        if len(m.plane_names):  # the World's impulses include the planes' (Eq. 4 from the mirror image)
+            ref = ref + reference.plane_impulses(m, w.state.x)
         np.testing.assert_allclose(w.impulses(), ref, rtol=0, atol=1e-12, err_msg=f"{name} at step {w.state.step}")
 
 

@@ -3,7 +3,9 @@
 The brute-force side takes its collision pairs from the scene file's own rules, written out here
 (collisions, collide, self_collision), not from the compiled model, so a bug in compiling the rules
 cannot hit both sides; it steps with the reference impulses over every allowed pair (reference.py,
-Appendix A's move()). Both sides run symplectic Euler at dt = tau.
+Appendix A's move()), plus the reference plane impulses where the scene has planes. Both sides run
+symplectic Euler at dt = tau. A scene written with parts (use, pose, shape, planes) is first written out
+as plain components by the loader's expansion (checked against the written-out form in test_parts.py).
 """
 from itertools import combinations
 
@@ -18,8 +20,9 @@ TOL = 1e-12  # max |x_list - x_brute| over all atoms, at every step up to the ho
 # steps compared: the scene's whole run, except where contacts make the two runs diverge chaotically
 # from round-off (sums in another order): there the horizon stops before the first 1e-12 difference
 # (measured: 4.6's strings differ by 5e-15 at step 1000, 1.5e-12 at 1460, 9e-9 at 2000, 2 at 4000);
+# gripper_lift, run without its controller (the palm drops onto the ball), first exceeds 1e-12 at step 505;
 # every other packaged scene stays within 1e-12 over its whole run
-HORIZON = {"paper_4_6_nonrigid_strings": 1400}
+HORIZON = {"paper_4_6_nonrigid_strings": 1400, "gripper_lift": 480}
 
 
 def _count(c: dict) -> int:
@@ -59,9 +62,20 @@ def _component_bonds(c: dict, start: int) -> set:
     raise AssertionError(f"bonds form {b!r}: extend this test")
 
 
+def _plain(path) -> dict:
+    """The scene's YAML; a scene with parts written out as plain components (leaf names, positions)."""
+    from atom_previz.engine import parts, scene
+
+    data = yaml.safe_load(open(path))
+    if not parts.uses_parts(data):
+        return data
+    return parts.expand(scene._Ctx(str(path)), data, load_part=scene._read_part, context=scene._Ctx,
+                        generate=scene._generate, max_atoms=scene.MAX_ATOMS).data
+
+
 def brute_pairs(path) -> list:
     """Every pair (i < k) the scene file lets collide, by its rules read from the YAML."""
-    data = yaml.safe_load(open(path))
+    data = _plain(path)
     if "components" not in data:  # explicit form: `collisions` is `all` (unbonded pairs) or a pair list
         n = len(data["atoms"]["positions"])
         col = data.get("collisions", [])
@@ -70,8 +84,11 @@ def brute_pairs(path) -> list:
             return [p for p in combinations(range(n), 2) if p not in bonded]
         return sorted({tuple(sorted((int(i), int(k)))) for i, k in col})
     comps = data["components"]
-    assert "links" not in data, "links: extend this test"
     starts = np.cumsum([0] + [_count(c) for c in comps])
+    names = [c["name"] for c in comps]
+    linked = {tuple(sorted((int(starts[names.index(a)]) + i % _count(comps[names.index(a)]),
+                            int(starts[names.index(b)]) + k % _count(comps[names.index(b)]))))
+              for a, i, b, k, *_ in data.get("links", [])}  # links are bonds: listed pairs collide except them
     pairs = set()
     for a, c in enumerate(comps):  # within a component: self_collision
         s0, n = int(starts[a]), _count(c)
@@ -92,7 +109,7 @@ def brute_pairs(path) -> list:
                else [tuple(sorted(([c["name"] for c in comps].index(a), [c["name"] for c in comps].index(b))))
                      for a, b in collide])
     for a, b in between:
-        pairs |= {(i, k) for i in range(starts[a], starts[a + 1]) for k in range(starts[b], starts[b + 1])}
+        pairs |= {(i, k) for i in range(starts[a], starts[a + 1]) for k in range(starts[b], starts[b + 1])} - linked
     return sorted(pairs)
 
 
@@ -100,7 +117,12 @@ def brute_step(m, x, v, pairs: np.ndarray):
     """reference.paper_step over every allowed pair, given only those in contact: the others' Eq. 4 impulse
     is exactly zero, and adding zeros changes no sum (this keeps the 4.6 strings' 8,800 pairs cheap)."""
     d = x[pairs[:, 1]] - x[pairs[:, 0]]
-    return reference.paper_step(m, x, v, pairs[np.einsum("ij,ij->i", d, d) < 4.0])
+    touching = pairs[np.einsum("ij,ij->i", d, d) < 4.0]
+    if not len(m.plane_names):
+        return reference.paper_step(m, x, v, touching)
+    j = reference.impulses(m, x, touching) + reference.plane_impulses(m, x) - m.damping[:, None] * v
+    v = v + j + m.tau * m.gravity  # paper_step with the planes' impulses
+    return x + m.tau * v, v
 
 
 def _compare(name, steps):
