@@ -126,3 +126,25 @@ def test_the_controller_node_drives_the_sim_node_to_lift():
         codes = [stop(p) for p in (ctl, sim)]
     for _, _, err in codes:
         assert "Traceback" not in err, err
+
+
+def test_the_tutorial_builds_the_packaged_scene(tmp_path):
+    """docs/tutorial.md's files (written out as a reader would) give the packaged gripper_lift model."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    doc = (root / "docs" / "tutorial.md").read_text()
+    files = dict((m.group(1), m.group(2)) for m in re.finditer(r"```yaml\n# (\S+)\n(.*?)```", doc, re.S))
+    assert sorted(files) == ["finger.yaml", "gripper.yaml", "lift.yaml", "scene.yaml"]
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    assert files["finger.yaml"] == (root / "config/parts/finger.yaml").read_text()
+    assert files["gripper.yaml"] == (root / "config/parts/gripper.yaml").read_text()
+    mine, packaged = load_scene(tmp_path / "scene.yaml"), load_scene("gripper_lift")
+    assert np.array_equal(mine.x0, packaged.x0) and np.array_equal(mine.bonds, packaged.bonds)
+    assert [a.name for a in mine.actuators] == [a.name for a in packaged.actuators]
+    a, b = Script.load(str(tmp_path / "lift.yaml")), Script.load("gripper_lift")
+    assert a.times == b.times and a.scene == str(tmp_path / "scene.yaml")
+    assert all(k1 == k2 and all(np.array_equal(o1[k], o2[k]) for k in o1)
+               for o1, o2 in zip(a.offsets, b.offsets) for k1, k2 in [(sorted(o1), sorted(o2))])
