@@ -218,7 +218,7 @@ def whole_runs(w: World, steps: int, reps: int) -> float:
 def grid_only(w: World) -> World:
     """The world with its small-scene all-pairs build switched off (the grid build, as for big scenes)."""
     w._allow = np.zeros((0, 0))
-    w._pack(w._system.blocks.parallel)
+    w._pack(w._parallel)
     return w
 
 

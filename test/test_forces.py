@@ -150,7 +150,7 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
         w._ensure_neighbors()
         sy = w._system
         x, v = w.state.x, w.state.v
-        assert not sy.blocks.parallel and sy.verlet.meta[neighbors.META_PAIRS] == len(w.neighbor_pairs())
+        assert sy.blocks is None and sy.verlet.meta[neighbors.META_PAIRS] == len(w.neighbor_pairs())
         j = np.zeros_like(x)
         forces.impulses(x, sy.bonds, sy.verlet.nbr, sy.verlet.nbr_n, j)
         # pushed atoms; and no push at all (ext all +0.0: the kick does not read it), gravity with a -0.0

@@ -37,13 +37,13 @@ build lists pairs within, and whether `skin: auto` moves it)."""
 
 SmallBuild = namedtuple("SmallBuild", "allow sbuf hit hidx")
 SmallBuild.__doc__ = """The all-pairs build of a small scene (neighbors.build_small): allow (m, m), 0.0 where two
-members may collide, inf where not ((0, 0): the scene uses the grid build); its work arrays sbuf,
-hit, hidx (written)."""
+members may collide, inf where not; its work arrays sbuf, hit, hidx (written). System.small is None
+for a scene that uses the grid build."""
 
-ParallelBlocks = namedtuple("ParallelBlocks", "parallel bounds")
-ParallelBlocks.__doc__ = """How a step is shared out: parallel (bool) picks the parallel kernels (the list build of
-upper rows, forces.block_step_parallel); bounds: T + 1 ascending atom indices, the T blocks of
-moving atoms of the block step (T = 1 serially; bounds[-1] = FixedAtoms.moving)."""
+ParallelBlocks = namedtuple("ParallelBlocks", "bounds")
+ParallelBlocks.__doc__ = """How a parallel step is shared out (System.blocks is None serially): bounds, T + 1
+ascending atom indices, the T blocks of moving atoms of forces.block_step_parallel (bounds[-1] = the
+number of moving atoms)."""
 
 FixedAtoms = namedtuple("FixedAtoms", "moving bonds members cells pairs meta")
 FixedAtoms.__doc__ = """The atoms that never move (`fixed: true`), in the kernels' order after the moving ones:
@@ -61,7 +61,9 @@ the side the atoms live on (laws.plane_impulse). (0, 3) without planes."""
 System = namedtuple("System", "bonds bond_pairs rules verlet cells small blocks fixed planes")
 System.__doc__ = """What a force evaluation needs: Bonds, BondPairs, CollisionRules, VerletList, CellGrid,
 SmallBuild, ParallelBlocks, FixedAtoms and Planes. forces.evaluate(x, system, out) keeps the list
-valid and sums the impulses."""
+valid and sums the impulses. What a scene does not use is None, so numba compiles only its path
+(forces.pair_step): small for the grid build, blocks when serial, fixed and planes (both) without
+fixed atoms and planes."""
 
 Work = namedtuple("Work", "j j_cached xs vs kx kv")
 Work.__doc__ = """The integrators' (n, 3) work arrays (written); those an integrator does not use are (0, 3)

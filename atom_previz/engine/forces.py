@@ -488,6 +488,42 @@ def count_fixed_contacts(x, pairs, n_pairs):
 
 
 @njit(cache=True)
+def n_moving(fixed, n):
+    """The atoms that move, the first of the kernels' order: all n without fixed atoms (fixed None), else
+    fixed.moving (data.FixedAtoms)."""
+    if fixed is None:
+        return n
+    return fixed.moving
+
+
+# The kernels a scene needs are chosen by its data's types, when numba compiles: data.System holds None
+# for what the scene lacks (small: the grid build; blocks: serial; fixed, planes: neither), and each
+# helper below tests its arguments against None, which numba resolves at compile time. A scene compiles
+# only its own path: serial or parallel, all-pairs or grid build, with or without the fixed and plane terms.
+@njit(cache=True, error_model="numpy")
+def pair_step(x, bonds, pairs, n_pairs, pair_gap, blocks, vo, v, damping, gravity, ext, s, dt, vmax2, x_out,
+              euler, push, qhi, qlo, fixed, planes):
+    """One euler / symplectic_euler step from the Verlet pairs: step_pairs serially (blocks None), else
+    block_step_parallel over blocks.bounds (data.ParallelBlocks); the same bits either way."""
+    if blocks is None:
+        return step_pairs(x, bonds, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt, vmax2, x_out,
+                          push, qhi, qlo, fixed, planes)
+    return block_step_parallel(x, bonds, pairs, n_pairs, pair_gap, blocks.bounds, vo, True, v, damping, gravity,
+                               ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, fixed, planes)
+
+
+@njit(cache=True, error_model="numpy")
+def _pair_impulses(x, bonds, pairs, n_pairs, pair_gap, blocks, out, fixed, planes):
+    """out = the impulse sums from the Verlet pairs: pair_sums serially (blocks None), else in parallel over
+    blocks (block_step_parallel without its kick); the same bits either way."""
+    if blocks is None:
+        pair_sums(x, bonds, pairs, n_pairs, out, fixed, planes)
+    else:
+        block_step_parallel(x, bonds, pairs, n_pairs, pair_gap, blocks.bounds, out, False, out, bonds.rest,
+                            bonds.rest, out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0, fixed, planes)
+
+
+@njit(cache=True)
 def ensure_list(x, system):
     """Keep the Verlet list valid for x; False if it needs wider rows or more pairs (the caller grows them)."""
     verlet = system.verlet
@@ -506,13 +542,18 @@ def ensure_list(x, system):
 
 @njit(cache=True)
 def build_list(x, system):
-    """One list build: all pairs for a small scene (system.small.allow non-empty), else the grid build: in
-    parallel (system.blocks.parallel) the gather build of the rows' upper halves, serially the build that
-    examines each pair once (the same rows and margins)."""
+    """One list build: all pairs for a small scene (system.small, data.SmallBuild), else the grid build: in
+    parallel (system.blocks) the gather build of the rows' upper halves, serially the build that examines
+    each pair once (the same rows and margins)."""
+    return _build(x, system, system.small, system.blocks)
+
+
+@njit(cache=True)
+def _build(x, system, small, blocks):
     cutoff = system.cells.grid[neighbors.GRID_CUTOFF]
-    if system.small.allow.shape[0] > 0:
-        return neighbors.build_small(x, system.rules.members, cutoff, system.small, system.verlet)
-    if system.blocks.parallel:
+    if small is not None:
+        return neighbors.build_small(x, system.rules.members, cutoff, small, system.verlet)
+    if blocks is not None:
         return neighbors.build_parallel(x, system.rules, system.bonds, cutoff, system.verlet, system.cells, True)
     return neighbors.build(x, system.rules, system.bonds, cutoff, system.verlet, system.cells)
 
@@ -527,21 +568,7 @@ def evaluate(x, system, out):
     if not ensure_list(x, system):
         return False
     meta = system.verlet.meta
-    # without fixed atoms and planes, the kernels compiled without their terms (a measurably cheaper step)
-    plain = system.fixed.moving == x.shape[0] and system.planes.point.shape[0] == 0
-    if system.blocks.parallel and plain:  # pair_sums' result, in parallel over blocks of atoms
-        block_step_parallel(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS],
-                            meta[neighbors.META_GAP], system.blocks.bounds, out, False, out, system.bonds.rest,
-                            system.bonds.rest, out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0)
-    elif system.blocks.parallel:
-        block_step_parallel(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS],
-                            meta[neighbors.META_GAP], system.blocks.bounds, out, False, out, system.bonds.rest,
-                            system.bonds.rest, out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0, system.fixed,
-                            system.planes)
-    elif plain:  # impulses()'s result, bit for bit, each pair once, from the pairs ensure_list wrote
-        pair_sums(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS], out)
-    else:
-        pair_sums(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS], out, system.fixed,
-                  system.planes)
+    _pair_impulses(x, system.bond_pairs, system.verlet.pairs, meta[neighbors.META_PAIRS], meta[neighbors.META_GAP],
+                   system.blocks, out, system.fixed, system.planes)
     meta[neighbors.META_EVALS] += 1
     return True

@@ -43,7 +43,7 @@ def euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     if not forces.evaluate(x, system, j):
         return False
     s = dt / tau
-    for i in range(system.fixed.moving):
+    for i in range(forces.n_moving(system.fixed, x.shape[0])):
         m = damping[i]
         for d in range(3):
             x1[i, d] = x[i, d] + dt * v[i, d]
@@ -59,7 +59,7 @@ def symplectic_euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     if not forces.evaluate(x, system, j):
         return False
     s = dt / tau
-    for i in range(system.fixed.moving):
+    for i in range(forces.n_moving(system.fixed, x.shape[0])):
         m = damping[i]
         for d in range(3):
             vn = v[i, d] + s * (j[i, d] + damping_impulse(m, v[i, d])) + dt * (gravity[d] + ext[i, d])
@@ -82,7 +82,7 @@ def velocity_verlet(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
         meta[META_FCACHE] = 1
     h = 0.5 * dt / tau
     hd = 0.5 * dt
-    n = system.fixed.moving
+    n = forces.n_moving(system.fixed, x.shape[0])
     for i in range(n):
         m = damping[i]
         for d in range(3):
@@ -127,7 +127,7 @@ def rk4(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     vs = ws.vs
     kx = ws.kx
     kv = ws.kv
-    n = system.fixed.moving
+    n = forces.n_moving(system.fixed, x.shape[0])
     xf = x.reshape(-1)
     vf = v.reshape(-1)
     xsf = xs.reshape(-1)

@@ -1,9 +1,13 @@
 """Compiling one kernel source into several numba kernels (serial and parallel, or one per callee)."""
 from __future__ import annotations
 
+import os
 import types
+from contextlib import contextmanager
 
 from numba import njit
+
+CACHE_LOCK = "numba-save.lock"  # beside each cache index: who holds it may change the cache's files
 
 
 def _copy(py_func, name: str, globals_: dict):
@@ -41,3 +45,37 @@ def with_globals(py_func, suffix: str, **bindings):
     g = dict(py_func.__globals__)
     g.update(bindings)
     return njit(cache=True, nogil=True)(_copy(py_func, f"{py_func.__name__}_{suffix}", g))
+
+
+@contextmanager
+def cache_lock(folder: str):
+    """An exclusive lock on folder/CACHE_LOCK, across processes (released on exit); no-op without fcntl."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        yield
+        return
+    os.makedirs(folder, exist_ok=True)
+    with open(os.path.join(folder, CACHE_LOCK), "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        yield
+
+
+def lock_cache_saves() -> None:
+    """Make numba's on-disk cache safe for several processes compiling the same function at once (a sim and
+    its controller, the test workers): numba's save loads the function's index, picks a data file name and
+    writes both, so two saves at once can take the same name and leave an index entry pointing at the other
+    signature's code. Each save runs under cache_lock of its folder."""
+    from numba.core import caching
+
+    cls = caching.IndexDataCacheFile
+    if getattr(cls.save, "locked", False):
+        return
+    unlocked = cls.save
+
+    def save(self, key, data):
+        with cache_lock(self._cache_path):
+            unlocked(self, key, data)
+
+    save.locked = True
+    cls.save = save

@@ -460,7 +460,10 @@ def build_fixed(x, rules, bonds, cutoff, verlet, fixed):
     ascending. Its allowance x_ref[i, 3] becomes the smaller of the build's and the full gap to its nearest
     fixed partner left out (a fixed partner does not move: the moving atom may close all of it).
     Fixed-fixed pairs are never examined. False (the list marked invalid, fixed.meta[FIXED_NEED] the count)
-    when fixed.pairs has too few columns: the caller grows it. Cost: the moving members only."""
+    when fixed.pairs has too few columns: the caller grows it. Cost: the moving members only. fixed None
+    (a scene without fixed atoms): nothing to do, and nothing of it compiled."""
+    if fixed is None:
+        return True
     members, group, group_index, rule, self_gap, pair_start, pair_other = rules
     bond_start = bonds.start
     bond_other = bonds.other

@@ -75,7 +75,7 @@ def _run_steps(n_steps, x, v, xb, vb, system, ws, damping, gravity, ext, tau, dt
         if not take_step(xa, va, xo, vo, system, ws, damping, gravity, ext, tau, dt):  # noqa: F821 (with_globals)
             status = STATUS_GROW
             break
-        if _bad_atoms(xo, vo, vmax2, fault, system.fixed.moving) > 0:
+        if _bad_atoms(xo, vo, vmax2, fault, forces.n_moving(system.fixed, xo.shape[0])) > 0:
             fault[0] = done
             status = STATUS_FAULT
             break
@@ -115,9 +115,7 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
     bonds = system.bond_pairs
     fixed = system.fixed
     planes = system.planes
-    nm = fixed.moving  # the atoms that move (the fixed ones, numbered last, are never integrated)
-    plain = nm == x.shape[0] and planes.point.shape[0] == 0  # no fixed atoms nor planes: the kernels without them
-    par = system.blocks.parallel
+    nm = forces.n_moving(fixed, x.shape[0])  # the atoms that move (the fixed ones, numbered last, are never integrated)
     s = dt / tau
     vmax2 = max_speed * max_speed
     if neighbors.needs_rebuild(x, x_ref, members, meta):  # the state may have been set directly
@@ -154,21 +152,9 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
         # the step reports how many new squared speeds exceed qhi and qlo: the smallest of qlo, qhi and
         # the exact maximum (a pass of its own, when some exceed qhi) bounds them
         qlo = qhi / QBOUND_STEP
-        if par and plain:  # the same step in parallel over blocks of atoms
-            nbad, nhi, nlo = forces.block_step_parallel(xa, bonds, system.verlet.pairs, meta[META_PAIRS],
-                                                        meta[neighbors.META_GAP], system.blocks.bounds, vo, True, va,
-                                                        damping, gravity, ext, s, dt, vmax2, xo, euler, push, qhi, qlo)
-        elif par:
-            nbad, nhi, nlo = forces.block_step_parallel(xa, bonds, system.verlet.pairs, meta[META_PAIRS],
-                                                        meta[neighbors.META_GAP], system.blocks.bounds, vo, True, va,
-                                                        damping, gravity, ext, s, dt, vmax2, xo, euler, push, qhi, qlo,
-                                                        fixed, planes)
-        elif plain:
-            nbad, nhi, nlo = forces.step_pairs(xa, bonds, system.verlet.pairs, meta[META_PAIRS], vo, euler, va,
-                                               damping, gravity, ext, s, dt, vmax2, xo, push, qhi, qlo)
-        else:
-            nbad, nhi, nlo = forces.step_pairs(xa, bonds, system.verlet.pairs, meta[META_PAIRS], vo, euler, va,
-                                               damping, gravity, ext, s, dt, vmax2, xo, push, qhi, qlo, fixed, planes)
+        nbad, nhi, nlo = forces.pair_step(xa, bonds, system.verlet.pairs, meta[META_PAIRS], meta[neighbors.META_GAP],
+                                          system.blocks, vo, va, damping, gravity, ext, s, dt, vmax2, xo, euler, push,
+                                          qhi, qlo, fixed, planes)
         if nlo == 0:
             qmax = qlo
             qhi = qlo  # speeds fell: a tighter bound next step
@@ -260,7 +246,7 @@ def _record_fault(euler, x, v, J, dt, vmax2, fault, done):
     fault[0] = done
 
 
-run_inplace = njit(cache=True, nogil=True)(_run_inplace)  # serial or parallel kernels by system.blocks.parallel
+run_inplace = njit(cache=True, nogil=True)(_run_inplace)  # compiled per System type: only the kernels it needs
 # the generic loop, one compiled copy per integrator kernel (a new entry in integrators.METHODS gets its own)
 RUN_STEPS = {m.name: with_globals(_run_steps, m.name, take_step=m.kernel) for m in integrators.METHODS.values()}
 
@@ -499,19 +485,24 @@ class World:
         return [int(a) if self._perm is None else int(self._perm[a]) for a in atoms]
 
     def _pack(self, parallel: bool) -> None:
-        """The kernels' named data (data.System), from this world's arrays: the one place it is built."""
+        """The kernels' named data (data.System), from this world's arrays: the one place it is built. What the
+        scene lacks is None (forces.pair_step): the grid build has no SmallBuild, a serial step no
+        ParallelBlocks, a scene without fixed atoms and planes neither FixedAtoms nor Planes."""
         m = self._m
         nm = self._moving
         blocks = max(1, min(numba.get_num_threads(), nm)) if parallel else 1
         bounds = (np.arange(blocks + 1, dtype=np.int64) * nm) // blocks  # the parallel step's blocks of moving atoms
+        terms = nm < m.n_atoms or self._planes.point.shape[0] > 0  # the fixed and plane terms, or none
+        self._parallel = bool(parallel)
         self._system = System(
             bonds=self._bonds, bond_pairs=self._bond_pairs, rules=self._rules,
             verlet=VerletList(float(m.skin), self._x_ref, self._nbr, self._nbr_n, self._pairs, self._meta),
             cells=CellGrid(self._cell_start, self._cell_atoms, self._grid),
-            small=SmallBuild(self._allow, self._sbuf, self._hit, self._hidx),
-            blocks=ParallelBlocks(bool(parallel), bounds),
-            fixed=FixedAtoms(nm, self._anchors, self._fmembers, self._fcells, self._fpairs, self._fmeta),
-            planes=self._planes)
+            small=SmallBuild(self._allow, self._sbuf, self._hit, self._hidx) if self._allow.shape[0] > 0 else None,
+            blocks=ParallelBlocks(bounds) if parallel else None,
+            fixed=FixedAtoms(nm, self._anchors, self._fmembers, self._fcells, self._fpairs, self._fmeta)
+            if terms else None,
+            planes=self._planes if terms else None)
 
     def _use_parallel(self) -> bool:
         if self.parallel is not None:
@@ -528,19 +519,19 @@ class World:
             self._fmeta[FIXED_NEED] = 0
             self._meta[META_VALID] = 0
             self._meta[META_FCACHE] = 0
-            self._pack(self._system.blocks.parallel)
+            self._pack(self._parallel)
             return
         pairs = int(self._meta[META_PAIRS])
         if pairs >= self._pairs.shape[1]:  # the rows were built: list their pairs again, no new build
             self._pairs = None
             self._pairs = np.zeros((2, pairs + pairs // 16 + 64), dtype=np.int32)  # slack: 10^6 atoms < 300 B each
-            self._pack(self._system.blocks.parallel)
+            self._pack(self._parallel)
             if neighbors.upper_pairs(self._system.verlet):
                 self._meta[META_VALID] = 1
             return
         need = int(self._meta[META_NEED])
         width = max(need + max(4, need // 4), self._nbr.shape[1] + 1)
-        par = self._system.blocks.parallel
+        par = self._parallel
         self._nbr = self._system = None  # free the old rows first (peak memory of big scenes)
         self._nbr = np.zeros((self._m.n_atoms, width), dtype=np.int32)
         self._meta[META_VALID] = 0
@@ -579,7 +570,7 @@ class World:
         method = integrators.METHODS[self.model.integrator]
         run_steps = RUN_STEPS[method.name]
         par = self._use_parallel()
-        if par != self._system.blocks.parallel:
+        if par != self._parallel:
             self._pack(par)
         st = self.state
         x, v, force = self._kernel_state()
