@@ -16,10 +16,10 @@ $(STAMP): requirements.txt constraints.txt setup.py Makefile
 	$(PY) -m atom_previz warmup
 	touch $(STAMP)
 
-# lint first (ruff.toml), then the tests
+# lint first (ruff.toml), then the tests on both cores (pytest-xdist: two workers, each test file on one)
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2 --dist loadfile
 
 # the ROS 2 node on the default scene (config/sim.yaml); extra flags: make sim ARGS="--rtf 0.5"
 sim: $(STAMP)
