@@ -407,8 +407,10 @@ def test_colcon_build_installs_a_working_sim(tmp_path):
     assert (share / "config" / "scenes" / "paper_4_6_nonrigid_strings.yaml").is_file()
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "atom_previz").is_file()
     site = next((prefix / "lib").glob("python3*/site-packages"))
-    # reuse the numba cache of the (byte-identical, same-mtime) source tree if there is one; else it compiles
-    for f in (ROOT / "atom_previz").rglob("__pycache__/*.nb[ic]"):
+    # reuse the numba cache of the (byte-identical, same-mtime) source tree if there is one, with the stamp that
+    # says which sources it was compiled from (without it the engine drops the cache); else it compiles
+    cache = ROOT / "atom_previz"
+    for f in [*cache.rglob("__pycache__/*.nb[ic]"), *cache.rglob("__pycache__/numba-sources.sha1")]:
         dest = site / f.relative_to(ROOT)
         dest.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(f, dest)
