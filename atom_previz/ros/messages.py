@@ -4,7 +4,7 @@ Every builder takes the header stamp (a builtin_interfaces/Time, or a float of
 seconds, e.g. ``state.time``) and a frame id, and never loops over atoms in
 Python. The two big messages come in two flavours:
 
-* ``marker_array_cdr`` / ``point_cloud_cdr`` return the serialized message
+* ``marker_array_cdr`` / ``point_cloud_cdr`` / ``pose_array_cdr`` return the serialized message
   (CDR bytes, exactly what ``rclpy.serialization.serialize_message`` gives),
   assembled with numpy from a per-model template. Publish them with
   ``publisher.publish(data)`` or write them straight into an MCAP/rosbag2 file.
@@ -14,7 +14,8 @@ Python. The two big messages come in two flavours:
   same bytes) for code that wants to inspect or modify them.
 
 ``cloud_array(msg_or_bytes)`` decodes a cloud back into a numpy structured
-array (for tests, players and controllers).
+array (for tests, players and controllers); ``pose_arrays(msg_or_bytes)`` a PoseArray
+into (positions, quaternions).
 
 Units are the scene's: positions in atom radii, velocities in radii per time
 unit (REP-103 frame ``world``, z up).
@@ -30,20 +31,25 @@ from collections import OrderedDict
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, PoseArray
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-__all__ = ["CLOUD_DTYPE", "CLOUD_FIELDS", "ATOM_DIAMETER", "BONDS_NS", "time_msg", "to_seconds",
-           "component_colors", "marker_array", "marker_array_cdr", "point_cloud", "point_cloud_cdr",
-           "cloud_array", "clock", "diagnostics"]
+__all__ = ["CLOUD_DTYPE", "CLOUD_FIELDS", "ATOM_DIAMETER", "BONDS_NS", "PLANES_NS", "time_msg", "to_seconds",
+           "component_colors", "marker_colors", "marker_array", "marker_array_cdr", "point_cloud", "point_cloud_cdr",
+           "cloud_array", "pose_array", "pose_array_cdr", "pose_arrays", "clock", "diagnostics"]
 
 ATOM_DIAMETER = 2.0  # atoms have radius 1 (collisions at distance 2, Eq. 4)
 BONDS_NS = "_bonds"  # namespace of the optional LINE_LIST of bonds
 BOND_WIDTH = 0.1
+PLANES_NS = "_planes"  # namespace of the planes' CUBE markers (id = the plane's index)
+PLANE_THICKNESS = 0.1  # a plane's cube: this thin, its top face on the plane
+PLANE_MARGIN = 10.0  # radii the cube reaches beyond the scene's initial atoms on each side
+PLANE_RGBA = (0.7, 0.7, 0.7, 0.5)
+FIXED_GREY, FIXED_TINT = 0.6, 0.35  # a fixed component: its colour, 35 % of it mixed into grey 0.6
 
 # --- PointCloud2 layout: little-endian, 32 bytes per point ---------------------------------------
 CLOUD_FIELDS = (("x", 0, PointField.FLOAT32), ("y", 4, PointField.FLOAT32), ("z", 8, PointField.FLOAT32),
@@ -54,8 +60,9 @@ CLOUD_DTYPE = np.dtype({"names": ["x", "y", "z", "vx", "vy", "vz", "atom", "comp
                         "offsets": [0, 4, 8, 12, 16, 20, 24, 28], "itemsize": 32})
 POINT_STEP = 32
 
+# tab10 without its grey (grey marks what never moves: fixed components, planes)
 _PALETTE = [(0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
-            (0.58, 0.40, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.50, 0.50, 0.50),
+            (0.58, 0.40, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76),
             (0.74, 0.74, 0.13), (0.09, 0.75, 0.81)]
 
 # sentinels used to find where the varying parts lie in a serialized template
@@ -84,13 +91,52 @@ def _stamp_bytes(stamp) -> bytes:
 
 
 def component_colors(n: int) -> np.ndarray:
-    """(n, 3) RGB in [0, 1]: a distinct colour per component (tab10, then golden-ratio hues)."""
+    """(n, 3) RGB in [0, 1]: a distinct colour per component index, the same in every run (tab10 without
+    grey, then golden-ratio hues)."""
     out = np.empty((n, 3))
     for c in range(n):  # per component, not per atom
         if c < len(_PALETTE):
             out[c] = _PALETTE[c]
         else:
             out[c] = colorsys.hsv_to_rgb((c * 0.618033988749895) % 1.0, 0.65, 0.9)
+    return out
+
+
+def marker_colors(model) -> np.ndarray:
+    """(C, 3) the markers' colour of each component: component_colors, greyed for fixed components."""
+    rgb = component_colors(len(model.components))
+    fixed = np.array([bool(model.fixed[c.start:c.stop].all()) for c in model.components], dtype=bool)
+    rgb[fixed] = FIXED_TINT * rgb[fixed] + (1.0 - FIXED_TINT) * FIXED_GREY
+    return rgb
+
+
+def _plane_markers(model, header) -> list:
+    """One thin CUBE per plane (ns _planes, id = index, text = name): top face on the plane, centred on the
+    initial atoms' centroid projected onto it, reaching PLANE_MARGIN beyond them."""
+    from atom_previz.engine.poses import quaternions, shortest_arc
+
+    out = []
+    if model.plane_point.shape[0] == 0:
+        return out
+    x0 = np.asarray(model.x0, dtype=np.float64)
+    centre = x0.mean(axis=0)
+    n = np.asarray(model.plane_normal, dtype=np.float64)
+    q = quaternions(shortest_arc(np.tile([0.0, 0.0, 1.0], (n.shape[0], 1)), n))  # local z -> the normal
+    for k, (point, normal) in enumerate(zip(np.asarray(model.plane_point, dtype=np.float64), n)):
+        on = centre - ((centre - point) @ normal) * normal  # the centroid projected onto the plane
+        d = x0 - on
+        reach = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d) - (d @ normal) ** 2, initial=0.0)))
+        side = 2.0 * (reach + PLANE_MARGIN)
+        m = Marker(header=header, ns=PLANES_NS, id=k, type=Marker.CUBE, action=Marker.ADD,
+                   text=str(model.plane_names[k]) if k < len(model.plane_names) else "")
+        c = on - 0.5 * PLANE_THICKNESS * normal
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in c)
+        m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = \
+            (float(v) for v in q[k])
+        m.scale.x = m.scale.y = side
+        m.scale.z = PLANE_THICKNESS
+        m.color = ColorRGBA(r=PLANE_RGBA[0], g=PLANE_RGBA[1], b=PLANE_RGBA[2], a=PLANE_RGBA[3])
+        out.append(m)
     return out
 
 
@@ -146,7 +192,7 @@ def _point_bytes(p: Point) -> bytes:
 
 
 def _marker_template(model, frame_id: str, bonds: bool) -> list:
-    colors = component_colors(len(model.components))
+    colors = marker_colors(model)
     header = Header(stamp=Time(sec=_SEC, nanosec=_NSEC), frame_id=frame_id)
     arr = MarkerArray()
     marks = []
@@ -168,6 +214,10 @@ def _marker_template(model, frame_id: str, bonds: bool) -> list:
         # the sequence length (1) sits 4 or 8 bytes before the first double; replace both
         marks.append((_STAMP_BYTES, "stamp"))
         marks.append((_point_bytes(sp), what))
+        if k == len(model.components) - 1:  # the planes after the components, before the bonds
+            for pm in _plane_markers(model, header):
+                arr.markers.append(pm)
+                marks.append((_STAMP_BYTES, "stamp"))
     data = serialize_message(arr)
     pieces = _split(data, marks)
     # turn each points piece into ("points", what) and strip the length field (uint32 1) before it
@@ -190,9 +240,10 @@ def _marker_template(model, frame_id: str, bonds: bool) -> list:
 
 
 def marker_array_cdr(model, state, stamp, frame_id: str = "world", bonds: bool = False) -> bytes:
-    """Serialized visualization_msgs/MarkerArray: one SPHERE_LIST per component (ns = its name,
-    id = its index, scale 2.0 = atom diameter, a distinct colour each), plus a LINE_LIST of bonds
-    (ns ``_bonds``) when ``bonds`` is true."""
+    """Serialized visualization_msgs/MarkerArray: one SPHERE_LIST per component (ns = its full name,
+    e.g. ``gripper/finger_left``, id = its index, scale 2.0 = atom diameter, a distinct colour each,
+    greyed when fixed), one thin CUBE per plane (ns ``_planes``, id = its index, text = its name),
+    plus a LINE_LIST of bonds (ns ``_bonds``) when ``bonds`` is true."""
     tmpl = _cached(("markers", id(model), frame_id, bool(bonds)), model,
                    lambda: _marker_template(model, frame_id, bool(bonds)))
     sb = _stamp_bytes(stamp)
@@ -288,6 +339,50 @@ def cloud_array(cloud) -> np.ndarray:
     if names != list(CLOUD_DTYPE.names) or cloud.point_step != POINT_STEP or cloud.is_bigendian:
         raise ValueError(f"not an atom_previz cloud (fields {names}, point_step {cloud.point_step})")
     return np.frombuffer(cloud.data, dtype=CLOUD_DTYPE, count=cloud.width * cloud.height)
+
+
+# --- PoseArray ----------------------------------------------------------------------------------------
+_POSE_HEADS: dict = {}  # frame_id -> serialized PoseArray bytes before its poses' count
+
+
+def _pose_head(frame_id: str) -> bytes:
+    head = _POSE_HEADS.get(frame_id)
+    if head is None:
+        empty = serialize_message(PoseArray(header=Header(stamp=Time(sec=_SEC, nanosec=_NSEC), frame_id=frame_id)))
+        end = 4 + 8 + 4 + len(frame_id.encode()) + 1  # header bytes, stamp, frame_id's length, text and NUL
+        head = empty[:end] + bytes(len(empty) - 4 - end)  # then the padding (zeroed) and the count (0)
+        if head[4:12] != _STAMP_BYTES:  # pragma: no cover - CDR layout changed
+            raise RuntimeError("message template: PoseArray stamp not found")
+        _POSE_HEADS[frame_id] = head
+    return head
+
+
+def pose_array_cdr(model, state, stamp, frame_id: str = "world") -> bytes:
+    """Serialized geometry_msgs/PoseArray: one pose per component in scene order, its centroid and the
+    rotation that best maps its initial atoms onto the current ones (engine/poses.py, Kabsch)."""
+    from atom_previz.engine.poses import component_poses
+
+    poses = component_poses(model, state.x)
+    rows = np.concatenate([poses.positions, poses.quaternions()], axis=1)  # x y z, qx qy qz qw
+    head = _pose_head(frame_id)
+    pad = b"\x00" * ((-(len(head))) % 8)  # doubles align to 8 from the data's start (after 4 header bytes)
+    return b"".join((head[:4], _stamp_bytes(stamp), head[12:], struct.pack("<I", rows.shape[0]), pad,
+                     np.ascontiguousarray(rows, dtype="<f8").tobytes()))
+
+
+def pose_array(model, state, stamp, frame_id: str = "world") -> PoseArray:
+    """The PoseArray of ``pose_array_cdr`` as a message object."""
+    return deserialize_message(pose_array_cdr(model, state, stamp, frame_id), PoseArray)
+
+
+def pose_arrays(poses) -> tuple[np.ndarray, np.ndarray]:
+    """A PoseArray (message or CDR bytes) -> (positions (C, 3), quaternions (C, 4) x, y, z, w)."""
+    if isinstance(poses, (bytes, bytearray, memoryview)):
+        poses = deserialize_message(bytes(poses), PoseArray)
+    p = np.array([[q.position.x, q.position.y, q.position.z] for q in poses.poses], dtype=np.float64).reshape(-1, 3)
+    o = np.array([[q.orientation.x, q.orientation.y, q.orientation.z, q.orientation.w] for q in poses.poses],
+                 dtype=np.float64).reshape(-1, 4)
+    return p, o
 
 
 # --- clock and diagnostics ---------------------------------------------------------------------------------
