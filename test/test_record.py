@@ -25,8 +25,8 @@ from atom_previz.record.writer import Recorder  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 NS = "/atom_previz"
-TOPICS = [f"{NS}/markers", f"{NS}/cloud", "/clock", "/diagnostics", f"{NS}/wrench", f"{NS}/actuators"]
-STAMPED = {f"{NS}/cloud", "/diagnostics", f"{NS}/wrench"}
+TOPICS = [f"{NS}/markers", f"{NS}/cloud", "/clock", "/diagnostics", f"{NS}/wrench", f"{NS}/actuators", f"{NS}/poses"]
+STAMPED = {f"{NS}/cloud", "/diagnostics", f"{NS}/wrench", f"{NS}/poses"}
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +71,7 @@ def test_bag_directory_layout_and_metadata_yaml(bag_dir):
         assert md["serialization_format"] == "cdr"
         assert md["type_description_hash"].startswith("RIHS01_")
         q = md["offered_qos_profiles"][0]
-        latched = md["name"] in (f"{NS}/markers", f"{NS}/cloud")  # as the node offers them
+        latched = md["name"] in (f"{NS}/markers", f"{NS}/cloud", f"{NS}/poses")  # as the node offers them
         assert q["reliability"] == "reliable" and q["history"] == "unknown"
         assert q["durability"] == ("transient_local" if latched else "volatile")
 
@@ -150,6 +150,8 @@ def test_rosbags_reads_every_message(bag_dir):
                 assert len(msg.markers) == 2 and all(
                     m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == t for m in msg.markers)
                 assert sum(len(m.points) for m in msg.markers) == 140
+            elif conn.topic == f"{NS}/poses":
+                assert len(msg.poses) == 2 and msg.header.frame_id == "world"
     assert seen == {k: v for k, v in want.items() if v}
 
 
@@ -165,6 +167,29 @@ def test_log_times_follow_simulation_time(bag_dir):
     a = cloud_array(msg)
     np.testing.assert_allclose(np.stack([a["x"], a["y"], a["z"]], 1),
                                load_scene("paper_4_6_nonrigid_strings").x0, atol=1e-6)
+
+
+def test_poses_are_recorded_with_every_state(bag_dir):
+    """~/poses in the bag: at every state, each component's pose is engine/poses.py's from that state's cloud
+    (float32, so to 1e-5), at the cloud's log time."""
+    from atom_previz.engine.poses import component_poses
+    from atom_previz.ros.messages import cloud_array, pose_arrays
+
+    bag = Bag(bag_dir)
+    model = load_scene("paper_4_6_nonrigid_strings")
+    clouds = {t: data for _, _, t, data in bag.raw_messages([f"{NS}/cloud"])}
+    poses = list(bag.raw_messages([f"{NS}/poses"]))
+    assert len(poses) == len(clouds) == bag.counts()["/clock"]
+    bent = 0
+    for _, type_name, t, data in poses:
+        assert type_name == "geometry_msgs/msg/PoseArray"
+        a = cloud_array(clouds[t])
+        want = component_poses(model, np.stack([a["x"], a["y"], a["z"]], axis=1).astype(np.float64))
+        p, q = pose_arrays(data)
+        np.testing.assert_allclose(p, want.positions, atol=1e-5)
+        np.testing.assert_allclose(q, want.quaternions(), atol=1e-5)
+        bent += bool(np.any(np.abs(q[:, :3]) > 1e-3))
+    assert bent  # the strings turn as they collide: not all identities
 
 
 FOXGLOVE = ROOT / "test" / "foxglove"  # package.json + package-lock.json pin every npm package
@@ -400,4 +425,4 @@ def test_a_real_write_error_mid_run_is_reported_and_the_run_completes(tmp_path):
     assert p.stderr.count("\n") == 1 and "File too large" in p.stderr and "recover" in p.stderr
     r = recover(d)
     assert not r["was_complete"] and r["messages"] > 0
-    assert abs(4 * Bag(d).counts()["/clock"] - r["messages"]) <= 3  # 4 messages a state
+    assert abs(5 * Bag(d).counts()["/clock"] - r["messages"]) <= 4  # 5 messages a state

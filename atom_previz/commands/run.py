@@ -17,7 +17,7 @@ def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true",
                    help='print one JSON object {"time", "steps", "positions", "velocities"}')
     p.add_argument("--record", metavar="DIR",
-                   help="record a rosbag2 bag (MCAP) into DIR: markers, cloud, /clock, /diagnostics; "
+                   help="record a rosbag2 bag (MCAP) into DIR: markers, cloud, poses, /clock, /diagnostics; "
                         "log times = simulation time")
     p.add_argument("--record-rate", type=float, default=30.0, metavar="HZ",
                    help="states written per second of simulation time (default 30)")

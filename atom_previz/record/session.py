@@ -1,7 +1,7 @@
 """WorldRecorder: what a previsualization bag holds, written from a World at a record rate.
 
     rec = WorldRecorder(world, "run1", rate=30.0)      # opens run1/ (errors reported, never raised)
-    rec.record_state()                                   # markers, cloud, /clock, /diagnostics at state.time
+    rec.record_state()                                   # markers, cloud, poses, /clock, /diagnostics at state.time
     world.step(rec.steps_until_due()); rec.maybe_record_state()
     rec.record_command("/atom_previz/wrench", msg)       # every force command received, at state.time
     rec.close()
@@ -24,7 +24,7 @@ NAMESPACE = "/atom_previz"
 def topic_types(namespace: str = NAMESPACE) -> dict:
     """topic -> message class of everything a bag holds (the node's interface, docs/node.md)."""
     from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import WrenchStamped
+    from geometry_msgs.msg import PoseArray, WrenchStamped
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import Float64MultiArray
@@ -32,17 +32,18 @@ def topic_types(namespace: str = NAMESPACE) -> dict:
 
     ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
     return {f"{ns}/markers": MarkerArray, f"{ns}/cloud": PointCloud2, "/clock": Clock,
-            "/diagnostics": DiagnosticArray, f"{ns}/wrench": WrenchStamped, f"{ns}/actuators": Float64MultiArray}
+            "/diagnostics": DiagnosticArray, f"{ns}/wrench": WrenchStamped, f"{ns}/actuators": Float64MultiArray,
+            f"{ns}/poses": PoseArray}
 
 
 def topic_specs(topics: dict) -> dict:
-    """topic -> (class, offered QoS): what the node offers (~/markers and ~/cloud are transient local,
-    so RViz joining late gets the last state; the rest volatile)."""
+    """topic -> (class, offered QoS): what the node offers (~/markers, ~/cloud and ~/poses are transient
+    local, so RViz or a controller joining late gets the last state; the rest volatile)."""
     from .schema import qos_profile
 
     out = {}
     for name, cls in topics.items():
-        latched = name.endswith("/markers") or name.endswith("/cloud")
+        latched = name.endswith(("/markers", "/cloud", "/poses"))
         out[name] = (cls, [qos_profile(durability="transient_local" if latched else "volatile")])
     return out
 
@@ -89,7 +90,7 @@ class WorldRecorder:
         self.topics = topic_types(namespace)
         names = list(self.topics)
         self.markers_topic, self.cloud_topic, self.clock_topic, self.diag_topic = names[:4]
-        self.wrench_topic, self.actuators_topic = names[4:6]
+        self.wrench_topic, self.actuators_topic, self.poses_topic = names[4:7]
         self.recorder = Recorder(on_error=on_error)
         self.recorder.open(directory, topic_specs(self.topics), info=scene_info(world.model, rate, info),
                            compression=compression)
@@ -128,7 +129,7 @@ class WorldRecorder:
         return self.record_state(**diag) if self.due() else False
 
     def record_state(self, real_time_factor: float = float("nan"), **diag) -> bool:
-        """Write markers, cloud, /clock and /diagnostics of the current state (stamp = log time)."""
+        """Write markers, cloud, poses, /clock and /diagnostics of the current state (stamp = log time)."""
         if not self.recorder.active:
             return False
         from builtin_interfaces.msg import Time
@@ -141,6 +142,7 @@ class WorldRecorder:
         rec = self.recorder
         ok = (rec.write(self.markers_topic, m.marker_array_cdr(w.model, w.state, stamp, self.frame_id, self.bonds), ns)
               and rec.write(self.cloud_topic, m.point_cloud_cdr(w.model, w.state, stamp, self.frame_id), ns)
+              and rec.write(self.poses_topic, m.pose_array_cdr(w.model, w.state, stamp, self.frame_id), ns)
               and rec.write(self.clock_topic, m.clock(stamp), ns)
               and rec.write(self.diag_topic, m.diagnostics(w, stamp, real_time_factor=real_time_factor, **diag), ns))
         if ok:

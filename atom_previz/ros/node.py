@@ -24,7 +24,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from rclpy.exceptions import ParameterException
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, WrenchStamped
+from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -99,6 +99,7 @@ class SimNode(Node):
 
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", VIS_QOS)
         self.pub_cloud = self.create_publisher(PointCloud2, "~/cloud", VIS_QOS)
+        self.pub_poses = self.create_publisher(PoseArray, "~/poses", VIS_QOS)
         self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.sub_wrench = self.create_subscription(WrenchStamped, "~/wrench", self._on_wrench, COMMAND_QOS)
@@ -313,7 +314,8 @@ class SimNode(Node):
         for pub, on, make in ((self.pub_markers, self.p["markers"],
                                lambda: messages.marker_array_cdr(self.model, st, stamp, fid, self.p["bonds"])),
                               (self.pub_cloud, self.p["cloud"],
-                               lambda: messages.point_cloud_cdr(self.model, st, stamp, fid))):
+                               lambda: messages.point_cloud_cdr(self.model, st, stamp, fid)),
+                              (self.pub_poses, True, lambda: messages.pose_array_cdr(self.model, st, stamp, fid))):
             if not on:
                 continue
             dds = force or pub.get_subscription_count() > 0
@@ -548,6 +550,7 @@ class SimNode(Node):
             return None
         for pub, type_name in ((self.pub_markers, "visualization_msgs/msg/MarkerArray"),
                                (self.pub_cloud, "sensor_msgs/msg/PointCloud2"),
+                               (self.pub_poses, "geometry_msgs/msg/PoseArray"),
                                (self.pub_diag, "diagnostic_msgs/msg/DiagnosticArray"),
                                (self.pub_clock, "rosgraph_msgs/msg/Clock")):
             fox.channel(pub.topic_name, type_name)
