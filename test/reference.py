@@ -81,3 +81,24 @@ def paper_step(model, x, v, pairs):
     v = v + j + model.tau * model.gravity
     x = x + model.tau * v
     return x, v
+
+
+def best_rotation(p, q):
+    """Horn's quaternion method: the proper rotation R minimising sum |R (p_i - p̄) - (q_i - q̄)|^2, as the
+    unit quaternion (x, y, z, w) of the largest eigenvalue of Horn's symmetric 4x4 matrix (no SVD, no
+    reflection to fix). One atom set, a loop over atoms."""
+    p = np.asarray(p, dtype=np.float64) - np.mean(p, axis=0)
+    q = np.asarray(q, dtype=np.float64) - np.mean(q, axis=0)
+    s = np.zeros((3, 3))
+    for a, b in zip(p, q):
+        s += np.outer(a, b)
+    (sxx, sxy, sxz), (syx, syy, syz), (szx, szy, szz) = s
+    n = np.array([[sxx + syy + szz, syz - szy, szx - sxz, sxy - syx],
+                  [syz - szy, sxx - syy - szz, sxy + syx, szx + sxz],
+                  [szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy],
+                  [sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz]])
+    w, x, y, z = np.linalg.eigh(n)[1][:, -1]  # Horn orders the quaternion (w, x, y, z)
+    r = np.array([[w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]])
+    return r

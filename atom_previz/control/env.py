@@ -7,7 +7,11 @@
 
 A controller only writes forces (through the World's Control); it never touches
 the state. Observations are the centroid positions and velocities of named
-atom sets (components or actuators).
+atom sets (components or actuators); `env.poses()` gives every component's pose
+(centroid and rotation from its initial atoms, engine/poses.py), what the node
+publishes on ~/poses:
+
+    p, R = env.poses().pose("gripper/finger_left")
 """
 from __future__ import annotations
 
@@ -16,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from atom_previz.engine import Model, World
+from atom_previz.engine.poses import Poses, component_poses
 
 
 @dataclass
@@ -68,6 +73,10 @@ class Env:
         st = self.world.state
         p, v = centroids(st.x, st.v, self._sets)
         return Observation(st.time, self.names, p, v)
+
+    def poses(self) -> Poses:
+        """Every component's centroid and rotation (Kabsch, from the scene's initial atoms), in scene order."""
+        return component_poses(self.model, self.world.state.x)
 
     def reset(self, x=None, v=None) -> Observation:
         self.world.reset()
