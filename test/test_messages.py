@@ -133,3 +133,96 @@ def test_builders_are_thread_safe_and_templates_per_model():
         wn = World(mn)
         assert M.point_cloud(mn, wn.state, 0.0).width == n
         assert len(M.marker_array(mn, wn.state, 0.0).markers[0].points) == n
+
+
+PART = """
+components:
+  - {name: base, block: {counts: [1, 1, 3], start: [0, 0, 0], spacing: 2.0}, bonds: {within: 2.1}}
+  - {name: tip, string: {count: 2, start: [0, 0, 6], step: [0, 0, 2]}, bonds: {nearest: 1}}
+links: [[base, -1, tip, 0]]
+"""
+
+
+@pytest.fixture(scope="module")
+def gripper(tmp_path_factory):
+    """Two uses of a part (names NAME/child), a fixed floor, a tilted plane: no World needed for messages."""
+    from atom_previz.engine import load_scene
+
+    d = tmp_path_factory.mktemp("parts")
+    (d / "finger.yaml").write_text(PART)
+    (d / "scene.yaml").write_text("""
+components:
+  - {name: left, use: finger.yaml, pose: {position: [-3, 0, 2]}}
+  - {name: right, use: finger.yaml, pose: {position: [3, 0, 2], rpy: [0, 0, 3.141592653589793]}}
+  - {name: floor, block: {counts: [4, 4, 1], start: [-3, -3, -2], spacing: 2.0}, fixed: true}
+planes:
+  - {name: ground, point: [0, 0, -3], normal: [0, 0, 1]}
+  - {name: ramp, point: [20, 0, 0], normal: [-1, 0, 1]}
+""")
+    return load_scene(str(d / "scene.yaml"))
+
+
+def rotate(q, v):
+    """v rotated by the unit quaternion q = (x, y, z, w)."""
+    u, w = np.asarray(q[:3]), q[3]
+    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+
+
+def test_markers_name_colour_and_grey_every_component_and_draw_the_planes(gripper):
+    from types import SimpleNamespace
+
+    m = gripper
+    ma = M.marker_array(m, SimpleNamespace(x=m.x0), 1.5, bonds=True)
+    names = [c.name for c in m.components]
+    assert names == ["left/base", "left/tip", "right/base", "right/tip", "floor"]
+    spheres = [k for k in ma.markers if k.type == Marker.SPHERE_LIST]
+    assert [k.ns for k in spheres] == names and [k.id for k in spheres] == list(range(5))
+    rgb = np.array([[k.color.r, k.color.g, k.color.b] for k in spheres])
+    assert len({tuple(c) for c in rgb}) == 5  # a distinct colour each, fixed ones included
+    np.testing.assert_allclose(rgb, M.marker_colors(m), atol=1e-7)  # the same in every run: from the index
+    np.testing.assert_allclose(rgb[:4], M.component_colors(5)[:4], atol=1e-7)
+    # the fixed floor is greyed: its colour mixed into grey, far less saturated than the moving ones
+    spread = rgb.max(axis=1) - rgb.min(axis=1)
+    assert spread[4] < 0.5 * spread[:4].min()
+    # one thin CUBE per plane, after the components, before the bonds
+    planes = [k for k in ma.markers if k.ns == M.PLANES_NS]
+    assert [k.type for k in planes] == [Marker.CUBE] * 2 and [k.id for k in planes] == [0, 1]
+    assert [k.text for k in planes] == ["ground", "ramp"] and ma.markers[-1].ns == M.BONDS_NS
+    assert [k.ns for k in ma.markers] == names + [M.PLANES_NS] * 2 + [M.BONDS_NS]
+    reach = np.ptp(m.x0, axis=0).max()
+    for k, point, normal in zip(planes, m.plane_point, m.plane_normal):
+        q = [k.pose.orientation.x, k.pose.orientation.y, k.pose.orientation.z, k.pose.orientation.w]
+        np.testing.assert_allclose(rotate(q, np.array([0.0, 0, 1])), normal, atol=1e-12)  # local z = normal
+        c = np.array([k.pose.position.x, k.pose.position.y, k.pose.position.z])
+        assert (c - point) @ normal == pytest.approx(-0.5 * k.scale.z, abs=1e-12)  # top face on the plane
+        assert k.scale.z <= 0.2 and k.scale.x == k.scale.y > reach  # thin and larger than the scene
+        assert k.header.frame_id == "world" and M.to_seconds(k.header.stamp) == 1.5 and 0 < k.color.a < 1
+    assert not [k for k in M.marker_array(load_scene("paper_4_1_bond"), SimpleNamespace(
+        x=load_scene("paper_4_1_bond").x0), 0.0).markers if k.ns == M.PLANES_NS]  # no planes, no cubes
+
+
+def test_pose_array_one_pose_per_component(gripper):
+    from types import SimpleNamespace
+
+    from geometry_msgs.msg import PoseArray
+
+    from atom_previz.engine.poses import component_poses
+
+    m = gripper
+    x = m.x0.copy()
+    c = m.component("right/base")
+    turn = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # a quarter turn about x (the base is a line along z)
+    x[c.start:c.stop] = (x[c.start:c.stop] - x[c.start:c.stop].mean(0)) @ turn.T + [7.0, 8.0, 9.0]
+    data = M.pose_array_cdr(m, SimpleNamespace(x=x), 2.25, frame_id="map")
+    msg = M.pose_array(m, SimpleNamespace(x=x), 2.25, frame_id="map")
+    assert isinstance(msg, PoseArray) and deserialize_message(serialize_message(msg), PoseArray) == msg
+    assert msg.header.frame_id == "map" and M.to_seconds(msg.header.stamp) == 2.25 and len(msg.poses) == 5
+    p, q = M.pose_arrays(data)
+    want = component_poses(m, x)
+    np.testing.assert_array_equal(p, want.positions)
+    np.testing.assert_array_equal(q, want.quaternions())
+    k = [cc.name for cc in m.components].index("right/base")
+    np.testing.assert_allclose(p[k], [7.0, 8.0, 9.0], atol=1e-12)
+    np.testing.assert_allclose(q[k], [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-12)
+    np.testing.assert_allclose(q[[i for i in range(5) if i != k]], [[0, 0, 0, 1.0]] * 4, atol=1e-12)
+    np.testing.assert_array_equal(M.pose_arrays(msg)[1], q)
