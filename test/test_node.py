@@ -11,7 +11,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import WrenchStamped  # noqa: E402
+from geometry_msgs.msg import PoseArray, WrenchStamped  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
@@ -41,6 +41,7 @@ def sim(tmp_path_factory):
         client.subscribe(MarkerArray if t.endswith("markers") else PointCloud2, t)
     client.subscribe(Clock, "/clock")
     client.subscribe(DiagnosticArray, "/diagnostics")
+    client.subscribe(PoseArray, "/atom_previz/poses")
     client.wrench = client.node.create_publisher(WrenchStamped, "/atom_previz/wrench", 10)
     client.actuators = client.node.create_publisher(Float64MultiArray, "/atom_previz/actuators", 10)
     client.model = load_scene(str(path))
@@ -155,6 +156,32 @@ def test_wrench_moves_one_component_only(sim):
     assert to_seconds(sim.last["/atom_previz/cloud"].header.stamp) > 0
     np.testing.assert_allclose(v1[v1["component"] == 0]["vx"].mean(), v2[v2["component"] == 0]["vx"].mean(),
                                rtol=1e-5)
+    reset(sim)
+
+
+def test_poses_follow_the_components(sim):
+    """~/poses: one pose per component, frame world, the engine's centroid and Kabsch rotation of the state
+    the cloud shows (compared while paused, so both carry one state; the cloud is float32)."""
+    from atom_previz.engine.poses import component_poses
+    from atom_previz.ros.messages import pose_arrays
+
+    reset(sim)
+    send_wrench(sim, "b", torque=(0.0, 0.0, 5.0))  # b lies along y: it turns about z
+    wait_sim_time(sim, sim_time(sim) + 0.3)
+    assert sim.call(SetBool, "/atom_previz/pause", SetBool.Request(data=True)).success
+    try:
+        sim.spin_for(0.1)
+        msg, a = sim.fresh("/atom_previz/poses"), cloud(sim)
+        assert msg.header.frame_id == "world" and len(msg.poses) == 2
+        assert to_seconds(msg.header.stamp) == to_seconds(sim.last["/atom_previz/cloud"].header.stamp)
+        want = component_poses(sim.model, np.stack([a["x"], a["y"], a["z"]], 1).astype(np.float64))
+        p, q = pose_arrays(msg)
+        np.testing.assert_allclose(p, want.positions, atol=1e-5)
+        np.testing.assert_allclose(q, want.quaternions(), atol=1e-4)
+        np.testing.assert_allclose(q[0], [0, 0, 0, 1], atol=1e-6)  # a did not move
+        assert q[1, 2] > 0.01 and abs(q[1, 0]) < 1e-6 and abs(q[1, 1]) < 1e-6  # b turned about +z
+    finally:
+        assert sim.call(SetBool, "/atom_previz/pause", SetBool.Request(data=False)).success
     reset(sim)
 
 
