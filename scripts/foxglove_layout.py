@@ -26,7 +26,9 @@ def layout() -> fl.Layout:
         follow_tf="world", fixed_frame="world",
         topics={f"{NS}/markers": fl.BaseRendererRosMarkerTopicSettings(visible=True),
                 f"{NS}/cloud": fl.BaseRendererPointCloudTopicSettings(visible=True, point_size=4.0,
-                                                                      color_mode="colormap", color_field="component")},
+                                                                      color_mode="colormap", color_field="component"),
+                # each component's pose (centroid + Kabsch rotation) as a frame of axes, 3 radii long
+                f"{NS}/poses": fl.BaseRendererPosesTopicSettings(visible=True, type="axis", axis_scale=3.0)},
         publish=fl.ThreeDeePublishSettings(type="point", point_topic="/clicked_point")))
     plot = fl.PlotPanel(title="energy and real-time factor", config=fl.PlotConfig(
         paths=[diag("kinetic_energy", "kinetic energy"), diag("real_time_factor", "real-time factor")],

@@ -142,6 +142,7 @@ def test_channels_and_schemas_are_advertised(live):
     assert {f"{NS}/markers", f"{NS}/cloud", "/diagnostics", "/clock"} <= set(ch)
     for topic, type_name in ((f"{NS}/markers", "visualization_msgs/msg/MarkerArray"),
                              (f"{NS}/cloud", "sensor_msgs/msg/PointCloud2"),
+                             (f"{NS}/poses", "geometry_msgs/msg/PoseArray"),
                              ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")):
         assert ch[topic]["encoding"] == "cdr" and ch[topic]["schemaEncoding"] == "ros2msg"
         assert ch[topic]["schemaName"] == type_name
@@ -278,7 +279,7 @@ def test_the_shipped_layout_is_the_scripts_and_names_the_node():
     text = (ROOT / "config" / "foxglove" / "atom_previz.json").read_text()
     assert text == runpy.run_path(str(ROOT / "scripts" / "foxglove_layout.py"))["text"]()
     flat = json.dumps(json.loads(text))
-    for name in (f"{NS}/markers", f"{NS}/cloud", f"{NS}/wrench", f"{NS}/reset", f"{NS}/pause", f"{NS}/step",
+    for name in (f"{NS}/markers", f"{NS}/cloud", f"{NS}/poses", f"{NS}/wrench", f"{NS}/reset", f"{NS}/pause", f"{NS}/step",
                  "/clicked_point", "kinetic_energy", "real_time_factor", '"Parameters"', '"Publish"', '"Plot"'):
         assert name in flat, name
     setup = (ROOT / "setup.py").read_text()
