@@ -74,6 +74,28 @@ def bench_messages(sizes) -> None:
         co = time_it(lambda m=m, st=st: M.point_cloud(m, st, 1.0), 5)
         ko = time_it(lambda m=m, st=st: M.marker_array(m, st, 1.0), 3)
         print(f"{m.n_atoms:>8} {c * 1e3:>8.2f}ms {k * 1e3:>10.2f}ms {co * 1e3:>8.1f}ms {ko * 1e3:>10.1f}ms")
+    bench_poses(sizes)
+
+
+def bench_poses(sizes, components: int = 10) -> None:
+    """~/poses: centroid + Kabsch rotation of each of `components` blocks (engine/poses.py), every atom moved."""
+    from types import SimpleNamespace
+
+    from atom_previz.engine.poses import component_poses
+    from atom_previz.ros import messages as M
+
+    print(f"~/poses build time (median), {components} components")
+    print(f"{'atoms':>8} {'poses':>10} {'PoseArray CDR':>14}")
+    for n in sizes:
+        side = max(1, round((n / components) ** (1 / 3)))
+        m = build_model({"components": [{"name": f"c{i}", "block": {"counts": [side] * 3, "spacing": 2.0,
+                                                                   "start": [3.0 * side * i, 0, 0]}}
+                                        for i in range(components)], "collide": "none"})
+        st = SimpleNamespace(x=m.x0 @ np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]).T + 1.0)
+        rep = 30 if m.n_atoms <= 20000 else 15
+        k = time_it(lambda m=m, st=st: component_poses(m, st.x), rep)
+        c = time_it(lambda m=m, st=st: M.pose_array_cdr(m, st, 1.0), rep)
+        print(f"{m.n_atoms:>8} {k * 1e3:>8.2f}ms {c * 1e3:>12.2f}ms")
 
 
 class FoxgloveCounter:

@@ -279,8 +279,9 @@ def test_the_shipped_layout_is_the_scripts_and_names_the_node():
     text = (ROOT / "config" / "foxglove" / "atom_previz.json").read_text()
     assert text == runpy.run_path(str(ROOT / "scripts" / "foxglove_layout.py"))["text"]()
     flat = json.dumps(json.loads(text))
-    for name in (f"{NS}/markers", f"{NS}/cloud", f"{NS}/poses", f"{NS}/wrench", f"{NS}/reset", f"{NS}/pause", f"{NS}/step",
-                 "/clicked_point", "kinetic_energy", "real_time_factor", '"Parameters"', '"Publish"', '"Plot"'):
+    for name in (f"{NS}/markers", f"{NS}/cloud", f"{NS}/wrench", f"{NS}/reset", f"{NS}/pause", f"{NS}/step",
+                 "/clicked_point", "kinetic_energy", "real_time_factor", '"Parameters"', '"Publish"', '"Plot"',
+                 f"{NS}/poses"):
         assert name in flat, name
     setup = (ROOT / "setup.py").read_text()
     assert 'glob("config/foxglove/*.json")' in setup

@@ -99,7 +99,7 @@ PARAMETERS = (
     Param("dt", float, 0.0, "integration step (scene time units); 0 = the scene's", False, lo=0.0),
     Param("real_time_factor", float, 1.0, "simulation seconds per wall second; 0 = as fast as possible", True,
           lo=0.0, hi=MAX_RATE, flags=("--rtf",)),
-    Param("publish_rate", float, 30.0, "Hz (wall time) of ~/markers and ~/cloud", True,
+    Param("publish_rate", float, 30.0, "Hz (wall time) of ~/markers, ~/cloud and ~/poses", True,
           lo=0.0, lo_open=True, hi=MAX_PUBLISH_RATE),
     Param("frame_id", str, "world", "frame of every published header", True, required=True),
     Param("markers", bool, True, "publish ~/markers", True),
