@@ -53,6 +53,7 @@ def test_node_records_states_and_every_command(tmp_path):
     counts = b.counts()
     assert counts[f"{NS}/wrench"] == 5 and counts[f"{NS}/actuators"] == 5
     assert counts["/clock"] == counts[f"{NS}/cloud"] == counts[f"{NS}/markers"] == counts["/diagnostics"] > 10
+    assert counts[f"{NS}/poses"] == counts["/clock"]  # the node records ~/poses with every state
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["message_count"] == sum(counts.values())
     # log times: simulation time at 30 Hz (dt 0.01 -> 3 or 4 steps apart), from 0; the last state
@@ -92,6 +93,7 @@ def test_player_schedule_follows_log_times():
 
 
 def test_play_republishes_a_bag_at_recorded_speed(tmp_path):
+    from geometry_msgs.msg import PoseArray
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import PointCloud2
 
@@ -104,6 +106,7 @@ def test_play_republishes_a_bag_at_recorded_speed(tmp_path):
     try:
         c.subscribe(Clock, "/clock")
         c.subscribe(PointCloud2, f"{NS}/cloud")
+        c.subscribe(PoseArray, f"{NS}/poses")
         # 1 s of simulation at 4x, looped so that discovery delays cannot lose the test
         proc = subprocess.Popen([sys.executable, "-m", "atom_previz", "play", str(bag), "--rate", "4", "--loop"],
                                 cwd=ROOT, env=ros_env(dom, {"PYTHONPATH": str(ROOT)}), stdout=subprocess.PIPE,
@@ -120,6 +123,7 @@ def test_play_republishes_a_bag_at_recorded_speed(tmp_path):
         assert "Traceback" not in err and err.startswith("playing ")
         assert 40 < rate < 250  # 30 Hz of sim time at 4x = 120 /clock messages per second
         assert c.last[f"{NS}/cloud"].width == 2
+        assert c.count[f"{NS}/poses"] > 0 and len(c.last[f"{NS}/poses"].poses) == 1  # ~/poses replays too
     finally:
         c.close()
 
