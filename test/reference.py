@@ -76,8 +76,14 @@ def plane_impulses(model, x) -> np.ndarray:
 
 
 def paper_step(model, x, v, pairs):
-    """Appendix A's Atom::move() after summing impulses: v += j; c += tick * v."""
+    """Appendix A's Atom::move() after summing impulses: v += j; c += tick * v. Planes add their impulses;
+    fixed atoms (model.fixed) stay where they are, at zero velocity."""
     j = impulses(model, x, pairs) - model.damping[:, None] * v
-    v = v + j + model.tau * model.gravity
-    x = x + model.tau * v
-    return x, v
+    if model.plane_point.shape[0]:
+        j = j + plane_impulses(model, x)
+    vn = v + j + model.tau * model.gravity
+    xn = x + model.tau * vn
+    if model.fixed.any():
+        xn[model.fixed] = x[model.fixed]
+        vn[model.fixed] = 0.0
+    return xn, vn

@@ -64,7 +64,8 @@ def test_pair_forces_are_exactly_antisymmetric():
 
 @pytest.mark.parametrize("name", sorted(packaged_scenes()))
 def test_neighbour_list_equals_brute_force_along_each_packaged_scene(name):
-    """At states sampled along the whole run, Verlet-list impulses = brute force to 1e-12."""
+    """At states sampled along the whole run, Verlet-list impulses = brute force to 1e-12 (planes included);
+    a fixed atom takes no impulse (it is not integrated), so its row is zero."""
     m = load_scene(name)
     w = World(m)
     pairs = reference.allowed_pairs(m)
@@ -72,7 +73,8 @@ def test_neighbour_list_equals_brute_force_along_each_packaged_scene(name):
     per = max(1, m.steps // samples)
     for _ in range(samples):
         w.step(per)
-        ref = reference.impulses(m, w.state.x, pairs)
+        ref = reference.impulses(m, w.state.x, pairs) + reference.plane_impulses(m, w.state.x)
+        ref[m.fixed] = 0.0
         np.testing.assert_allclose(w.impulses(), ref, rtol=0, atol=1e-12, err_msg=f"{name} at step {w.state.step}")
 
 

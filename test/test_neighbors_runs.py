@@ -18,8 +18,10 @@ TOL = 1e-12  # max |x_list - x_brute| over all atoms, at every step up to the ho
 # steps compared: the scene's whole run, except where contacts make the two runs diverge chaotically
 # from round-off (sums in another order): there the horizon stops before the first 1e-12 difference
 # (measured: 4.6's strings differ by 5e-15 at step 1000, 1.5e-12 at 1460, 9e-9 at 2000, 2 at 4000);
-# every other packaged scene stays within 1e-12 over its whole run
-HORIZON = {"paper_4_6_nonrigid_strings": 1400}
+# and the rope draped over the pole, whose two halves pull against each other over the top (7e-15 at step
+# 500, 9e-13 at 800, 1.0e-12 at 806, 4e-11 at 1000); every other packaged scene stays within 1e-12 over its
+# whole run
+HORIZON = {"paper_4_6_nonrigid_strings": 1400, "rope_over_pole": 750}
 
 
 def _count(c: dict) -> int:
@@ -31,6 +33,7 @@ def _count(c: dict) -> int:
 
 
 def _positions(c: dict) -> np.ndarray:
+    assert "shape" not in c and "mesh" not in c, "self_collision except_bonded on a shape: extend this test"
     if "string" in c:
         s = c["string"]
         return np.array(s["start"], float) + np.arange(s["count"])[:, None] * np.array(s["step"], float)
@@ -71,10 +74,14 @@ def brute_pairs(path) -> list:
         return sorted({tuple(sorted((int(i), int(k)))) for i, k in col})
     comps = data["components"]
     assert "links" not in data, "links: extend this test"
-    starts = np.cumsum([0] + [_count(c) for c in comps])
+    assert not any("use" in c for c in comps), "use: extend this test"
+    # a shape's or mesh's atoms come from the modelling layer (test_parts.py checks it): count them there
+    placed = [c.stop - c.start for c in load_scene(path).components]
+    counts = [p if "shape" in c or "mesh" in c else _count(c) for c, p in zip(comps, placed)]
+    starts = np.cumsum([0] + counts)
     pairs = set()
     for a, c in enumerate(comps):  # within a component: self_collision
-        s0, n = int(starts[a]), _count(c)
+        s0, n = int(starts[a]), counts[a]
         rule = c.get("self_collision", "none")
         if rule == "none":
             continue

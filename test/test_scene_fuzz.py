@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 from atom_previz.engine import SceneError, load_scene_text, packaged_scenes
 
 SCENES = {name: path.read_text() for name, path in sorted(packaged_scenes().items())}
+# a scene's mesh and part files resolve relative to its own folder: load each text as its file
+SOURCES = {name: str(path) for name, path in packaged_scenes().items()}
 
 WEIRD = st.sampled_from([None, True, False, "", "all", "none", "rigid", "nan", -1, 0, 1, 2.5, -0.5, 1e308, -1e308,
                          float("nan"), float("inf"), float("-inf"), 10 ** 9, 10 ** 12, 2 ** 63, [], [[]], [1, 2],
@@ -69,11 +71,11 @@ def mutated(draw):
 def test_mutated_scenes_load_or_fail_in_one_line(case):
     name, text = case
     try:
-        model = load_scene_text(text, f"{name}.yaml")
+        model = load_scene_text(text, SOURCES[name])
     except SceneError as e:
         msg = str(e)
-        assert "\n" not in msg and msg.startswith(f"{name}.yaml: "), msg
-        assert re.match(rf"{re.escape(name)}\.yaml: \S", msg)
+        assert "\n" not in msg and msg.startswith(f"{SOURCES[name]}: "), msg
+        assert re.match(rf"{re.escape(SOURCES[name])}: \S", msg)
         return
     # what loads is a valid model: finite, consistent arrays
     assert model.n_atoms > 0 and model.x0.shape == (model.n_atoms, 3)

@@ -4,7 +4,7 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from test_scene import BAD
-from test_scene_fuzz import SCENES, mutated
+from test_scene_fuzz import SCENES, SOURCES, mutated
 
 from atom_previz.engine import SceneError, build_model, load_scene_text
 from atom_previz.engine import scene as scene_mod
@@ -27,9 +27,9 @@ def assert_same_model(a, b):
     assert [(u.name, u.atoms.tolist()) for u in a.actuators] == [(u.name, u.atoms.tolist()) for u in b.actuators]
 
 
-def outcome(text, c, rows):
+def outcome(text, c, rows, source="s.yaml"):
     try:
-        return build_model(scene_mod.parse_scene_text(text, "s.yaml", c=c, rows=rows), "s.yaml")
+        return build_model(scene_mod.parse_scene_text(text, source, c=c, rows=rows), source)
     except SceneError as e:
         return str(e)
 
@@ -100,16 +100,18 @@ def test_bad_scenes_give_the_same_line_on_every_path(text, expected, c, rows):
 @pytest.mark.parametrize("c,rows", PATHS)
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_packaged_scenes_load_to_the_same_model_on_every_path(name, c, rows):
-    assert_same_model(outcome(SCENES[name], c, rows), outcome(SCENES[name], False, False))
+    ref = outcome(SCENES[name], False, False, SOURCES[name])
+    assert not isinstance(ref, str), ref
+    assert_same_model(outcome(SCENES[name], c, rows, SOURCES[name]), ref)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutated())
 def test_mutated_scenes_read_the_same_on_every_path(case):
-    _, text = case
-    ref = outcome(text, False, False)
+    name, text = case
+    ref = outcome(text, False, False, SOURCES[name])
     for c, rows in PATHS:
-        got = outcome(text, c, rows)
+        got = outcome(text, c, rows, SOURCES[name])
         if isinstance(ref, str):
             assert got == ref
         else:
