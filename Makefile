@@ -98,6 +98,14 @@ pictures: $(STAMP)
 	$(PY) -m atom_previz render paper_4_5_strings_rigid --plot x -o docs/figure15_rigid_strings_x.png
 	$(PY) -m atom_previz render paper_4_2_string_2bonds --view iso --at 0,100,200,300,400,500,700,870 \
 		-o docs/figure5_string_2bonds.png
+	$(PY) -m atom_previz run drop_and_settle --record $(PICS)/drop_and_settle > /dev/null
+	$(PY) -m atom_previz render $(PICS)/drop_and_settle -o docs/drop_and_settle.png --view xz \
+		--at 0,60,120,180,260,400,700,1500
+	$(PY) -m atom_previz render $(PICS)/drop_and_settle --gif --view iso --frames 45 -o docs/drop_and_settle.gif
+	$(PY) -m atom_previz run rope_over_pole --record $(PICS)/rope_over_pole > /dev/null
+	$(PY) -m atom_previz render $(PICS)/rope_over_pole -o docs/rope_over_pole.png --view xz \
+		--at 0,60,120,180,250,350,500,1000
+	$(PY) -m atom_previz render $(PICS)/rope_over_pole --gif --view xz --frames 50 -o docs/rope_over_pole.gif
 
 # reliability (issue 8): heavy checks (command flood, stalled subscriber) and the 10-minute soak
 .PHONY: reliability soak
