@@ -209,3 +209,32 @@ def test_committed_study_velocity_verlet_never_less_accurate_than_symplectic_eul
     assert len(pairs) > 100
     worse = [(vv["scene"], vv["dt"]) for vv, se in pairs if float(vv["pos_err"]) > 1.0001 * float(se["pos_err"])]
     assert not worse, worse
+
+
+def test_advise_covers_planes_and_fixed_atoms(tmp_path, capsys):
+    """The study's drape_on_floor scene (a rope on a fixed rod, its ends on a floor plane): advise answers
+    inside its stability limit, and the scene is the full study's."""
+    import yaml
+
+    from atom_previz.study.scenes import STUDY_SCENES, drape_scene
+    from atom_previz.study.sweep import scene_entry
+
+    assert scene_entry("drape_on_floor")["scene"] == drape_scene() and "drape_on_floor" in STUDY_SCENES
+    m = runner.scene_model(drape_scene())
+    assert m.fixed.any() and m.plane_point.shape[0] == 1
+    (tmp_path / "drape.yaml").write_text(yaml.safe_dump(drape_scene()))
+    code, rec = _advise(capsys, tmp_path / "drape.yaml", 0.1, "--steps", "200")  # through the floor contact
+    assert code == 0 and rec["integrator"], rec
+    assert rec["error"] <= 0.1 and rec["dt"] <= rec["stable_dt"], rec
+
+
+def test_an_atom_through_a_plane_is_a_slip():
+    """A plane is one-sided: an atom that steps from in front of it to behind it is lost, and the study's
+    criterion says so; at a small dt the same atom bounces."""
+    scene = {"name": "through_plane", "tau": TAU, "steps": 100,
+             "atoms": {"positions": [[0.0, 0.0, 3.0]], "velocities": [[0.0, 0.0, -5.0]]},
+             "planes": [{"name": "floor", "point": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]}]}
+    coarse = runner.run(dict(scene=scene, integrator="symplectic_euler", dt=1.0, T=1.0, check_dt=TAU))
+    assert coarse["status"] == "slip" and coarse["reason"] == "atom 0 went through plane floor", coarse["reason"]
+    fine = runner.run(dict(scene=scene, integrator="symplectic_euler", dt=TAU / 10, T=1.0, check_dt=TAU))
+    assert fine["status"] == "ok" and fine["x_final"][0, 2] > 1.0, (fine["reason"], fine["x_final"])

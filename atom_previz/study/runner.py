@@ -25,7 +25,11 @@ dt is larger) the runner applies the study's failure criterion:
            sign change of the separation along its initial direction counts
            (this also catches a collision skipped over in one step); and a
            colliding pair never seen in contact whose straight path between two
-           checks passes within one radius (a collision skipped).
+           checks passes within one radius (a collision skipped); or a moving
+           atom in front of a plane at one check and on or behind it at the next
+           (it went through the plane, which is one-sided and never pushes back).
+           Moving-fixed pairs are pairs like any other (World.neighbor_pairs
+           lists them).
 
 Time spent inside World.step is measured separately from the checks.
 """
@@ -233,6 +237,15 @@ def _slipped(w, x_prev, x, bonds, declared, rule_based, watch, watch_dir) -> str
         if skipped.size:
             i, k = pairs[skipped[0]]
             return f"atoms {i} and {k} skipped their collision (passed within 1 between checks)"
+    m = w.model
+    if m.plane_point.shape[0]:  # through a plane: in front of it at the last check, on or behind it now
+        moving = ~m.fixed
+        s0 = np.einsum("apd,pd->ap", x_prev[:, None, :] - m.plane_point[None], m.plane_normal)
+        s1 = np.einsum("apd,pd->ap", x[:, None, :] - m.plane_point[None], m.plane_normal)
+        bad = np.argwhere((s0 > 0.0) & (s1 <= 0.0) & moving[:, None])
+        if bad.size:
+            i, p = bad[0]
+            return f"atom {i} went through plane {m.plane_names[p]}"
     if watch.size:
         d1 = x[watch[:, 1]] - x[watch[:, 0]]
         bad = np.flatnonzero(np.einsum("ij,ij->i", d1, watch_dir) < 0)

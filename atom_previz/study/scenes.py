@@ -1,4 +1,5 @@
-"""The study's scenes: the paper's Section 4 examples, a stiff case, and derived probes.
+"""The study's scenes: the paper's Section 4 examples, a stiff case, a rope on a fixed rod and a floor
+plane (planes and fixed atoms), and derived probes.
 
 Each entry says how far down the dt sweep goes (k_min: dt = tau * 2**k), so
 that cheap two-atom scenes are swept far below the paper's dt and the 140-atom
@@ -60,6 +61,21 @@ def approach_scene(u: float, rest: float | None, law: str = "nonlinear", tau: fl
             "collisions": [[0, 1]], "max_speed": 1.0e4}
 
 
+def drape_scene(tau: float = TAU, steps: int = 300) -> dict:
+    """A small rope_over_pole on a floor: a 10-atom rope (each atom bonded to its next 3) falls across a
+    fixed rod of 5 overlapping atoms and its ends come down onto a floor plane: planes and fixed atoms."""
+    return {"name": "drape_on_floor",
+            "description": "a 10-atom rope falls across a fixed 5-atom rod onto a floor plane (planes, fixed atoms)",
+            "tau": tau, "steps": steps, "gravity": [0.0, 0.0, -9.81],
+            "planes": [{"name": "floor", "point": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]}],
+            "components": [
+                {"name": "rod", "string": {"count": 5, "start": [0.0, -2.0, 2.5], "step": [0.0, 1.0, 0.0]},
+                 "fixed": True},
+                {"name": "rope", "string": {"count": 10, "start": [-4.5, 0.0, 5.0], "step": [1.0, 0.0, 0.0]},
+                 "bonds": {"nearest": 3}, "damping": 0.02}],
+            "collide": "all"}
+
+
 # name -> scene spec, smooth, k_min for the full study, k_min for --quick, optional watch
 # pairs and optional steps (trajectory horizon, default the scene's own `steps`)
 STUDY_SCENES = {
@@ -78,6 +94,8 @@ STUDY_SCENES = {
     # errors use the first 8 s (first collision and entanglement); stability uses all 40 s
     "nonrigid_strings": dict(scene="paper_4_6_nonrigid_strings", smooth=False, k_min=-5, quick=-3, steps=800),
     "stiff_packing": dict(scene="stiff_packing", smooth=False, k_min=-7, quick=-4),
+    # planes and fixed atoms: a rope draped over a fixed rod, its ends on a floor plane
+    "drape_on_floor": dict(scene=drape_scene(), smooth=False, k_min=-6, quick=-4),
 }
 QUICK_SCENES = ("bond", "bond_damped", "bond_small_amplitude", "headon_rest", "stiff_packing")
 K_MAX = 5  # dt up to 32 tau: well past every method's failure

@@ -247,11 +247,13 @@ def markdown(results: dict) -> str:
              f"{ENERGY_GROSS:g} x S, or its max in the last third of the run above {ENERGY_SECULAR:g} x that of the "
              "first third (unbounded growth), where E is kinetic + bond + contact + gravitational energy and S the "
              "scene's energy scale (its kinetic + bond + contact energy at the start, plus N |g|^2 T^2 / 2 under "
-             "gravity; S = E0 on every scene here); **slip** = a bonded pair, or a colliding pair closer than 2, "
+             f"gravity; {_scale_note(cfg)}); **slip** = a bonded pair, or a colliding pair closer than 2, "
              "whose separation turns "
              "by more than 90 degrees between checks (atoms went through each other), or for head-on scenes a sign "
              "change of the separation along its start direction, or a colliding pair never seen in contact whose "
-             "straight path between two checks passes within 1 (a skipped collision). The largest stable dt is "
+             "straight path between two checks passes within 1 (a skipped collision), or an atom that goes from "
+             "in front of a plane to on or behind it between checks (planes are one-sided). Pairs with fixed atoms "
+             "count like any other. The largest stable dt is "
              "the largest grid dt "
              f"with every finer one stable, refined by {cfg.bisections} log-bisections.\n")
 
@@ -346,6 +348,14 @@ def markdown(results: dict) -> str:
             L.append(f"| {integ} | " + " | ".join(cells) + " |")
         L.append("")
     return "\n".join(L) + "\n"
+
+
+def _scale_note(cfg) -> str:
+    """Which study scenes have S = E0 (those without gravity, above the floor)."""
+    heavy = [name for name in cfg.scenes if scene_model(sw.scene_entry(name)["scene"]).gravity.any()]
+    if not heavy:
+        return "S = E0 on every scene here"
+    return f"S = E0 on every scene here but {', '.join(heavy)} (under gravity)"
 
 
 def cheapest(rows, tol):
