@@ -405,6 +405,11 @@ def test_colcon_build_installs_a_working_sim(tmp_path):
     share = prefix / "share" / "atom_previz"
     assert (share / "package.xml").is_file() and (share / "config" / "sim.yaml").is_file()
     assert (share / "config" / "scenes" / "paper_4_6_nonrigid_strings.yaml").is_file()
+    assert (share / "config" / "meshes" / "pebble.stl").is_file()  # beside scenes/: `../meshes/...` resolves
+    from atom_previz.engine import load_scene
+
+    assert load_scene(str(share / "config" / "scenes" / "drop_and_settle.yaml")).n_atoms == \
+        load_scene(str(ROOT / "config" / "scenes" / "drop_and_settle.yaml")).n_atoms
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "atom_previz").is_file()
     site = next((prefix / "lib").glob("python3*/site-packages"))
     # reuse the numba cache of the (byte-identical, same-mtime) source tree if there is one; else it compiles

@@ -53,6 +53,14 @@ def test_the_scene_is_packaged_with_a_floor_and_a_mesh_part():
     assert m.n_atoms < 200
 
 
+def test_scenes_lists_the_robotics_scenes(capsys):
+    from atom_previz import cli
+
+    assert cli.main(["scenes"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert "84 atoms" in lines["drop_and_settle"] and "251 atoms" in lines["rope_over_pole"]
+
+
 def test_the_mesh_resolves_beside_the_scene_when_installed(tmp_path):
     """setup.py installs config/meshes/*.stl to share/atom_previz/config/meshes, beside config/scenes, so the
     scene's `../meshes/pebble.stl` resolves in the installed layout as in the source tree."""
