@@ -21,8 +21,10 @@ TOL = 1e-12  # max |x_list - x_brute| over all atoms, at every step up to the ho
 # from round-off (sums in another order): there the horizon stops before the first 1e-12 difference
 # (measured: 4.6's strings differ by 5e-15 at step 1000, 1.5e-12 at 1460, 9e-9 at 2000, 2 at 4000);
 # gripper_lift, run without its controller (the palm drops onto the ball), first exceeds 1e-12 at step 505;
-# every other packaged scene stays within 1e-12 over its whole run
-HORIZON = {"paper_4_6_nonrigid_strings": 1400, "gripper_lift": 480}
+# and the rope draped over the pole, whose two halves pull against each other over the top (7e-15 at step
+# 500, 9e-13 at 800, 1.0e-12 at 806, 4e-11 at 1000); every other packaged scene stays within 1e-12 over its
+# whole run
+HORIZON = {"paper_4_6_nonrigid_strings": 1400, "gripper_lift": 480, "rope_over_pole": 750}
 
 
 def _count(c: dict) -> int:
@@ -34,6 +36,7 @@ def _count(c: dict) -> int:
 
 
 def _positions(c: dict) -> np.ndarray:
+    assert "shape" not in c and "mesh" not in c, "self_collision except_bonded on a shape: extend this test"
     if "string" in c:
         s = c["string"]
         return np.array(s["start"], float) + np.arange(s["count"])[:, None] * np.array(s["step"], float)
@@ -84,14 +87,15 @@ def brute_pairs(path) -> list:
             return [p for p in combinations(range(n), 2) if p not in bonded]
         return sorted({tuple(sorted((int(i), int(k)))) for i, k in col})
     comps = data["components"]
-    starts = np.cumsum([0] + [_count(c) for c in comps])
+    counts = [_count(c) for c in comps]  # parts written out: shapes and meshes are positions now
+    starts = np.cumsum([0] + counts)
     names = [c["name"] for c in comps]
-    linked = {tuple(sorted((int(starts[names.index(a)]) + i % _count(comps[names.index(a)]),
-                            int(starts[names.index(b)]) + k % _count(comps[names.index(b)]))))
+    linked = {tuple(sorted((int(starts[names.index(a)]) + i % counts[names.index(a)],
+                            int(starts[names.index(b)]) + k % counts[names.index(b)])))
               for a, i, b, k, *_ in data.get("links", [])}  # links are bonds: listed pairs collide except them
     pairs = set()
     for a, c in enumerate(comps):  # within a component: self_collision
-        s0, n = int(starts[a]), _count(c)
+        s0, n = int(starts[a]), counts[a]
         rule = c.get("self_collision", "none")
         if rule == "none":
             continue
