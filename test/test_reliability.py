@@ -359,8 +359,8 @@ def test_garbage_over_dds_is_counted_and_the_node_stays_up(tmp_path):
                 bad += 1
             (wrench.publish(wrench_msg(*p[1:])) if p[0] == "wrench" else act.publish(actuators_msg(p[1])))
             wrong_type.publish(String(data="garbage"))
-            if i % 2 == 1:
-                client.spin_for(0.01)  # paced: KEEP_LAST 10 may drop a burst (by design: latest wins)
+            client.spin_for(0.02)  # paced: KEEP_LAST 10 may drop a burst (by design: latest wins), and a busy
+            # machine (make test runs two test files at a time) may hold the node's executor up for a while
 
         def counted():
             d = client.last.get("/diagnostics")
