@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import collections
 import json
-import logging
-import re
+import os
+import socket
 import threading
 from concurrent.futures import Future, TimeoutError as FutureTimeout
 
@@ -31,6 +31,8 @@ MAX_CLIENT_MESSAGE = 65536  # bytes: a client message larger than this is refuse
 INBOX_SIZE = 256  # client messages and calls waiting for the node's thread; beyond, new ones are dropped
 CALL_TIMEOUT = 5.0  # s the server's thread waits for the node to answer a service call or parameter set
 SEND_BACKLOG = 16  # messages queued per client and channel; a client that stops reading loses the oldest
+STOP_TIMEOUT = 1.0  # s the server gets to close its connections before those of clients not reading are cut
+BEHIND_BYTES = 65536  # bytes waiting in a client connection's socket: that client is not keeping up
 ENCODINGS = ("cdr", "json")
 
 
@@ -164,15 +166,15 @@ class FoxgloveServer(ServerListener):
             supported_encodings=list(ENCODINGS), services=[self._service(n, *s) for n, s in services.items()],
             message_backlog_size=SEND_BACKLOG)
         self.port = self._server.port
-        self._drops = SendDrops()
-        sdk_log = logging.getLogger("foxglove")
-        sdk_log.addHandler(self._drops)
-        if sdk_log.getEffectiveLevel() > logging.WARNING:
-            sdk_log.setLevel(logging.WARNING)
 
     def dropped(self) -> int:
-        """Client messages dropped for a full inbox + messages the SDK dropped for slow clients."""
-        return self.inbox.dropped + self._drops.count
+        """Client messages and calls dropped for a full inbox (the SDK does not report its own drops)."""
+        return self.inbox.dropped
+
+    def clients(self) -> tuple[int, int]:
+        """(connected clients, those not keeping up): see connections()."""
+        queued = connections(self.port)
+        return len(queued), sum(q >= BEHIND_BYTES for q in queued)
 
     # --- out -------------------------------------------------------------------------------------
     def channel(self, topic: str, type_name: str) -> Channel:
@@ -194,9 +196,8 @@ class FoxgloveServer(ServerListener):
     def time(self, time_ns: int) -> None:
         self._server.broadcast_time(time_ns)
 
-    def stop(self) -> None:
-        self._server.stop()
-        logging.getLogger("foxglove").removeHandler(self._drops)
+    def stop(self) -> bool:
+        return stop_server(self._server, self.port)
 
     # --- in: client publish (server threads) -------------------------------------------------------
     def on_client_advertise(self, client, channel) -> None:
@@ -330,20 +331,59 @@ class FoxgloveServer(ServerListener):
                 b.set_result(result)
 
 
-class SendDrops(logging.Handler):
-    """Counts the messages the SDK drops for clients that do not keep up (it says so in its log, throttled:
-    'Unable to send message as the send queue is full (N dropped since last warning)')."""
+def connections(port: int) -> list[int]:
+    """Bytes waiting to be sent on each established connection of the server on `port` (Linux /proc/net/tcp;
+    [] elsewhere). foxglove-sdk drops a slow client's oldest messages once its socket and queue are full,
+    without saying how many, so the node counts the clients it is dropping for."""
+    queued = []
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            with open(name) as f:
+                rows = f.read().splitlines()[1:]
+        except OSError:
+            continue
+        for row in rows:
+            cols = row.split()
+            if len(cols) > 4 and cols[3] == "01" and int(cols[1].rsplit(":", 1)[1], 16) == port:  # 01: ESTABLISHED
+                queued.append(int(cols[4].split(":")[0], 16))
+    return queued
 
-    def __init__(self):
-        super().__init__(logging.WARNING)
-        self.count = 0
 
-    def emit(self, record) -> None:
-        text = record.getMessage()
-        if "queue is full" not in text and "ropped" not in text:
-            return
-        m = re.search(r"(\d+) dropped since", text)
-        self.count += int(m.group(1)) + 1 if m else 1
+def cut_connections(port: int) -> int:
+    """Shut down this process's accepted connections on `port` (the SDK owns the descriptors; shutdown() on a
+    duplicate acts on the socket). -> how many."""
+    n = 0
+    try:
+        fds = os.listdir("/proc/self/fd")
+    except OSError:
+        return 0
+    for name in fds:
+        try:
+            s = socket.socket(fileno=os.dup(int(name)))
+        except (OSError, ValueError):
+            continue
+        try:
+            if s.family in (socket.AF_INET, socket.AF_INET6) and s.getsockname()[1] == port:
+                s.getpeername()  # accepted connections only, not the listening socket
+                s.shutdown(socket.SHUT_RDWR)
+                n += 1
+        except OSError:
+            pass
+        finally:
+            s.close()
+    return n
+
+
+def stop_server(server, port: int) -> bool:
+    """Stop a foxglove-sdk server without hanging: its stop() waits for every connection to close, forever
+    for a client that stopped reading. After STOP_TIMEOUT s those connections are cut. -> stopped."""
+    th = threading.Thread(target=server.stop, name="foxglove_stop", daemon=True)
+    th.start()
+    th.join(STOP_TIMEOUT)
+    if th.is_alive():
+        cut_connections(port)
+        th.join(STOP_TIMEOUT)
+    return not th.is_alive()
 
 
 class PlaybackServer:
@@ -369,5 +409,5 @@ class PlaybackServer:
         if ch is not None and ch.has_sinks():
             ch.log(bytes(data), log_time=getattr(self, "now", None))
 
-    def stop(self) -> None:
-        self._server.stop()
+    def stop(self) -> bool:
+        return stop_server(self._server, self.port)

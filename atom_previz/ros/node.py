@@ -334,8 +334,9 @@ class SimNode(Node):
                  "step_time_ms": (self._step_cost or 0.0) * 1e3, "publish_time_ms": self._publish_cost * 1e3,
                  "cloud_rate_hz": self._cloud_rate(now)}
         if self.fox is not None:
+            clients, behind = self.fox.clients()
             extra.update(foxglove_rejected=self.foxglove_rejected, foxglove_dropped=self.fox.dropped(),
-                         pokes=self.pokes)
+                         foxglove_clients=clients, foxglove_clients_behind=behind, pokes=self.pokes)
         msg = messages.diagnostics(self.world, self._stamp(), real_time_factor=self.achieved_rtf(),
                                    target_real_time_factor=self.p["real_time_factor"], accepted=self.accepted,
                                    rejected=self.rejected, paused=self.p["paused"] or bool(self.fault),
@@ -515,8 +516,8 @@ class SimNode(Node):
         self._stepper.shutdown(wait=True)
         self._close_recorder()  # Ctrl-C / SIGTERM end here too: the bag is finished properly
         fox, self.fox = self.fox, None
-        if fox is not None:
-            fox.stop()
+        if fox is not None and not fox.stop():
+            print("[atom_previz]: foxglove: the server did not stop; exiting without it", file=sys.stderr)
         return super().destroy_node()
 
     # --- Foxglove (atom_previz.ros.foxglove; docs/foxglove.md) ------------------------------------------

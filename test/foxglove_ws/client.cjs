@@ -31,12 +31,17 @@ function summary(topic, msg) {
     for (let i = 0; i < n; i++) {
       const o = i * msg.point_step;
       const c = dv.getUint16(o + 28, true);
-      const s = sums[c] || (sums[c] = [0, 0, 0, 0]);
-      s[0] += dv.getFloat32(o, true); s[1] += dv.getFloat32(o + 4, true); s[2] += dv.getFloat32(o + 8, true); s[3]++;
+      const s = sums[c] || (sums[c] = [0, 0, 0, 0, 0, 0, 0]);
+      for (let k = 0; k < 6; k++) s[k] += dv.getFloat32(o + 4 * k, true);
+      s[6]++;
     }
     const centroids = {};
-    for (const [c, s] of Object.entries(sums)) centroids[c] = [s[0] / s[3], s[1] / s[3], s[2] / s[3]];
-    return { points: n, frame: msg.header.frame_id, stamp: msg.header.stamp, centroids };
+    const velocities = {};  // mean velocity per component
+    for (const [c, s] of Object.entries(sums)) {
+      centroids[c] = [s[0] / s[6], s[1] / s[6], s[2] / s[6]];
+      velocities[c] = [s[3] / s[6], s[4] / s[6], s[5] / s[6]];
+    }
+    return { points: n, frame: msg.header.frame_id, stamp: msg.header.stamp, centroids, velocities };
   }
   if (msg.markers !== undefined) return { markers: msg.markers.length };
   if (msg.status !== undefined) {
@@ -142,6 +147,12 @@ rl.on("line", (line) => {
       client.setParameters(cmd.parameters, cmd.id || "set");
     } else if (cmd.op === "close") {
       client.close();
+    } else if (cmd.op === "pause") {  // stop reading: the server's sends back up in the socket and its queue
+      ws._socket.pause();
+      emit({ ev: "paused" });
+    } else if (cmd.op === "resume") {
+      ws._socket.resume();
+      emit({ ev: "resumed" });
     }
   } catch (e) {
     emit({ ev: "error", text: `${cmd.op}: ${e}` });
