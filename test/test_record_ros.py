@@ -133,3 +133,35 @@ def test_play_and_render_bad_input_is_one_line(tmp_path):
         p = subprocess.run([sys.executable, "-m", "atom_previz", *args], cwd=ROOT, capture_output=True, text=True)
         assert p.returncode == 2, (args, p.stderr)
         assert p.stderr.count("\n") == 1 and "Traceback" not in p.stderr, (args, p.stderr)
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_sigint_and_sigterm_finish_the_nodes_bag(tmp_path, sig):
+    """`sim --record` stopped by Ctrl-C or SIGTERM: exit 0, the bag complete (summary, metadata.yaml) with
+    every message the node wrote, the last state reached included."""
+    from rosbags.rosbag2 import Reader
+
+    from ros_helpers import TWO_STRINGS_SCENE, output
+
+    scene = tmp_path / "two.yaml"
+    scene.write_text(TWO_STRINGS_SCENE)
+    bag = tmp_path / "bag"
+    proc = start_sim([str(scene), "--record", str(bag), "--publish-rate", "50"], domain_id(2))
+    end = time.monotonic() + 240
+    while proc.poll() is None and "recording into" not in output(proc)[1] and time.monotonic() < end:
+        time.sleep(0.1)
+    time.sleep(1.5)
+    code, out, err = stop(proc, sig=getattr(signal, sig))
+    assert code == 0 and "Traceback" not in err, err[-2000:]
+    b = Bag(bag)  # complete: readable without `recover`
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    n = b.summary.statistics.message_count
+    assert info["message_count"] == n > 0 and f"closed: {n} messages" in err
+    with Reader(bag) as r:
+        assert sum(1 for _ in r.messages()) == n
+    counts = b.counts()
+    assert counts["/clock"] == counts[f"{NS}/cloud"] == counts[f"{NS}/markers"] == counts["/diagnostics"] > 10
+    clock = [t for _, _, t, _ in b.raw_messages(["/clock"])]
+    # the state at the signal: 1.5 s of wall time after recording began (less of simulation time while the first
+    # steps warm up), written on close when it was not due yet
+    assert clock == sorted(clock) and clock[-1] >= 500_000_000

@@ -48,7 +48,7 @@ def spin(make_node, ros_argv: list[str], user_errors: tuple = ()) -> int:
             rclpy.init(args=ros_argv, signal_handler_options=SignalHandlerOptions.NO)
         except Exception as e:  # noqa: BLE001 - bad --ros-args: one line
             return fail(f"--ros-args: {ros_error(e)}")
-        node = None
+        node = executor = None
         try:
             try:
                 node = make_node()
@@ -62,6 +62,8 @@ def spin(make_node, ros_argv: list[str], user_errors: tuple = ()) -> int:
         except ExternalShutdownException:
             return 0
         finally:
+            if executor is not None:  # its suspended wait holds the node's handles: release them first
+                executor.shutdown(timeout_sec=0)
             if node is not None:
                 node.destroy_node()
             rclpy.try_shutdown()
