@@ -30,7 +30,7 @@ from atom_previz.record.schema import _share_dirs, full_definition
 MAX_CLIENT_MESSAGE = 65536  # bytes: a client message larger than this is refused (a wrench is ~100)
 INBOX_SIZE = 256  # client messages and calls waiting for the node's thread; beyond, new ones are dropped
 CALL_TIMEOUT = 5.0  # s the server's thread waits for the node to answer a service call or parameter set
-SEND_BACKLOG = 16  # messages queued per client and channel; a client that stops reading loses the oldest
+SEND_BACKLOG = 16  # per client: beyond, data drops its oldest; a full control queue disconnects the client
 STOP_TIMEOUT = 1.0  # s the server gets to close its connections before those of clients not reading are cut
 BEHIND_BYTES = 65536  # bytes waiting in a client connection's socket: that client is not keeping up
 ENCODINGS = ("cdr", "json")
