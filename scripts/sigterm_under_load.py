@@ -51,23 +51,31 @@ def one_run(i: int, args, dom: int, tmp: Path, client, mods) -> dict:
         flags = ["--record", str(bag)] + flags
     proc = start_sim(flags, dom)
     n0 = client.count.get("/atom_previz/cloud", 0)
+    up = "Foxglove: open" if args.foxglove else "atoms in"  # this node's own line (another on the domain may publish)
     try:
-        client.spin_until(lambda: proc.poll() is not None or client.count.get("/atom_previz/cloud", 0) > n0 + 3,
-                          240, "the node's clouds")
+        client.spin_until(lambda: proc.poll() is not None or (up in output(proc)[1] and client.count.get(
+            "/atom_previz/cloud", 0) > n0 + 3), 240, "the node's clouds")
     except AssertionError:
         pass
-    if proc.poll() is not None:
+    if proc.poll() is not None or up not in output(proc)[1]:
+        stop(proc)
         return {"run": i, "ok": False, "why": "did not start", "err": output(proc)[1][-500:]}
     if args.foxglove:
-        for stalled in (False, True):
-            c = FoxgloveClient(mods, port)
-            c.wait(lambda e: e["ev"] == "advertise", 30, "channels")
-            for t in ("/atom_previz/cloud", "/atom_previz/markers", "/diagnostics"):
-                c.send(op="subscribe", topic=t)
-            c.cloud()
-            if stalled:
-                c.send(op="pause")
-            fox.append(c)
+        try:
+            for stalled in (False, True):
+                c = FoxgloveClient(mods, port)
+                fox.append(c)
+                c.wait(lambda e: e["ev"] == "advertise", 30, "channels")
+                for t in ("/atom_previz/cloud", "/atom_previz/markers", "/diagnostics"):
+                    c.send(op="subscribe", topic=t)
+                c.cloud()
+                if stalled:
+                    c.send(op="pause")
+        except AssertionError:
+            for c in fox:
+                c.close()
+            stop(proc)
+            raise
     m = WrenchStamped()
     m.header.frame_id = "b"
     m.wrench.force.z = 1.0
@@ -139,6 +147,8 @@ def main() -> int:
                 load = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(args.load)]
                 try:
                     r = one_run(i, args, dom, Path(d), client, mods)
+                except AssertionError as e:  # a client could not connect: not a stop, the run is not counted
+                    r = {"run": i, "ok": None, "why": f"setup: {str(e)[:300]}"}
                 finally:
                     for p in load:
                         p.kill()
@@ -147,8 +157,12 @@ def main() -> int:
                 print(json.dumps(r), flush=True)
     finally:
         client.close()
+    skipped = sum(r["ok"] is None for r in results)
+    results = [r for r in results if r["ok"] is not None]
     passed = sum(r["ok"] for r in results)
-    stops = sorted(r.get("stop_s", 0.0) for r in results)
+    stops = sorted(r.get("stop_s", 0.0) for r in results) or [0.0]
+    if skipped:
+        print(f"{skipped} run(s) not counted: the setup failed before the signal")
     print(f"{passed}/{len(results)} passed ({args.signal}, load {args.load} busy processes on {os.cpu_count()} cores"
           f"{', foxglove' if args.foxglove else ''}{', record' if args.record else ''}); stop took "
           f"{stops[0]:.2f}-{stops[-1]:.2f} s, median {stops[len(stops) // 2]:.2f} s; "

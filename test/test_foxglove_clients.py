@@ -37,11 +37,11 @@ def _client(mods, port, topics=(f"{NS}/cloud", "/diagnostics")) -> FoxgloveClien
     return c
 
 
-def _fresh(c: FoxgloveClient) -> dict:
-    """The next cloud c receives from now on (the events it queued meanwhile are passed over)."""
+def _fresh(c: FoxgloveClient, topic: str = f"{NS}/cloud") -> dict:
+    """The next message on topic c receives from now on (the events it queued meanwhile are passed over)."""
     while not c.events.empty():
         c.seen.append(c.events.get_nowait())
-    return c.wait(lambda e: e["ev"] == "message" and e["topic"] == f"{NS}/cloud", 30, "a fresh cloud")
+    return c.wait(lambda e: e["ev"] == "message" and e["topic"] == topic, 30, f"a fresh {topic}")
 
 
 def _stamp(cloud: dict) -> float:
@@ -129,6 +129,23 @@ def test_a_click_pokes_the_nearest_component_by_the_documented_impulse_and_only_
     _call(a, "reset")
 
 
+def test_a_burst_of_client_messages_is_each_handled_or_counted_as_dropped(crowd):
+    a = crowd
+    d0 = _fresh(a, "/diagnostics")["values"]
+    a.send(op="advertise", topic=f"{NS}/wrench", encoding="json", schemaName=WRENCH)
+    time.sleep(0.3)
+    n = 1000  # at once: more than the inbox (INBOX_SIZE = 256) may hold between two ticks of the node
+    a.send(op="publish", topic=f"{NS}/wrench", json={"header": {"frame_id": "left"}}, repeat=n)  # zero: releases
+    keys = ("commands_accepted", "commands_rejected", "foxglove_rejected", "foxglove_dropped")
+
+    def total(v):
+        return sum(int(v[k]) - int(d0[k]) for k in keys)
+
+    d = a.diagnostics(lambda v: total(v) >= n)
+    assert total(d) == n, {k: int(d[k]) - int(d0[k]) for k in keys}  # none lost without being counted
+    assert int(d["commands_rejected"]) == int(d0["commands_rejected"])
+
+
 def test_a_client_that_disconnects_mid_stream_does_not_stop_the_stepping(crowd):
     a = crowd
     c = _client(a.mods, a.port, (f"{NS}/cloud", f"{NS}/markers"))
@@ -158,13 +175,15 @@ def test_a_client_that_stops_reading_is_counted_and_does_not_stall_the_simulatio
     time.sleep(max(0.0, 2.0 - (time.monotonic() - w0)))
     t1, w1 = _stamp(_fresh(a)), time.monotonic()
     assert t1 - t0 > 0.5 * (w1 - w0), (t0, t1, w1 - w0)  # the others are served, the simulation keeps going
-    # reading again, it finds itself disconnected: foxglove-sdk drops the oldest data messages (SEND_BACKLOG
-    # per client) but disconnects a client whose control queue (server time, sent with every frame) is full
+    # reading again: foxglove-sdk dropped its oldest data messages (SEND_BACKLOG per client) and, once its control
+    # queue (server time goes out with every frame) was full too, disconnected it; a shorter stall just catches up
     c.send(op="resume")
-    st = c.wait(lambda e: e["ev"] == "status" and "backlog" in e["message"], 30, "the SDK's disconnect status")
-    assert "Disconnected" in st["message"]
-    c.wait(lambda e: e["ev"] == "close", 30, "the close")
-    a.diagnostics(lambda v: int(v["foxglove_clients"]) == 2 and int(v["foxglove_clients_behind"]) == 0)
+    ev = c.wait(lambda e: (e["ev"] == "status" and "backlog" in e["message"])
+                or (e["ev"] == "message" and e["topic"] == f"{NS}/cloud" and _stamp(e) >= t1), 30, "catch-up or end")
+    if ev["ev"] == "status":
+        assert "Disconnected" in ev["message"]
+        c.wait(lambda e: e["ev"] == "close", 30, "the close")
+    a.diagnostics(lambda v: int(v["foxglove_clients_behind"]) == 0)
     assert a.sim.poll() is None and _stamp(_fresh(a)) > t1
 
 

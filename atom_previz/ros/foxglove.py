@@ -19,6 +19,7 @@ import json
 import os
 import socket
 import threading
+import time
 from concurrent.futures import Future, TimeoutError as FutureTimeout
 
 import foxglove
@@ -32,6 +33,7 @@ INBOX_SIZE = 256  # client messages and calls waiting for the node's thread; bey
 CALL_TIMEOUT = 5.0  # s the server's thread waits for the node to answer a service call or parameter set
 SEND_BACKLOG = 16  # per client: beyond, data drops its oldest; a full control queue disconnects the client
 STOP_TIMEOUT = 1.0  # s the server gets to close its connections before those of clients not reading are cut
+TIME_PERIOD = 0.2  # s wall between server-time broadcasts: a full control queue (SEND_BACKLOG) is 3 s unread
 BEHIND_BYTES = 65536  # bytes waiting in a client connection's socket: that client is not keeping up
 ENCODINGS = ("cdr", "json")
 
@@ -166,6 +168,7 @@ class FoxgloveServer(ServerListener):
             supported_encodings=list(ENCODINGS), services=[self._service(n, *s) for n, s in services.items()],
             message_backlog_size=SEND_BACKLOG)
         self.port = self._server.port
+        self._time_sent = -TIME_PERIOD
 
     def dropped(self) -> int:
         """Client messages and calls dropped for a full inbox (the SDK does not report its own drops)."""
@@ -194,7 +197,12 @@ class FoxgloveServer(ServerListener):
             ch.log(bytes(data), log_time=time_ns)
 
     def time(self, time_ns: int) -> None:
-        self._server.broadcast_time(time_ns)
+        """Server time, at most every TIME_PERIOD s: it is a control message, and the SDK disconnects a client
+        whose control queue is full (with every frame at 30 Hz: after half a second without reading)."""
+        now = time.monotonic()
+        if now - self._time_sent >= TIME_PERIOD:
+            self._time_sent = now
+            self._server.broadcast_time(time_ns)
 
     def stop(self) -> bool:
         return stop_server(self._server, self.port)

@@ -125,7 +125,7 @@ rl.on("line", (line) => {
       if (cmd.raw !== undefined) bytes = Buffer.from(cmd.raw, "base64");
       else if (cmd.cdr !== undefined) bytes = writers.get(cmd.topic).writeMessage(cmd.cdr);
       else bytes = new TextEncoder().encode(typeof cmd.json === "string" ? cmd.json : JSON.stringify(cmd.json));
-      client.sendMessage(id, new Uint8Array(bytes));
+      for (let i = 0; i < (cmd.repeat || 1); i++) client.sendMessage(id, new Uint8Array(bytes));  // a burst
     } else if (cmd.op === "call") {
       const s = services.get(cmd.service);
       callId += 1;
