@@ -176,7 +176,7 @@ def test_a_client_that_stops_reading_is_counted_and_does_not_stall_the_simulatio
     t1, w1 = _stamp(_fresh(a)), time.monotonic()
     assert t1 - t0 > 0.5 * (w1 - w0), (t0, t1, w1 - w0)  # the others are served, the simulation keeps going
     # reading again: foxglove-sdk dropped its oldest data messages (SEND_BACKLOG per client) and, once its control
-    # queue (server time goes out with every frame) was full too, disconnected it; a shorter stall just catches up
+    # queue (server time at 5 Hz, TIME_PERIOD) was full too, disconnected it; a shorter stall just catches up
     c.send(op="resume")
     ev = c.wait(lambda e: (e["ev"] == "status" and "backlog" in e["message"])
                 or (e["ev"] == "message" and e["topic"] == f"{NS}/cloud" and _stamp(e) >= t1), 30, "catch-up or end")
@@ -195,7 +195,7 @@ def test_zz_sigterm_stops_cleanly_with_a_client_that_stopped_reading(crowd):
     c.cloud()
     c.send(op="pause")
     crowd.diagnostics(lambda v: int(v["foxglove_clients_behind"]) >= 1)
-    time.sleep(2.0)  # well stalled: the SDK has given up on it but cannot send it the close
+    time.sleep(2.0)  # well stalled: its socket is full, nothing more (a close) can reach it
     t = time.monotonic()
     code, out, err = stop(crowd.sim, timeout=30)
     took = time.monotonic() - t
