@@ -349,7 +349,7 @@ def test_garbage_over_dds_is_counted_and_the_node_stays_up(tmp_path):
         ref = Commands(load_scene_text(SCENE, str(path)), 0.5, 100.0)
         payloads = random_payloads(random.Random(8), 400)
         bad = 0
-        for i, p in enumerate(payloads):
+        for p in payloads:
             try:
                 if p[0] == "wrench":
                     ref.set_wrench(p[1], p[2], p[3], 0.0)
