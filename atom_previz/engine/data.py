@@ -62,7 +62,7 @@ System = namedtuple("System", "bonds bond_pairs rules verlet cells small blocks 
 System.__doc__ = """What a force evaluation needs: Bonds, BondPairs, CollisionRules, VerletList, CellGrid,
 SmallBuild, ParallelBlocks, FixedAtoms and Planes. forces.evaluate(x, system, out) keeps the list
 valid and sums the impulses. What a scene does not use is None, so numba compiles only its path
-(forces.pair_step): small for the grid build, blocks when serial, fixed and planes (both) without
+(forces._pair_impulses): small for the grid build, blocks when serial, fixed and planes (both) without
 fixed atoms and planes."""
 
 Work = namedtuple("Work", "j j_cached xs vs kx kv")

@@ -499,19 +499,8 @@ def n_moving(fixed, n):
 # The kernels a scene needs are chosen by its data's types, when numba compiles: data.System holds None
 # for what the scene lacks (small: the grid build; blocks: serial; fixed, planes: neither), and each
 # helper below tests its arguments against None, which numba resolves at compile time. A scene compiles
-# only its own path: serial or parallel, all-pairs or grid build, with or without the fixed and plane terms.
-@njit(cache=True, error_model="numpy")
-def pair_step(x, bonds, pairs, n_pairs, pair_gap, blocks, vo, v, damping, gravity, ext, s, dt, vmax2, x_out,
-              euler, push, qhi, qlo, fixed, planes):
-    """One euler / symplectic_euler step from the Verlet pairs: step_pairs serially (blocks None), else
-    block_step_parallel over blocks.bounds (data.ParallelBlocks); the same bits either way."""
-    if blocks is None:
-        return step_pairs(x, bonds, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt, vmax2, x_out,
-                          push, qhi, qlo, fixed, planes)
-    return block_step_parallel(x, bonds, pairs, n_pairs, pair_gap, blocks.bounds, vo, True, v, damping, gravity,
-                               ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, fixed, planes)
-
-
+# only its own path: serial or parallel, all-pairs or grid build, with or without the fixed and plane terms
+# (world.run_inplace chooses its step the same way, from its `blocks` argument).
 @njit(cache=True, error_model="numpy")
 def _pair_impulses(x, bonds, pairs, n_pairs, pair_gap, blocks, out, fixed, planes):
     """out = the impulse sums from the Verlet pairs: pair_sums serially (blocks None), else in parallel over

@@ -104,9 +104,11 @@ QBOUND_STEP = 1.21  # the thresholds of the in-place loop's speed bound: qlo = q
 # may have left its margin (a list rebuild if one did). The buffers swap only
 # when every atom checked out, so a blow-up keeps the last good state. Same
 # arithmetic, term for term, as integrators.euler / integrators.symplectic_euler.
-def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, tau, dt, max_speed, fault):
+def _run_inplace(n_steps, euler, x, v, xb, vb, system, blocks, damping, gravity, ext, tau, dt, max_speed, fault):
     """Take up to n_steps euler (euler=True) or symplectic_euler steps on (x, v), (xb, vb) the second buffer.
 
+    blocks is system.blocks, an argument so that numba picks the serial or the parallel step when it compiles
+    the loop, with no dispatch call per step (measurable on small scenes: docs/performance.md).
     Returns (steps_taken, status) like run_steps; (x, v) hold the result.
     """
     meta = system.verlet.meta
@@ -152,9 +154,14 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, damping, gravity, ext, ta
         # the step reports how many new squared speeds exceed qhi and qlo: the smallest of qlo, qhi and
         # the exact maximum (a pass of its own, when some exceed qhi) bounds them
         qlo = qhi / QBOUND_STEP
-        nbad, nhi, nlo = forces.pair_step(xa, bonds, system.verlet.pairs, meta[META_PAIRS], meta[neighbors.META_GAP],
-                                          system.blocks, vo, va, damping, gravity, ext, s, dt, vmax2, xo, euler, push,
-                                          qhi, qlo, fixed, planes)
+        if blocks is None:
+            nbad, nhi, nlo = forces.step_pairs(xa, bonds, system.verlet.pairs, meta[META_PAIRS], vo, euler, va,
+                                               damping, gravity, ext, s, dt, vmax2, xo, push, qhi, qlo, fixed, planes)
+        else:  # the same step in parallel over blocks of atoms
+            nbad, nhi, nlo = forces.block_step_parallel(xa, bonds, system.verlet.pairs, meta[META_PAIRS],
+                                                        meta[neighbors.META_GAP], blocks.bounds, vo, True, va, damping,
+                                                        gravity, ext, s, dt, vmax2, xo, euler, push, qhi, qlo, fixed,
+                                                        planes)
         if nlo == 0:
             qmax = qlo
             qhi = qlo  # speeds fell: a tighter bound next step
@@ -486,7 +493,7 @@ class World:
 
     def _pack(self, parallel: bool) -> None:
         """The kernels' named data (data.System), from this world's arrays: the one place it is built. What the
-        scene lacks is None (forces.pair_step): the grid build has no SmallBuild, a serial step no
+        scene lacks is None (see forces._pair_impulses): the grid build has no SmallBuild, a serial step no
         ParallelBlocks, a scene without fixed atoms and planes neither FixedAtoms nor Planes."""
         m = self._m
         nm = self._moving
@@ -585,8 +592,8 @@ class World:
         while left > 0:
             if method.inplace is not None:
                 done, status = run_inplace(left, method.inplace, x, v, self._xb, self._vb,
-                                           self._system, self._damping, self._gravity, force, self.model.tau,
-                                           self.model.dt, self.model.max_speed, self._fault)
+                                           self._system, self._system.blocks, self._damping, self._gravity, force,
+                                           self.model.tau, self.model.dt, self.model.max_speed, self._fault)
             else:
                 done, status = run_steps(left, x, v, self._xb, self._vb, self._system, self._ws,
                                          self._damping, self._gravity, force, self.model.tau,
