@@ -1,6 +1,7 @@
 """Scene loading and first-start figures (issue 16); prints them and charts load cost per atom.
 
-    python scripts/bench_load.py [--quick] [--max-atoms N] [--no-startup] [--no-sim] [--chart docs/load_scaling.png]
+    python scripts/bench_load.py [--quick] [--max-atoms N] [--no-startup | --only-startup] [--no-sim]
+                                 [--chart docs/load_scaling.png]
 
   * the 32,768-atom explicit chain (generated: positions, velocities, bonds, in YAML):
     file size, load time, and the wall time of `run chain.yaml --steps 10` with numba's cache warm;
@@ -190,6 +191,7 @@ def sim_startup(work: Path, warm_copy: Path) -> None:
             print(f"  {label}: {time.monotonic() - t0:.1f} s (target within 10 s on a fresh clone)")
             client.spin_for(0.5)
             stop(proc)
+            client.spin_for(2.0)  # the stopped node's last clouds arrive before the next one starts
     finally:
         client.close()
 
@@ -200,14 +202,16 @@ def main() -> int:
     p.add_argument("--max-atoms", type=int, default=1_000_000)
     p.add_argument("--no-startup", action="store_true", help="skip the cold / warm start figures")
     p.add_argument("--no-sim", action="store_true", help="skip sim's start (needs rclpy)")
+    p.add_argument("--only-startup", action="store_true", help="only the cold / warm start figures")
     p.add_argument("--chart", default="docs/load_scaling.png")
     a = p.parse_args()
     print(f"machine: {uptime()}")
     sizes = [s for s in (1000, 10_000, 100_000, 1_000_000) if s <= (100_000 if a.quick else a.max_atoms)]
     with tempfile.TemporaryDirectory(prefix="bench_load_") as tmp:
         work = Path(tmp)
-        chain_figures(work)
-        scaling(work, sizes, a.chart)
+        if not a.only_startup:
+            chain_figures(work)
+            scaling(work, sizes, a.chart)
         if not a.no_startup:
             startup(work, not a.no_sim)
     print(f"\nmachine: {uptime()}")
