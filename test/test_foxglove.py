@@ -108,19 +108,25 @@ class FoxgloveClient:
         self.proc.wait()
 
 
-@pytest.fixture(scope="module")
-def live(tmp_path_factory):
-    mods = _modules()
-    path = tmp_path_factory.mktemp("scene") / "two_strings.yaml"
-    path.write_text(TWO_STRINGS_SCENE)
+def start_foxglove_sim(path, domain: int):
+    """A sim on the scene file with its Foxglove server on a free port, once the server is open: (proc, port)."""
     port = free_port()
     proc = start_sim([str(path), "--foxglove-port", str(port), "--command-timeout", "0", "--publish-rate", "30"],
-                     domain_id(2))
+                     domain)
     end = time.monotonic() + 240
     while proc.poll() is None and "Foxglove: open" not in output(proc)[1]:
         assert time.monotonic() < end, output(proc)
         time.sleep(0.1)
     assert proc.poll() is None, stop(proc)
+    return proc, port
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    mods = _modules()
+    path = tmp_path_factory.mktemp("scene") / "two_strings.yaml"
+    path.write_text(TWO_STRINGS_SCENE)
+    proc, port = start_foxglove_sim(path, domain_id(2))
     client = FoxgloveClient(mods, port)
     client.sim = proc
     client.port = port

@@ -13,8 +13,8 @@ pytest.importorskip("foxglove")
 from atom_previz.engine import load_scene  # noqa: E402
 from atom_previz.record.schema import full_definition  # noqa: E402
 
-from ros_helpers import domain_id, output, start_sim, stop  # noqa: E402
-from test_foxglove import NS, WRENCH, FoxgloveClient, _modules, free_port  # noqa: E402
+from ros_helpers import domain_id, stop  # noqa: E402
+from test_foxglove import NS, WRENCH, FoxgloveClient, _modules, start_foxglove_sim  # noqa: E402
 
 # two 864-atom blocks far apart, bonded, no collisions: ~55 kB clouds and ~0.4 MB marker arrays at 30 Hz,
 # enough to fill a stalled client's socket within a second or two
@@ -61,14 +61,7 @@ def crowd(tmp_path_factory):
     mods = _modules()
     path = tmp_path_factory.mktemp("scene") / "two_blocks.yaml"
     path.write_text(SCENE)
-    port = free_port()
-    proc = start_sim([str(path), "--foxglove-port", str(port), "--command-timeout", "0", "--publish-rate", "30"],
-                     domain_id(1))
-    end = time.monotonic() + 240
-    while proc.poll() is None and "Foxglove: open" not in output(proc)[1]:
-        assert time.monotonic() < end, output(proc)
-        time.sleep(0.1)
-    assert proc.poll() is None, stop(proc)
+    proc, port = start_foxglove_sim(path, domain_id(1))
     clients = []
     try:
         a, b = _client(mods, port), _client(mods, port)
