@@ -108,7 +108,8 @@ def test_the_controller_node_drives_the_sim_node_to_lift():
 
         client.subscribe(Float64MultiArray, "/atom_previz/actuators")
         client.subscribe(PointCloud2, "/atom_previz/cloud")
-        client.spin_until(lambda: client.count["/atom_previz/actuators"] > 0, 60, "the controller's first command")
+        client.spin_until(lambda: client.count["/atom_previz/actuators"] > 0, 240,  # the sim may compile first
+                         "the controller's first command")
         assert client.call(SetBool, "/atom_previz/pause", SetBool.Request(data=False)).success
         end = Script.load("gripper_lift").duration
 
@@ -116,7 +117,7 @@ def test_the_controller_node_drives_the_sim_node_to_lift():
             msg = client.last.get("/atom_previz/cloud")
             return msg is not None and messages.to_seconds(msg.header.stamp) >= end
 
-        client.spin_until(done, 60, f"{end:g} s of simulation")
+        client.spin_until(done, 120, f"{end:g} s of simulation")
         a = messages.cloud_array(client.last["/atom_previz/cloud"])
         z = a["z"][(a["atom"] >= ball.start) & (a["atom"] < ball.stop)]
         assert z.min() - 1.0 >= 3 * RADIUS, z.min()

@@ -3,8 +3,9 @@
 A scene compiles only the kernels it uses (small or big, serial or parallel, with or without fixed
 atoms and planes; see docs/architecture.md). With no scene: what `make sim` and the common runs
 use, in two processes (numba compiles on one core): the default scene with the in-place and the
-step-wise loops, and a big scene's grid build, serial, parallel and in cell order. With scenes:
-what each of them uses, by stepping it once.
+step-wise loops and the packaged robotics scenes' path (fixed atoms and planes), and a big scene's
+grid build, serial, parallel and in cell order. With scenes: what each of them uses, by stepping
+it once.
 """
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ def _default_scene(World, load_scene) -> None:
     model = load_scene("paper_4_6_nonrigid_strings")  # make sim's scene: the all-pairs build, serial
     for integrator in ("symplectic_euler", "velocity_verlet"):  # run_inplace (euler too), run_steps
         _exercise(World(model, integrator=integrator))
+    _exercise(World(load_scene("gripper_lift")))  # the robotics scenes: fixed atoms and planes, serial
 
 
 def _big_scenes(World) -> None:
