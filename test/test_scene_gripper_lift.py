@@ -108,8 +108,10 @@ def test_the_controller_node_drives_the_sim_node_to_lift():
 
         client.subscribe(Float64MultiArray, "/atom_previz/actuators")
         client.subscribe(PointCloud2, "/atom_previz/cloud")
-        client.spin_until(lambda: client.count["/atom_previz/actuators"] > 0, 240,  # the sim may compile first
-                         "the controller's first command")
+        # the controller is up once its publisher is in the graph (a paused sim's one cloud may bring one command
+        # before this client has matched it, and no more until the sim runs): then the sim runs
+        client.spin_until(lambda: client.node.count_publishers("/atom_previz/actuators") > 0, 240,
+                          "the controller's publisher")
         assert client.call(SetBool, "/atom_previz/pause", SetBool.Request(data=False)).success
         end = Script.load("gripper_lift").duration
 
