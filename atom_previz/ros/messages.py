@@ -404,20 +404,33 @@ def _fmt(v) -> str:
 REJECTION_QUIET = 5.0  # s wall without a rejected command before the level returns to OK
 
 
+def world_values(model, state, pairs, contacts: int, integrator: str, dt: float) -> dict:
+    """The values of /diagnostics that come from the simulation: step, sim_time, energy and its terms
+    (engine/quantities.py, with `pairs` the neighbour pairs of `state`), momentum, contacts, atoms, bonds,
+    integrator, dt. Reads only its arguments: the node computes them from a snapshot while the next batch steps."""
+    from atom_previz.engine.quantities import energy_terms
+
+    terms = energy_terms(model, state.x, state.v, pairs)
+    return {"step": state.step, "sim_time": float(state.time),
+            "energy": terms["kinetic"] + (terms["bond"] + terms["contact"] + terms["gravity"] + terms["plane"]),
+            "kinetic_energy": terms["kinetic"], "bond_energy": terms["bond"],
+            "contact_energy": terms["contact"], "gravity_energy": terms["gravity"], "plane_energy": terms["plane"],
+            "momentum": state.v.sum(axis=0), "contacts": int(contacts), "atoms": model.n_atoms,
+            "bonds": model.n_bonds, "integrator": integrator, "dt": float(dt)}
+
+
 def diagnostics(world, stamp, *, real_time_factor: float = float("nan"), target_real_time_factor: float = 1.0,
                 accepted: int = 0, rejected: int = 0, paused: bool = False, name: str = "atom_previz",
                 scene: str = "", extra: dict | None = None, last_rejection: str = "",
-                since_rejection: float | None = None) -> DiagnosticArray:
+                since_rejection: float | None = None, values: dict | None = None) -> DiagnosticArray:
     """diagnostic_msgs/DiagnosticArray with one status "<name>: simulation".
 
-    Values: step, sim_time, real_time_factor (achieved), target_real_time_factor, energy and its terms
-    (kinetic_energy, bond_energy, contact_energy, gravity_energy, plane_energy: engine/quantities.py), momentum
-    ([x, y, z]), contacts, atoms, bonds, integrator, dt, paused, commands_accepted, commands_rejected,
+    Values: world_values(...) of `world` now (or `values`, computed earlier by world_values), then
+    real_time_factor (achieved), target_real_time_factor, paused, commands_accepted, commands_rejected,
     last_rejection ("topic field: why", "" if none), last_rejection_age_s, plus ``extra``. Level WARN
     when running slower than 90% of the target, or when a command was rejected less than
     REJECTION_QUIET s ago (since_rejection; None = unknown, then any rejection counts); OK otherwise.
     """
-    st = world.state
     rtf = float(real_time_factor)
     slow = (not paused and target_real_time_factor > 0 and math.isfinite(rtf)
             and rtf < 0.9 * target_real_time_factor)
@@ -430,18 +443,15 @@ def diagnostics(world, stamp, *, real_time_factor: float = float("nan"), target_
         message += f", the last: {last_rejection}" if last_rejection else ""
     else:
         level, message = DiagnosticStatus.OK, "paused" if paused else "running"
-    terms = world.energy_terms()
-    values = {"step": st.step, "sim_time": float(st.time), "real_time_factor": rtf,
-              "target_real_time_factor": float(target_real_time_factor),
-              "energy": terms["kinetic"] + (terms["bond"] + terms["contact"] + terms["gravity"] + terms["plane"]),
-              "kinetic_energy": terms["kinetic"], "bond_energy": terms["bond"],
-              "contact_energy": terms["contact"], "gravity_energy": terms["gravity"], "plane_energy": terms["plane"],
-              "momentum": world.momentum(),
-              "contacts": world.contacts(), "atoms": world.model.n_atoms, "bonds": world.model.n_bonds,
-              "integrator": world.integrator, "dt": float(world.dt), "paused": bool(paused),
-              "commands_accepted": int(accepted), "commands_rejected": int(rejected),
-              "last_rejection": last_rejection,
-              "last_rejection_age_s": float(since_rejection) if since_rejection is not None and rejected else math.nan}
+    if values is None:
+        values = world_values(world.model, world.state, world.neighbor_pairs(), world.contacts(),
+                              world.integrator, world.dt)
+    values = {"step": values["step"], "sim_time": values["sim_time"], "real_time_factor": rtf,
+              "target_real_time_factor": float(target_real_time_factor), **values}
+    values.update({"paused": bool(paused), "commands_accepted": int(accepted), "commands_rejected": int(rejected),
+                   "last_rejection": last_rejection,
+                   "last_rejection_age_s": float(since_rejection) if since_rejection is not None and rejected
+                   else math.nan})
     if extra:
         values.update(extra)
     status = DiagnosticStatus(level=level, name=f"{name}: simulation", message=message,

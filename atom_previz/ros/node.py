@@ -53,6 +53,8 @@ MIN_LOOP_RATE = 100.0  # Hz: the stepping granularity when publish_rate is lower
 DIAGNOSTICS_PERIOD = 1.0  # s wall
 RTF_WINDOW = 2.0  # s wall over which the achieved real-time factor is measured
 WARN_PERIOD = 2.0  # s wall between two warnings of one kind
+LONG_STEP = 0.2  # a step longer than this share of a tick is long: batches then run to the next publication
+MAX_HORIZON = 0.05  # s wall: the longest such batch (commands wait for the batch in flight)
 MAX_LAG = 0.25  # s wall the simulation may fall behind its schedule and catch up; beyond, the backlog is dropped
 
 VIS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -166,6 +168,11 @@ class SimNode(Node):
         self._timer = self.create_timer(period, self._tick, clock=self._steady)
 
     def _tick(self) -> None:
+        now = time.monotonic()
+        if self._batch is not None and not self._batch[0].done() and now < min(self._next_pub, self._next_diag):
+            if self.fox is not None:
+                self.fox.serve()
+            return  # a batch spanning ticks (long steps, see _launch) and nothing to read the world for yet
         self._join()
         if self.fox is not None:
             self.fox.serve()  # what Foxglove clients sent since the last tick, on this thread
@@ -177,33 +184,40 @@ class SimNode(Node):
         if published:
             self._publish_clock()
         now = time.monotonic()
-        sends = []
+        snapshot = None
         if now >= self._next_pub:
             if not published:
                 self._publish_clock()  # paused: the time stays, but late joiners hear it
-            sends = self._build_state()
+            snapshot = st.copy()  # the messages are built from it while the next batch steps
             period = 1.0 / self.p["publish_rate"]
             self._next_pub += period
             if self._next_pub < now:  # missed publications are skipped, never queued
                 self._next_pub = now + period
+        readings = None
         if now >= self._next_diag:
-            self._publish_diagnostics(now)
+            readings = self._readings(snapshot)
             self._next_diag = max(self._next_diag + DIAGNOSTICS_PERIOD, now)
         if running and not self.fault:
             self._launch(time.monotonic())
-        self._send(sends)  # while the batch steps
+        if snapshot is not None:
+            self._send(self._build_state(state=snapshot))  # while the batch steps
+        if readings is not None:
+            self._publish_diagnostics(now, readings)
 
     def _launch(self, now: float) -> None:
         """Start the next batch of steps towards the schedule's target on the stepping thread."""
         w = self.world
         st = w.state
-        target = self.schedule.target(now)
+        horizon = 0.0  # s of wall time the batch may run ahead of now: a tick's worth of steps by default
+        if self._step_cost is not None and self._step_cost > LONG_STEP * self._tick_period:
+            horizon = min(max(0.0, self._next_pub - now), MAX_HORIZON)  # long steps: one batch to the publication
+        target = self.schedule.target(now + horizon)
         if st.step >= target:
             return
         if self._step_cost is None:
             k = 1
         else:
-            k = int(max(1, min(target - st.step, 0.8 * self._tick_period / self._step_cost)))
+            k = int(max(1, min(target - st.step, max(0.8 * self._tick_period, horizon) / self._step_cost)))
         expiry = self.commands.next_expiry()
         if expiry < math.inf:
             k = max(1, min(k, int(math.ceil((expiry - st.time) / w.dt - 1e-9))))
@@ -301,11 +315,12 @@ class SimNode(Node):
         cost = self._build_cost + time.perf_counter() - t0
         self._publish_cost = 0.8 * self._publish_cost + 0.2 * cost
 
-    def _build_state(self, force: bool = False) -> list:
-        """The due messages as (publisher, CDR bytes, to DDS, to Foxglove, stamp ns), built from the world now."""
+    def _build_state(self, force: bool = False, state=None) -> list:
+        """The due messages as (publisher, CDR bytes, to DDS, to Foxglove, stamp ns), built from `state` (a
+        snapshot) or the world now."""
         t0 = time.perf_counter()
-        st = self.world.state
-        stamp = self._stamp()
+        st = self.world.state if state is None else state
+        stamp = messages.time_msg(st.time)
         fid = self.p["frame_id"]
         fox = self.fox
         ns = stamp.sec * 1_000_000_000 + stamp.nanosec
@@ -331,7 +346,17 @@ class SimNode(Node):
         self._build_cost = time.perf_counter() - t0
         return sends
 
-    def _publish_diagnostics(self, now: float) -> None:
+    def _readings(self, snapshot=None) -> tuple:
+        """What /diagnostics needs of the world itself (a state snapshot, its neighbour pairs, the contact
+        count), taken while no batch runs; the energy sums over them come later (_publish_diagnostics)."""
+        w = self.world
+        return (w.state.copy() if snapshot is None else snapshot), w.neighbor_pairs(), w.contacts()
+
+    def _publish_diagnostics(self, now: float, readings: tuple | None = None) -> None:
+        """/diagnostics from `readings` (_readings, taken earlier: the sums run while the next batch steps)
+        or from the world now."""
+        state, pairs, contacts = self._readings() if readings is None else readings
+        values = messages.world_values(self.model, state, pairs, contacts, self.world.integrator, self.world.dt)
         extra = {"faulted": bool(self.fault), "commands_clamped": self.clamped, "commands_active": self.commands.active,
                  "step_time_ms": (self._step_cost or 0.0) * 1e3, "publish_time_ms": self._publish_cost * 1e3,
                  "cloud_rate_hz": self._cloud_rate(now)}
@@ -339,7 +364,8 @@ class SimNode(Node):
             clients, behind = self.fox.clients()
             extra.update(foxglove_rejected=self.foxglove_rejected, foxglove_dropped=self.fox.dropped(),
                          foxglove_clients=clients, foxglove_clients_behind=behind, pokes=self.pokes)
-        msg = messages.diagnostics(self.world, self._stamp(), real_time_factor=self.achieved_rtf(),
+        msg = messages.diagnostics(self.world, messages.time_msg(state.time), values=values,
+                                   real_time_factor=self.achieved_rtf(),
                                    target_real_time_factor=self.p["real_time_factor"], accepted=self.accepted,
                                    rejected=self.rejected, paused=self.p["paused"] or bool(self.fault),
                                    name=self.get_name(), extra=extra, **self._rejection_values())
@@ -348,7 +374,8 @@ class SimNode(Node):
             msg.status[0].message = self.fault
         self.pub_diag.publish(msg)
         if self.fox is not None and self.fox.wanted("/diagnostics"):
-            self.fox.log("/diagnostics", serialize_message(msg), self._time_ns())
+            stamp = msg.header.stamp
+            self.fox.log("/diagnostics", serialize_message(msg), stamp.sec * 1_000_000_000 + stamp.nanosec)
 
     def _publish_all(self) -> None:
         self._publish_clock()
