@@ -18,5 +18,6 @@
     paused: false           # start paused / pause (also the ~/pause service)
     record: ""              # bag directory to record into (rosbag2, MCAP); "" = no recording (read-only)
     record_rate: 30.0       # Hz of simulation time at which states are recorded (read-only)
+    threads: 0              # numba threads a batch of steps may use; 0 = numba's default, every core (read-only)
     foxglove_port: 8765     # Foxglove WebSocket server (ws://foxglove_host:port); 0 = no server (read-only)
     foxglove_host: 127.0.0.1  # the address it binds; another one lets anyone who reaches it push the atoms (read-only)

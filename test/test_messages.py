@@ -109,6 +109,23 @@ def test_clock_time_and_diagnostics(world):
     assert st.level == st.OK and {kv.key: kv.value for kv in st.values}["last_rejection"] == why
 
 
+def test_diagnostics_from_world_values_of_a_snapshot():
+    """world_values reads only its arguments: values taken from a snapshot give the message the world gave
+    then, key for key and in the same order, however far the world has stepped since."""
+    world = World(load_scene("paper_4_6_nonrigid_strings"))
+    world.step(7)
+    snapshot = world.state.copy()
+    values = M.world_values(world.model, snapshot, world.neighbor_pairs(), world.contacts(), world.integrator,
+                            world.dt)
+    then = M.diagnostics(world, snapshot.time, real_time_factor=0.5, accepted=3)
+    world.step(5)
+    later = M.diagnostics(world, snapshot.time, real_time_factor=0.5, accepted=3, values=values)
+    assert [(kv.key, kv.value) for kv in later.status[0].values] == [(kv.key, kv.value)
+                                                                     for kv in then.status[0].values]
+    assert [kv.key for kv in then.status[0].values][:5] == ["step", "sim_time", "real_time_factor",
+                                                            "target_real_time_factor", "energy"]
+
+
 def test_builders_are_thread_safe_and_templates_per_model():
     from concurrent.futures import ThreadPoolExecutor
 

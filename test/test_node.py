@@ -262,7 +262,7 @@ def test_diagnostics_return_to_ok_after_the_quiet_window(tmp_path, monkeypatch):
     path.write_text(SCENE)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain_id(160))
-    node = SimNode({"scene": str(path)}, context=ctx)
+    node = SimNode({"scene": str(path), "foxglove_port": 0}, context=ctx)
     sent = []
     monkeypatch.setattr(node.pub_diag, "publish", sent.append)
     monkeypatch.setattr(messages, "REJECTION_QUIET", 0.5)
@@ -288,6 +288,93 @@ def test_diagnostics_return_to_ok_after_the_quiet_window(tmp_path, monkeypatch):
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def in_process_node(tmp_path, domain_offset: int, **params):
+    """A SimNode in this process (its own context), for tests that drive _tick themselves."""
+    import rclpy
+
+    from atom_previz.ros.node import SimNode
+
+    path = tmp_path / "two_strings.yaml"
+    path.write_text(SCENE)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id(domain_offset))
+    node = SimNode({"scene": str(path), "foxglove_port": 0, **params}, context=ctx)
+    node.ctx = ctx
+    return node
+
+
+def close_in_process_node(node):
+    import rclpy
+
+    node.destroy_node()
+    rclpy.try_shutdown(context=node.ctx)
+
+
+def test_long_steps_run_in_batches_to_the_next_publication_built_from_snapshots(tmp_path, monkeypatch):
+    """A step longer than LONG_STEP of a tick (here made so by a sleep): one batch of several steps up to the
+    next publication, the ticks in between do not wait for it, and every cloud is the state of its stamp."""
+    import time
+
+    from atom_previz.ros import node as node_module
+
+    node = in_process_node(tmp_path, 161, publish_rate=20.0)
+    try:
+        world, states, batches, joins = node.world, {}, [], []
+        step = world.step
+
+        def slow_step(k):
+            time.sleep(0.004 * k)  # 4 ms a step: longer than LONG_STEP (0.2) of the 10 ms tick
+            out = step(k)
+            states[world.state.step] = world.state.x.copy()
+            return out
+
+        monkeypatch.setattr(world, "step", slow_step)
+        run_batch, join = node._run_batch, node._join
+        monkeypatch.setattr(node, "_run_batch", lambda k: (batches.append(k), run_batch(k))[1])
+        monkeypatch.setattr(node, "_join", lambda: (joins.append(node._batch is not None), join())[1])
+        clouds = []
+        monkeypatch.setattr(node.pub_cloud, "get_subscription_count", lambda: 1)
+        monkeypatch.setattr(node.pub_cloud, "publish", clouds.append)
+        states[world.state.step] = world.state.x.copy()
+        ticks = 0
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            node._tick()
+            ticks += 1
+            time.sleep(node._tick_period)
+        join()
+        assert node._step_cost > node_module.LONG_STEP * node._tick_period
+        later = batches[len(batches) // 2:]  # once the step cost is known
+        assert max(later) >= 3 and sum(later) / len(later) > 1.5, batches
+        assert sum(joins) < 0.8 * ticks  # ticks while a batch runs and nothing is due return at once
+        assert len(clouds) >= 10
+        from rclpy.serialization import deserialize_message
+        from sensor_msgs.msg import PointCloud2
+
+        for data in clouds:
+            msg = deserialize_message(data, PointCloud2)
+            k = round(to_seconds(msg.header.stamp) / world.dt)
+            np.testing.assert_array_equal(cloud_array(msg)["x"], states[k][:, 0].astype(np.float32))
+    finally:
+        close_in_process_node(node)
+
+
+def test_threads_parameter_sets_the_steppers_threads(tmp_path):
+    import numba
+
+    node = in_process_node(tmp_path, 162, threads=0)
+    try:
+        assert node.threads == numba.config.NUMBA_NUM_THREADS
+        assert node._stepper.submit(numba.get_num_threads).result() == node.threads
+    finally:
+        close_in_process_node(node)
+    node = in_process_node(tmp_path, 163, threads=1)
+    try:
+        assert node.threads == 1 and node._stepper.submit(numba.get_num_threads).result() == 1
+    finally:
+        close_in_process_node(node)
 
 
 def set_param(client, name, value):

@@ -95,7 +95,7 @@ def test_good_values_pass_and_numbers_become_floats():
 
 def test_only_the_documented_parameters_change_at_run_time():
     fixed = {p.name for p in PARAMETERS if not p.run_time}
-    assert fixed == {"scene", "integrator", "dt", "record", "record_rate", "foxglove_port", "foxglove_host"}
+    assert fixed == {"scene", "integrator", "dt", "record", "record_rate", "threads", "foxglove_port", "foxglove_host"}
 
 
 def test_an_integer_parameter_checks_as_the_others():

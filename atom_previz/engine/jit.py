@@ -79,3 +79,13 @@ def lock_cache_saves() -> None:
 
     save.locked = True
     cls.save = save
+
+
+def use_threads(n: int) -> int:
+    """Step with n numba threads in the calling thread (numba's count is per thread), clamped to
+    [1, NUMBA_NUM_THREADS]; n = 0: NUMBA_NUM_THREADS (numba's default, every core). Returns the count set."""
+    import numba
+
+    n = numba.config.NUMBA_NUM_THREADS if n <= 0 else max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(n)
+    return n

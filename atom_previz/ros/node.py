@@ -39,6 +39,7 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from atom_previz.engine import SceneError, SimulationError, World, load_scene
+from atom_previz.engine.jit import use_threads
 from atom_previz.ros import messages
 from atom_previz.ros.commands import CommandError, Commands
 from atom_previz.ros.params import BY_NAME, PARAMETERS, ParamError, check, load_defaults, validate
@@ -93,6 +94,7 @@ class SimNode(Node):
             model = load_scene(self.p["scene"])
         except SceneError as e:
             raise StartupError(f"parameter scene: {e}") from None
+        self.threads = use_threads(self.p["threads"])  # this thread's (world set-up, services) and the stepper's
         try:
             self.world = World(model, integrator=self.p["integrator"] or None, dt=self.p["dt"] or None)
         except ValueError as e:
@@ -138,7 +140,8 @@ class SimNode(Node):
         self._next_pub = now
         self._next_diag = now
         self._timer = None
-        self._stepper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="atom_previz_step")
+        self._stepper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="atom_previz_step",
+                                           initializer=use_threads, initargs=(self.threads,))
         self._batch = None  # (future of the steps in flight, number of steps)
         self.recorder = None
         self._recording_faulted = False  # a fault finished the bag; ~/reset starts the next episode's
@@ -151,7 +154,8 @@ class SimNode(Node):
         self.get_logger().info(
             f"scene {self.model.name} ({self.model.source}): {self.model.n_atoms} atoms in "
             f"{len(self.model.components)} component(s), {len(self.model.actuators)} actuator(s); "
-            f"{self.world.integrator} dt {self.world.dt:g}; real_time_factor {self.p['real_time_factor']:g}, "
+            f"{self.world.integrator} dt {self.world.dt:g}, {self.threads} thread(s); "
+            f"real_time_factor {self.p['real_time_factor']:g}, "
             f"publish_rate {self.p['publish_rate']:g} Hz{' (paused)' if self.p['paused'] else ''}")
 
     # --- schedule -------------------------------------------------------------------------------

@@ -112,6 +112,8 @@ PARAMETERS = (
     Param("record", str, "", "bag directory to record into (rosbag2, MCAP); empty = no recording", False),
     Param("record_rate", float, 30.0, "Hz of simulation time at which states are recorded", False,
           lo=0.0, lo_open=True, hi=MAX_RATE),
+    Param("threads", int, 0, "numba threads a batch of steps may use; 0 = numba's default (every core)", False,
+          lo=0, hi=1024),
     Param("foxglove_port", int, 8765, "port of the Foxglove WebSocket server (docs/foxglove.md); 0 = no server",
           False, lo=0, hi=65535),
     Param("foxglove_host", str, "127.0.0.1", "address the Foxglove server binds; another one lets anyone who "
