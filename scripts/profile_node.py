@@ -102,7 +102,8 @@ def main() -> int:
         wall, cpu = time.monotonic() - w0, time.process_time() - cpu0
         frames = ((fox.cloud_count() if fox else 0) - c0) / wall
         steps = node.world.state.step - s0
-        print(f"{node.model.n_atoms} atoms, {node.threads} stepping thread(s), {wall:.1f} s: real-time factor "
+        threads = getattr(node, "threads", "default")  # (an older node has no threads parameter)
+        print(f"{node.model.n_atoms} atoms, {threads} stepping thread(s), {wall:.1f} s: real-time factor "
               f"{steps * node.world.dt / wall:.3f} (target {a.rtf:g}), {steps / wall:.1f} steps/s, process CPU "
               f"{cpu / wall:.2f} cores" + (f", Foxglove client received {frames:.1f} clouds/s" if fox else ""))
         sizes = collections.Counter(k for k, _ in batches)
