@@ -70,7 +70,16 @@ def main() -> int:
             timed(node, name, name)
     if node.fox is not None:
         timed(node.fox, "serve", "fox.serve")
-    batches = []
+    batches, gaps, last = [], [], []
+    settle = node._settle
+
+    def settled():  # once per tick that joined a batch
+        now = time.monotonic()
+        if last:
+            gaps.append(now - last[0])
+        last[:] = [now]
+        return settle()
+    node._settle = settled
     run_batch = node._run_batch
 
     def batch(k):
@@ -95,7 +104,9 @@ def main() -> int:
         spent.clear()
         calls.clear()
         batches.clear()
+        gaps.clear()
         s0, c0 = node.world.state.step, (fox.cloud_count() if fox else 0)
+        drops0 = getattr(node, "schedule_drops", 0)
         w0, cpu0 = time.monotonic(), time.process_time()
         while time.monotonic() < w0 + a.seconds:
             ex.spin_once(timeout_sec=0.1)
@@ -105,11 +116,14 @@ def main() -> int:
         threads = getattr(node, "threads", "default")  # (an older node has no threads parameter)
         print(f"{node.model.n_atoms} atoms, {threads} stepping thread(s), {wall:.1f} s: real-time factor "
               f"{steps * node.world.dt / wall:.3f} (target {a.rtf:g}), {steps / wall:.1f} steps/s, process CPU "
-              f"{cpu / wall:.2f} cores" + (f", Foxglove client received {frames:.1f} clouds/s" if fox else ""))
+              f"{cpu / wall:.2f} cores" + (f", Foxglove client received {frames:.1f} clouds/s" if fox else "")
+              + f"; backlog dropped {getattr(node, 'schedule_drops', 0) - drops0} time(s)")
         sizes = collections.Counter(k for k, _ in batches)
         busy = sum(e for _, e in batches)
         print(f"batches: {dict(sorted(sizes.items()))} (steps: count); {busy / max(1, sum(sizes.elements())) * 1e3:.2f}"
-              f" ms a step; stepping thread busy {busy / wall:.0%} of the wall time")
+              f" ms a step; stepping thread busy {busy / wall:.0%} of the wall time; longest batch "
+              f"{max((e for _, e in batches), default=0) * 1e3:.1f} ms, longest gap between two joined ticks "
+              f"{max(gaps, default=0) * 1e3:.1f} ms")
         print(f"{'part of the tick':>22} {'ms/s':>7} {'calls/s':>8} {'ms/call':>8}")
         for key in sorted(spent, key=lambda k: -spent[k]):
             print(f"{key:>22} {spent[key] / wall * 1e3:7.1f} {calls[key] / wall:8.1f} "

@@ -123,6 +123,7 @@ class SimNode(Node):
         self.fault = ""
         self.foxglove_rejected = 0  # client messages refused before the command path (size, channel, bytes)
         self.pokes = 0
+        self.schedule_drops = 0  # times the simulation fell more than MAX_LAG behind and its backlog was dropped
         self._last_warn: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
         self._step_cost = None  # s per step (EMA)
@@ -213,15 +214,18 @@ class SimNode(Node):
         w = self.world
         st = w.state
         horizon = 0.0  # s of wall time the batch may run ahead of now: a tick's worth of steps by default
+        budget = 0.8 * self._tick_period  # s of wall time the batch may take
         if self._step_cost is not None and self._step_cost > LONG_STEP * self._tick_period:
             horizon = min(max(0.0, self._next_pub - now), MAX_HORIZON)  # long steps: one batch to the publication
+            behind = self.schedule.target(now) > st.step
+            budget = MAX_HORIZON if behind else max(budget, horizon)  # behind: catch up in the longest batches
         target = self.schedule.target(now + horizon)
         if st.step >= target:
             return
         if self._step_cost is None:
             k = 1
         else:
-            k = int(max(1, min(target - st.step, max(0.8 * self._tick_period, horizon) / self._step_cost)))
+            k = int(max(1, min(target - st.step, budget / self._step_cost)))
         expiry = self.commands.next_expiry()
         if expiry < math.inf:
             k = max(1, min(k, int(math.ceil((expiry - st.time) / w.dt - 1e-9))))
@@ -259,7 +263,8 @@ class SimNode(Node):
         # cannot keep up: run as fast as we can and drop the backlog (never queue work)
         # a late tick (a publication, the executor, another process) is caught up over the next ticks;
         # only a lag of more than MAX_LAG wall seconds counts as "cannot keep up"
-        self.schedule.settle(end, st.step, slack_steps=max(1, int(self.schedule.rtf * MAX_LAG / w.dt)))
+        if self.schedule.settle(end, st.step, slack_steps=max(1, int(self.schedule.rtf * MAX_LAG / w.dt))):
+            self.schedule_drops += 1  # /diagnostics schedule_drops: how often a backlog was dropped
         self.meter.add(end, st.time)
 
     def achieved_rtf(self) -> float:
@@ -363,7 +368,7 @@ class SimNode(Node):
         values = messages.world_values(self.model, state, pairs, contacts, self.world.integrator, self.world.dt)
         extra = {"faulted": bool(self.fault), "commands_clamped": self.clamped, "commands_active": self.commands.active,
                  "step_time_ms": (self._step_cost or 0.0) * 1e3, "publish_time_ms": self._publish_cost * 1e3,
-                 "cloud_rate_hz": self._cloud_rate(now)}
+                 "cloud_rate_hz": self._cloud_rate(now), "schedule_drops": self.schedule_drops}
         if self.fox is not None:
             clients, behind = self.fox.clients()
             extra.update(foxglove_rejected=self.foxglove_rejected, foxglove_dropped=self.fox.dropped(),
