@@ -106,6 +106,10 @@ pictures: $(STAMP)
 	$(PY) -m atom_previz render $(PICS)/rope_over_pole -o docs/rope_over_pole.png --view xz \
 		--at 0,60,120,180,250,350,500,1000
 	$(PY) -m atom_previz render $(PICS)/rope_over_pole --gif --view xz --frames 50 -o docs/rope_over_pole.gif
+	$(PY) -m atom_previz run gripper_lift --controller gripper_lift --record $(PICS)/gripper_lift > /dev/null
+	$(PY) -m atom_previz render $(PICS)/gripper_lift -o docs/gripper_lift.png --view xz \
+		--at 0,150,250,300,450,800 --columns 3
+	$(PY) -m atom_previz render $(PICS)/gripper_lift --gif --view iso --frames 40 -o docs/gripper_lift.gif
 
 # reliability (issue 8): heavy checks (command flood, stalled subscriber) and the 10-minute soak
 .PHONY: reliability soak

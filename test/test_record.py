@@ -426,3 +426,52 @@ def test_a_real_write_error_mid_run_is_reported_and_the_run_completes(tmp_path):
     r = recover(d)
     assert not r["was_complete"] and r["messages"] > 0
     assert abs(5 * Bag(d).counts()["/clock"] - r["messages"]) <= 4  # 5 messages a state
+
+
+def test_render_greys_fixed_parts_and_draws_planes_from_a_scene_and_its_bag(tmp_path):
+    """A fixed pole and a floor plane come through the bag's metadata as from the scene; the pole is greyed
+    like its markers, and the floor is drawn under the atoms (a segment at its height in the side view, a
+    rectangle around the atoms seen from above)."""
+    from atom_previz.engine import load_scene_text
+    from atom_previz.record import render
+    from atom_previz.ros.messages import marker_colors
+
+    model = load_scene_text("""
+        name: pole_and_floor
+        tau: 0.01
+        gravity: [0, 0, -9.81]
+        planes:
+          - {name: floor, point: [0, 0, -1], normal: [0, 0, 1]}
+        components:
+          - {name: rope, string: {count: 8, start: [-7, 0, 4], step: [2, 0, 0]}, bonds: {nearest: 1}}
+          - {name: pole, string: {count: 3, start: [0, -2, 1], step: [0, 2, 0]}, fixed: true}
+        collide: all
+        """, "pole_and_floor.yaml")
+    w = World(model)
+    rec = WorldRecorder(w, tmp_path / "bag", rate=30.0)
+    rec.record_state()
+    w.step(30)
+    rec.record_state()
+    rec.close()
+    pole = [c.name for c in model.components].index("pole")
+    for traj in (render.from_scene(model, 30), render.from_bag(Bag(tmp_path / "bag"))):
+        assert traj.fixed == model.fixed_components() == [pole]
+        assert [name for name, _, _ in traj.planes] == list(model.plane_names) and len(traj.planes) == 1
+        colours = render._colors(traj)
+        comp_rgb = marker_colors(model)
+        np.testing.assert_allclose(colours[model.components[pole].start], comp_rgb[pole])
+        np.testing.assert_allclose(colours[0], comp_rgb[traj.group[0]])
+        _, point, normal = traj.planes[0]
+        np.testing.assert_allclose(normal, model.plane_normal[0])
+        x = traj.x
+        side = render.plane_polygons(traj, "xz", x)[0]
+        np.testing.assert_allclose(side[:, 1], point[2], atol=1e-9)  # edge-on: the floor's height
+        assert side[:, 0].min() <= x[..., 0].min() - render.PLANE_PAD + 1e-9
+        assert side[:, 0].max() >= x[..., 0].max() + render.PLANE_PAD - 1e-9
+        top = render.plane_polygons(traj, "xy", x)[0]
+        for k in (0, 1):
+            assert top[:, k].min() <= x[..., k].min() - render.PLANE_PAD + 1e-9
+            assert top[:, k].max() >= x[..., k].max() + render.PLANE_PAD - 1e-9
+    render.filmstrip(traj, str(tmp_path / "strip.png"), frames=2, view="xz")
+    render.animation(traj, str(tmp_path / "anim.gif"), frames=2, view="iso")
+    assert (tmp_path / "strip.png").stat().st_size > 0 and (tmp_path / "anim.gif").stat().st_size > 0

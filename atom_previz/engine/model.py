@@ -109,6 +109,10 @@ class Model:
                 return c
         raise KeyError(name)
 
+    def fixed_components(self) -> list[int]:
+        """The indices of the components whose atoms are all fixed."""
+        return [i for i, c in enumerate(self.components) if bool(self.fixed[c.start:c.stop].all())]
+
     def actuator(self, name: str) -> Actuator:
         for a in self.actuators:
             if a.name == name:

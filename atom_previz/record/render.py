@@ -4,12 +4,15 @@
   chosen step, the step and time under each (Figures 5-7 and 18);
 - coordinate_plot(): one coordinate of chosen atoms against the iteration (Figures 2-3, 8-9, 14-17);
 - animation(): the same circles as a GIF.
+
+Fixed components are greyed as in the markers, and each plane is drawn behind the atoms as the
+rectangle of it under them (a line when the view looks along it).
 """
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,6 +34,8 @@ class Trajectory:
     x: np.ndarray  # (T, N, 3)
     group: np.ndarray  # (N,) component index per atom
     components: list  # names
+    fixed: list = field(default_factory=list)  # indices of the fixed components
+    planes: list = field(default_factory=list)  # (name, point (3,), unit normal (3,)) of each plane
 
     @property
     def n_atoms(self) -> int:
@@ -55,7 +60,9 @@ def from_scene(model, steps: int | None = None, every: int | None = None, keep=(
         ss.append(w.state.step)
         ts.append(w.state.time)
     return Trajectory(model.name, np.array(ss), np.array(ts), np.array(xs), np.asarray(model.group),
-                      [c.name for c in model.components])
+                      [c.name for c in model.components], model.fixed_components(),
+                      [(name, np.asarray(p, float), np.asarray(n, float))
+                       for name, p, n in zip(model.plane_names, model.plane_point, model.plane_normal)])
 
 
 def from_bag(bag, max_states: int = 2000, keep=()) -> Trajectory:
@@ -101,7 +108,14 @@ def from_bag(bag, max_states: int = 2000, keep=()) -> Trajectory:
         names = []
     if len(names) <= int(group.max(initial=0)):
         names = [f"component {i}" for i in range(int(group.max(initial=0)) + 1)]
-    return Trajectory(info.get("scene", bag.directory.name), steps, times, np.stack(xs), group, names)
+    try:  # bags recorded before these keys have neither: nothing greyed, no planes
+        fixed = [int(i) for i in json.loads(info.get("fixed_components", "[]"))]
+        planes = [(str(p[0]), np.asarray(p[1], float), np.asarray(p[2], float))
+                  for p in json.loads(info.get("planes", "[]"))]
+    except (ValueError, TypeError, IndexError):
+        fixed, planes = [], []
+    return Trajectory(info.get("scene", bag.directory.name), steps, times, np.stack(xs), group, names,
+                      fixed, planes)
 
 
 def parse_atoms(spec: str | None, traj: Trajectory) -> np.ndarray:
@@ -133,12 +147,18 @@ def parse_atoms(spec: str | None, traj: Trajectory) -> np.ndarray:
     return np.array(sorted(set(out)))
 
 
+def resolve_view(view: str, x: np.ndarray) -> str:
+    """`auto` -> the plane of the two largest spreads of positions x (..., 3); other views as they are."""
+    if view != "auto":
+        return view
+    spread = np.ptp(x.reshape(-1, 3), axis=0)
+    keep = sorted(np.argsort(spread)[1:])
+    return "xyz"[keep[0]] + "xyz"[keep[1]]
+
+
 def _projection(view: str, x: np.ndarray):
     """(2D coordinates (..., 2), depth (...), axis labels) of positions x (..., 3)."""
-    if view == "auto":
-        spread = np.ptp(x.reshape(-1, 3), axis=0)
-        keep = sorted(np.argsort(spread)[1:])
-        view = "xyz"[keep[0]] + "xyz"[keep[1]]
+    view = resolve_view(view, x)
     if view == "iso":
         az, el = math.radians(-60.0), math.radians(20.0)
         # camera looking at the origin from azimuth az, elevation el (z up)
@@ -155,13 +175,47 @@ def _colors(traj: Trajectory) -> np.ndarray:
     """RGB per atom: the component's colour in RViz, unless its name is a colour ("red", "blue")."""
     from matplotlib.colors import BASE_COLORS, CSS4_COLORS, to_rgb
 
-    from atom_previz.ros.messages import component_colors
+    from atom_previz.ros.messages import component_colors, greyed
 
     comp = component_colors(len(traj.components))
     for i, name in enumerate(traj.components):
         if name.lower() in CSS4_COLORS or name.lower() in BASE_COLORS:
             comp[i] = to_rgb(name.lower())
+    fixed = [i for i in traj.fixed if i < len(comp)]
+    comp[fixed] = greyed(comp[fixed])
     return comp[traj.group]
+
+
+PLANE_PAD = 4.0  # radii a plane's rectangle reaches beyond the atoms over it
+
+
+def plane_polygons(traj: Trajectory, view: str, x: np.ndarray) -> list[np.ndarray]:
+    """(4, 2) projected corners of each plane's rectangle: the part of the plane under the atoms x
+    (..., 3) of the frames drawn, PLANE_PAD wider on each side (a segment when the view is edge-on)."""
+    pts = x.reshape(-1, 3)
+    out = []
+    for _, p, n in traj.planes:
+        a = np.eye(3)[int(np.argmin(np.abs(n)))]  # the axis least along n: u, v span the plane
+        u = np.cross(n, a)
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        cu, cv = (pts - p) @ u, (pts - p) @ v
+        lo_u, hi_u = cu.min() - PLANE_PAD, cu.max() + PLANE_PAD
+        lo_v, hi_v = cv.min() - PLANE_PAD, cv.max() + PLANE_PAD
+        corners = np.array([p + su * u + sv * v for su, sv in ((lo_u, lo_v), (hi_u, lo_v), (hi_u, hi_v),
+                                                                (lo_u, hi_v))])
+        out.append(_projection(view, corners)[0])
+    return out
+
+
+def _draw_planes(ax, polygons) -> None:
+    from matplotlib.patches import Polygon
+
+    from atom_previz.ros.messages import PLANE_RGBA
+
+    for xy in polygons:
+        ax.add_patch(Polygon(xy, closed=True, facecolor=PLANE_RGBA[:3], alpha=PLANE_RGBA[3],
+                             edgecolor="dimgrey", linewidth=1.5, zorder=0))
 
 
 def _near(log_ns: int, keep_ns: set, dt: float) -> bool:
@@ -220,8 +274,10 @@ def filmstrip(traj: Trajectory, out: str, frames: int | None = None, at=None, vi
     import matplotlib.pyplot as plt
 
     idx = choose_frames(traj, frames, at)
+    view = resolve_view(view, traj.x[idx])
     xy_all, depth_all, labels = _projection(view, traj.x[idx])
     lo, hi = _limits(xy_all)
+    planes = plane_polygons(traj, view, traj.x[idx])
     cols = columns or min(len(idx), 4 if len(idx) > 4 else len(idx))
     rows = math.ceil(len(idx) / cols)
     span = hi - lo
@@ -237,6 +293,7 @@ def filmstrip(traj: Trajectory, out: str, frames: int | None = None, at=None, vi
         if a >= len(idx):
             ax.axis("off")
             continue
+        _draw_planes(ax, planes)
         _draw_atoms(ax, xy_all[a], depth_all[a], colors)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
@@ -289,6 +346,7 @@ def animation(traj: Trajectory, out: str, frames: int | None = None, view: str =
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     idx = choose_frames(traj, frames or min(len(traj.steps), 90))
+    view = resolve_view(view, traj.x[idx])
     xy_all, depth_all, labels = _projection(view, traj.x[idx])
     lo, hi = _limits(xy_all)
     span = hi - lo
@@ -300,6 +358,7 @@ def animation(traj: Trajectory, out: str, frames: int | None = None, view: str =
     ax.set_xticks([])
     ax.set_yticks([])
     colors = _colors(traj)
+    _draw_planes(ax, plane_polygons(traj, view, traj.x[idx]))
     coll, _ = _draw_atoms(ax, xy_all[0], depth_all[0], colors)
     label = ax.set_xlabel("")
     ax.set_title(title or traj.name, fontsize=9)

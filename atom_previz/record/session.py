@@ -65,6 +65,9 @@ def scene_info(model, rate: float, extra: dict | None = None) -> dict:
         "integrator": model.integrator, "record_rate": repr(float(rate)),
         "components": json.dumps([[c.name, c.start, c.stop] for c in model.components]),
         "actuators": json.dumps([a.name for a in model.actuators]),
+        "fixed_components": json.dumps(model.fixed_components()),
+        "planes": json.dumps([[name, [float(c) for c in p], [float(c) for c in n]] for name, p, n in
+                              zip(model.plane_names, model.plane_point, model.plane_normal)]),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "scene_text": text,
     }

@@ -102,11 +102,16 @@ def component_colors(n: int) -> np.ndarray:
     return out
 
 
+def greyed(rgb: np.ndarray) -> np.ndarray:
+    """A fixed component's colour: FIXED_TINT of its own mixed into grey FIXED_GREY."""
+    return FIXED_TINT * rgb + (1.0 - FIXED_TINT) * FIXED_GREY
+
+
 def marker_colors(model) -> np.ndarray:
     """(C, 3) the markers' colour of each component: component_colors, greyed for fixed components."""
     rgb = component_colors(len(model.components))
-    fixed = np.array([bool(model.fixed[c.start:c.stop].all()) for c in model.components], dtype=bool)
-    rgb[fixed] = FIXED_TINT * rgb[fixed] + (1.0 - FIXED_TINT) * FIXED_GREY
+    fixed = model.fixed_components()
+    rgb[fixed] = greyed(rgb[fixed])
     return rgb
 
 

@@ -217,7 +217,7 @@ class SimNode(Node):
         budget = 0.8 * self._tick_period  # s of wall time the batch may take
         if self._step_cost is not None and self._step_cost > LONG_STEP * self._tick_period:
             horizon = min(max(0.0, self._next_pub - now), MAX_HORIZON)  # long steps: one batch to the publication
-            behind = self.schedule.target(now) > st.step
+            behind = self.schedule.rtf > 0 and self.schedule.target(now) > st.step  # (as fast as possible: never)
             budget = MAX_HORIZON if behind else max(budget, horizon)  # behind: catch up in the longest batches
         target = self.schedule.target(now + horizon)
         if st.step >= target:
