@@ -148,3 +148,24 @@ TWO_STRINGS_SCENE = textwrap.dedent("""\
         bonds: {nearest: 1}
     collide: none
     """)
+
+
+def in_process_sim(scene_path, domain_offset: int, **params):
+    """A SimNode in this process with its own context (tests that drive its _tick themselves); no Foxglove
+    server unless foxglove_port is given. close_in_process_sim ends it."""
+    import rclpy
+
+    from atom_previz.ros.node import SimNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id(domain_offset))
+    n = SimNode({"scene": str(scene_path), "foxglove_port": 0, **params}, context=ctx)
+    n.ctx = ctx
+    return n
+
+
+def close_in_process_sim(n) -> None:
+    import rclpy
+
+    n.destroy_node()
+    rclpy.try_shutdown(context=n.ctx)

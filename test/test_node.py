@@ -21,7 +21,8 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from atom_previz.engine import load_scene  # noqa: E402
 from atom_previz.ros.messages import cloud_array, to_seconds  # noqa: E402
 
-from ros_helpers import TWO_STRINGS_SCENE, Client, domain_id, output, start_sim, stop  # noqa: E402
+from ros_helpers import (TWO_STRINGS_SCENE, Client, close_in_process_sim, domain_id, in_process_sim,  # noqa: E402
+                         output, start_sim, stop)
 
 SCENE = TWO_STRINGS_SCENE
 
@@ -250,19 +251,19 @@ def test_bad_commands_are_rejected_and_counted(sim):
     assert sim.last["/diagnostics"].status[0].message.startswith(f"{int(d['commands_rejected'])} command(s) rejected")
 
 
+def in_process_node(tmp_path, domain_offset: int, **params):
+    """A SimNode in this process on the two-string scene (in_process_sim)."""
+    path = tmp_path / "two_strings.yaml"
+    path.write_text(SCENE)
+    return in_process_sim(path, domain_offset, **params)
+
+
 def test_diagnostics_return_to_ok_after_the_quiet_window(tmp_path, monkeypatch):
     import time
 
-    import rclpy
-
     from atom_previz.ros import messages
-    from atom_previz.ros.node import SimNode
 
-    path = tmp_path / "two_strings.yaml"
-    path.write_text(SCENE)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain_id(160))
-    node = SimNode({"scene": str(path), "foxglove_port": 0}, context=ctx)
+    node = in_process_node(tmp_path, 160)
     sent = []
     monkeypatch.setattr(node.pub_diag, "publish", sent.append)
     monkeypatch.setattr(messages, "REJECTION_QUIET", 0.5)
@@ -286,30 +287,7 @@ def test_diagnostics_return_to_ok_after_the_quiet_window(tmp_path, monkeypatch):
         assert v["commands_rejected"] == "1" and "no_such_part" in v["last_rejection"]  # the reason stays readable
         assert float(v["last_rejection_age_s"]) >= 0.5
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
-
-
-def in_process_node(tmp_path, domain_offset: int, **params):
-    """A SimNode in this process (its own context), for tests that drive _tick themselves."""
-    import rclpy
-
-    from atom_previz.ros.node import SimNode
-
-    path = tmp_path / "two_strings.yaml"
-    path.write_text(SCENE)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain_id(domain_offset))
-    node = SimNode({"scene": str(path), "foxglove_port": 0, **params}, context=ctx)
-    node.ctx = ctx
-    return node
-
-
-def close_in_process_node(node):
-    import rclpy
-
-    node.destroy_node()
-    rclpy.try_shutdown(context=node.ctx)
+        close_in_process_sim(node)
 
 
 def test_long_steps_run_in_batches_to_the_next_publication_built_from_snapshots(tmp_path, monkeypatch):
@@ -358,7 +336,7 @@ def test_long_steps_run_in_batches_to_the_next_publication_built_from_snapshots(
             k = round(to_seconds(msg.header.stamp) / world.dt)
             np.testing.assert_array_equal(cloud_array(msg)["x"], states[k][:, 0].astype(np.float32))
     finally:
-        close_in_process_node(node)
+        close_in_process_sim(node)
 
 
 def test_threads_parameter_sets_the_steppers_threads(tmp_path):
@@ -369,12 +347,12 @@ def test_threads_parameter_sets_the_steppers_threads(tmp_path):
         assert node.threads == numba.config.NUMBA_NUM_THREADS
         assert node._stepper.submit(numba.get_num_threads).result() == node.threads
     finally:
-        close_in_process_node(node)
+        close_in_process_sim(node)
     node = in_process_node(tmp_path, 163, threads=1)
     try:
         assert node.threads == 1 and node._stepper.submit(numba.get_num_threads).result() == 1
     finally:
-        close_in_process_node(node)
+        close_in_process_sim(node)
 
 
 def set_param(client, name, value):

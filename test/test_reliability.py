@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from atom_previz.engine import World, load_scene_text
 from atom_previz.ros.commands import CommandError, Commands
 
-from ros_helpers import ROOT, TWO_STRINGS_SCENE
+from ros_helpers import ROOT, TWO_STRINGS_SCENE, close_in_process_sim, in_process_sim
 
 SCENE = TWO_STRINGS_SCENE
 NAMES = ["a", "b", "a/tip", "a/whole", "tip", "whole"]
@@ -70,20 +70,13 @@ def test_fuzzed_commands_are_accepted_clamped_or_rejected_in_one_line(model, cmd
 # --- the node's handlers, in process (no DDS traffic needed) ---------------------------------------
 @pytest.fixture(scope="module")
 def node(tmp_path_factory):
-    rclpy = pytest.importorskip("rclpy")
-    from ros_helpers import domain_id
-
-    from atom_previz.ros.node import SimNode
-
+    pytest.importorskip("rclpy")
     path = tmp_path_factory.mktemp("scene") / "two_strings.yaml"
     path.write_text(SCENE)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain_id(150))
-    n = SimNode({"scene": str(path), "publish_rate": 20.0}, context=ctx)
+    n = in_process_sim(path, 150, publish_rate=20.0)
     n.scene_path = path
     yield n
-    n.destroy_node()
-    rclpy.try_shutdown(context=ctx)
+    close_in_process_sim(n)
 
 
 def wrench_msg(frame, force, torque):
@@ -145,26 +138,6 @@ def test_the_node_kept_stepping_through_the_fuzz(node):
 
 
 # --- the faulted state ------------------------------------------------------------------------------
-def make_node(scene_path, domain_offset, **params):
-    import rclpy
-    from ros_helpers import domain_id
-
-    from atom_previz.ros.node import SimNode
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain_id(domain_offset))
-    n = SimNode({"scene": str(scene_path), **params}, context=ctx)
-    n.ctx = ctx
-    return n
-
-
-def close_node(n):
-    import rclpy
-
-    n.destroy_node()
-    rclpy.try_shutdown(context=n.ctx)
-
-
 def run_for(n, seconds):
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -180,7 +153,7 @@ def test_a_blow_up_faults_finishes_the_recording_and_reset_recovers(node, tmp_pa
     from atom_previz.ros.messages import cloud_array
 
     bag_dir = tmp_path / "bag"
-    n = make_node(node.scene_path, 151, record=str(bag_dir), max_force=0.0, real_time_factor=4.0)
+    n = in_process_sim(node.scene_path, 151, record=str(bag_dir), max_force=0.0, real_time_factor=4.0)
     published = []
     orig = n.pub_cloud.publish
     n.pub_cloud.publish = lambda m: (published.append(m), orig(m))
@@ -217,7 +190,7 @@ def test_a_blow_up_faults_finishes_the_recording_and_reset_recovers(node, tmp_pa
         assert n.world.state.step > 0 and n.recorder is not None
         assert n.recorder.recorder.directory.name == "bag.reset1"
     finally:
-        close_node(n)
+        close_in_process_sim(n)
     assert "fault" not in Bag(tmp_path / "bag.reset1").info
 
 
@@ -226,7 +199,7 @@ def test_replaying_a_bags_commands_reproduces_every_recorded_state(node, tmp_pat
     from atom_previz.record.replay import replay_bag
 
     bag_dir = tmp_path / "bag"
-    n = make_node(node.scene_path, 152, record=str(bag_dir), real_time_factor=3.0, record_rate=50.0,
+    n = in_process_sim(node.scene_path, 152, record=str(bag_dir), real_time_factor=3.0, record_rate=50.0,
                   command_timeout=0.2)
     rng = random.Random(0)
     try:
@@ -241,7 +214,7 @@ def test_replaying_a_bags_commands_reproduces_every_recorded_state(node, tmp_pat
             n._tick()
             time.sleep(rng.choice([0.0, 0.001, 0.004]))
     finally:
-        close_node(n)
+        close_in_process_sim(n)
     rep = replay_bag(bag_dir)
     assert rep.commands > 20 and rep.rejected > 0 and rep.states_compared > 100, rep
     assert rep.exact, rep
@@ -468,12 +441,12 @@ def test_a_scene_that_blows_up_by_itself_faults_at_startup_with_its_bag_finished
 
     path = tmp_path / "too_large_dt.yaml"
     path.write_text(TOO_LARGE_DT)
-    n = make_node(path, 156, record=str(tmp_path / "bag"))
+    n = in_process_sim(path, 156, record=str(tmp_path / "bag"))
     try:
         run_for(n, 2.0)
         assert "blew up at step 4" in n.fault and n.world.state.step == 3 and n.recorder is None
     finally:
-        close_node(n)
+        close_in_process_sim(n)
     assert "blew up at step 4" in Bag(tmp_path / "bag").info["fault"]
     rep = replay_bag(tmp_path / "bag")
     assert rep.exact and "blew up at step 4" in rep.fault, rep
