@@ -227,6 +227,30 @@ links: [[left_base, 0, ball, -1], [left_base, -1, left_tip, 0], [right_base, -1,
                                                        "gripper/right/base/pull", "gripper/right/tip/push"]
 
 
+def test_scene_text_resolves_parts_and_meshes_against_base(tmp_path, monkeypatch):
+    """load_scene_text(text, source, base): the scene's own `use:` and mesh names are relative to base, as
+    its `{file:}` arrays are; a part's names stay relative to the part file."""
+    from atom_previz.engine import load_scene_text
+
+    sub = tmp_path / "parts"
+    sub.mkdir()
+    trimesh.creation.box(extents=[4, 4, 4]).export(sub / "box.stl")
+    write(sub / "finger.yaml", FINGER)
+    write(sub / "boxed.yaml", "components: [{name: m, mesh: {file: box.stl, spacing: 2.0}}]\n")
+    text = textwrap.dedent("""
+        components:
+          - {name: f, use: finger.yaml}
+          - {name: b, use: boxed.yaml, pose: {position: [20, 0, 0]}}
+          - {name: m, mesh: {file: box.stl, spacing: 2.0}, pose: {position: [-20, 0, 0]}}
+    """)
+    monkeypatch.chdir(tmp_path)  # neither name is beside the working folder or the source
+    m = load_scene_text(text, "elsewhere/scene.yaml", base=sub)
+    on_disk = load_scene(write(sub / "scene.yaml", text))
+    same_model(m, on_disk, names=False)
+    with pytest.raises(SceneError, match=f"no such part file '{sub / 'missing.yaml'}'"):
+        load_scene_text(text.replace("finger.yaml", "missing.yaml"), "scene.yaml", base=sub)
+
+
 def test_group_names_reach_inside(tmp_path):
     write(tmp_path / "finger.yaml", FINGER)
     m = load_scene(write(tmp_path / "scene.yaml", """

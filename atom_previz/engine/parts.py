@@ -344,8 +344,9 @@ class _Leaf:
 
 
 class _Expander:
-    def __init__(self, top, load_part, context, generate, max_atoms):
+    def __init__(self, top, load_part, context, generate, max_atoms, base=None):
         self.top = top
+        self.base = None if base is None else Path(base)  # the scene's folder, when not its source's
         self.load_part = load_part
         self.context = context
         self.generate = generate
@@ -356,6 +357,12 @@ class _Expander:
         self.pairs: set = set()  # collide pairs of leaf indices from part files and group entries
         self.atoms = 0
         self.actuator_names: set = set()
+
+    def _folder(self, ctx) -> Path:
+        """The folder ctx's file names are relative to: base for the scene itself, else beside the file."""
+        if self.base is not None and ctx.source == self.top.source:
+            return self.base
+        return Path(ctx.source).parent
 
     # a component's atoms in its local frame, or None for a top-level leaf left to scene.py
     def _local_atoms(self, ctx, comp: dict, must: bool):
@@ -430,7 +437,7 @@ class _Expander:
             raise ctx.at("file").error(f"must be a file name, got {_kind(spec['file'])}")
         spacing = self._spacing(ctx, spec)
         scale = _number(ctx.at("scale"), spec.get("scale", 1.0), positive=True)
-        path = Path(ctx.source).parent / spec["file"]
+        path = self._folder(ctx) / spec["file"]
         if path.suffix.lower() not in (".stl", ".obj", ".ply"):
             raise ctx.at("file").error(f"{spec['file']!r}: a mesh must be an .stl, .obj or .ply file")
         if not path.is_file():
@@ -533,7 +540,7 @@ class _Expander:
         uctx = ctx.at("use")
         if not isinstance(use, str) or not use:
             raise uctx.error(f"must be a part file name, got {_kind(use)}")
-        path = (Path(ctx.source).parent / use).resolve()
+        path = (self._folder(ctx) / use).resolve()
         if path in chain:
             names = " -> ".join(str(p) for p in chain + (path,))
             raise uctx.error(f"use cycle: {names}")
@@ -676,10 +683,12 @@ def uses_parts(data) -> bool:
                                            for c in comps)
 
 
-def expand(top, data: dict, *, load_part, context, generate, max_atoms: int) -> Expansion:
+def expand(top, data: dict, *, load_part, context, generate, max_atoms: int, base=None) -> Expansion:
     """A parsed scene -> Expansion (the plain scene plus fixed flags, planes and error origins).
 
-    top: the scene's error context (.source, .path, .at(key), .error(msg));
+    top: the scene's error context (.source, .path, .at(key), .error(msg)); base: the folder the scene's
+    own `use:` and `mesh: {file:}` names are relative to (default: its source's folder; a part file's
+    names are always relative to the part file);
     load_part(path) -> parsed YAML of a part file (raises OSError / UnicodeDecodeError);
     context(source, path) -> a new error context; generate(ctx, comp) -> the (n, 3) atoms of a
     string, block or positions component; max_atoms: the scene's atom limit."""
@@ -696,7 +705,7 @@ def expand(top, data: dict, *, load_part, context, generate, max_atoms: int) -> 
         names, points, normals = parse_planes(top.at("planes"), data.pop("planes"))
     if "components" not in data:  # the explicit form: planes only
         return Expansion(data, plane_names=names, plane_point=points, plane_normal=normals)
-    ex = _Expander(top, load_part, context, generate, max_atoms)
+    ex = _Expander(top, load_part, context, generate, max_atoms, base)
     scope = ex.components(top.at("components"), data["components"], "", Pose(), {}, 0,
                           (Path(top.source).resolve(),))
     plain = [leaf.comp for leaf in ex.leaves]

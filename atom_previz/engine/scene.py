@@ -123,7 +123,8 @@ def parse_scene_text(text: str, source: str = "<scene>", c: bool = True, rows: b
 
 
 def load_scene_text(text: str, source: str = "<scene>", base: str | os.PathLike | None = None) -> Model:
-    """A scene from its YAML text; `{file: ...}` arrays resolve relative to base (default: the working folder)."""
+    """A scene from its YAML text; `{file: ...}` arrays resolve relative to base (default: the working folder),
+    parts (`use:`) and meshes relative to base too (default: source's folder)."""
     return build_model(parse_scene_text(text, source), source, base=base)
 
 
@@ -278,7 +279,8 @@ def build_model(data, source: str = "<scene>", base: str | os.PathLike | None = 
         raise top.error(f"a scene must be a mapping of keys, got {_kind(data)}")
     if "components" in data and "atoms" in data:
         raise top.error("use either 'atoms' (explicit form) or 'components', not both")
-    expansion = expand_parts(top, data, load_part=_read_part, context=_Ctx, generate=_generate, max_atoms=MAX_ATOMS)
+    expansion = expand_parts(top, data, load_part=_read_part, context=_Ctx, generate=_generate, max_atoms=MAX_ATOMS,
+                             base=base)
     data = expansion.data  # use / pose / shape / mesh / fixed / planes written out as plain components
     if "components" in data:
         _mapping(top, data, COMPONENTS_KEYS)
