@@ -350,7 +350,8 @@ def test_garbage_over_dds_is_counted_and_the_node_stays_up(tmp_path):
         assert 50 < bad < 350
         t0 = client.fresh("/clock").clock
         client.spin_for(0.3)
-        assert client.fresh("/clock").clock.sec * 1e9 + client.fresh("/clock").clock.nanosec > t0.sec * 1e9 + t0.nanosec
+        t1 = client.fresh("/clock").clock  # one message: the seconds and nanoseconds of the same time
+        assert (t1.sec, t1.nanosec) > (t0.sec, t0.nanosec)
         assert proc.poll() is None
     finally:
         client.close()
