@@ -189,23 +189,24 @@ class SimNode(Node):
         if published:
             self._publish_clock()
         now = time.monotonic()
-        snapshot = None
-        if now >= self._next_pub:
+        due_pub, due_diag = now >= self._next_pub, now >= self._next_diag
+        # what is built after the next batch starts reads a copy of the state (none runs: the state itself)
+        frozen = (st.copy() if running else st) if due_pub or due_diag else None
+        if due_pub:
             if not published:
                 self._publish_clock()  # paused: the time stays, but late joiners hear it
-            snapshot = st.copy()  # the messages are built from it while the next batch steps
             period = 1.0 / self.p["publish_rate"]
             self._next_pub += period
             if self._next_pub < now:  # missed publications are skipped, never queued
                 self._next_pub = now + period
         readings = None
-        if now >= self._next_diag:
-            readings = self._readings(snapshot)
+        if due_diag:
+            readings = self._readings(frozen)
             self._next_diag = max(self._next_diag + DIAGNOSTICS_PERIOD, now)
-        if running and not self.fault:
+        if running:
             self._launch(time.monotonic())
-        if snapshot is not None:
-            self._send(self._build_state(state=snapshot))  # while the batch steps
+        if due_pub:
+            self._send(self._build_state(state=frozen))  # while the batch steps
         if readings is not None:
             self._publish_diagnostics(now, readings)
 
@@ -355,11 +356,12 @@ class SimNode(Node):
         self._build_cost = time.perf_counter() - t0
         return sends
 
-    def _readings(self, snapshot=None) -> tuple:
-        """What /diagnostics needs of the world itself (a state snapshot, its neighbour pairs, the contact
-        count), taken while no batch runs; the energy sums over them come later (_publish_diagnostics)."""
+    def _readings(self, state=None) -> tuple:
+        """What /diagnostics needs of the world itself (the state or `state`, a copy of it; its neighbour
+        pairs; the contact count), taken while no batch runs; the energy sums over them come later
+        (_publish_diagnostics)."""
         w = self.world
-        return (w.state.copy() if snapshot is None else snapshot), w.neighbor_pairs(), w.contacts()
+        return (w.state if state is None else state), w.neighbor_pairs(), w.contacts()
 
     def _publish_diagnostics(self, now: float, readings: tuple | None = None) -> None:
         """/diagnostics from `readings` (_readings, taken earlier: the sums run while the next batch steps)
