@@ -109,6 +109,10 @@ class Model:
                 return c
         raise KeyError(name)
 
+    def planes_list(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """(name, point (3,), unit normal (3,)) of each plane."""
+        return list(zip(self.plane_names, self.plane_point, self.plane_normal))
+
     def fixed_components(self) -> list[int]:
         """The indices of the components whose atoms are all fixed."""
         return [i for i, c in enumerate(self.components) if bool(self.fixed[c.start:c.stop].all())]

@@ -60,9 +60,7 @@ def from_scene(model, steps: int | None = None, every: int | None = None, keep=(
         ss.append(w.state.step)
         ts.append(w.state.time)
     return Trajectory(model.name, np.array(ss), np.array(ts), np.array(xs), np.asarray(model.group),
-                      [c.name for c in model.components], model.fixed_components(),
-                      [(name, np.asarray(p, float), np.asarray(n, float))
-                       for name, p, n in zip(model.plane_names, model.plane_point, model.plane_normal)])
+                      [c.name for c in model.components], model.fixed_components(), model.planes_list())
 
 
 def from_bag(bag, max_states: int = 2000, keep=()) -> Trajectory:

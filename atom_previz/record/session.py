@@ -66,8 +66,7 @@ def scene_info(model, rate: float, extra: dict | None = None) -> dict:
         "components": json.dumps([[c.name, c.start, c.stop] for c in model.components]),
         "actuators": json.dumps([a.name for a in model.actuators]),
         "fixed_components": json.dumps(model.fixed_components()),
-        "planes": json.dumps([[name, [float(c) for c in p], [float(c) for c in n]] for name, p, n in
-                              zip(model.plane_names, model.plane_point, model.plane_normal)]),
+        "planes": json.dumps([[name, p.tolist(), n.tolist()] for name, p, n in model.planes_list()]),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "scene_text": text,
     }

@@ -85,6 +85,11 @@ def to_seconds(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def to_ns(stamp: Time) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds (a Foxglove or bag log time)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def _stamp_bytes(stamp) -> bytes:
     t = _stamp(stamp)
     return struct.pack("<iI", t.sec, t.nanosec)

@@ -299,12 +299,8 @@ class SimNode(Node):
         msg = messages.clock(self._stamp())
         self.pub_clock.publish(msg)
         if self.fox is not None and self.fox.wanted("/clock"):
-            self.fox.log("/clock", serialize_message(msg), self._time_ns())
+            self.fox.log("/clock", serialize_message(msg), messages.to_ns(msg.clock))
         self._last_clock_step = self.world.state.step
-
-    def _time_ns(self) -> int:
-        t = self._stamp()
-        return t.sec * 1_000_000_000 + t.nanosec
 
     def _publish_state(self, force: bool = False) -> None:
         self._send(self._build_state(force))
@@ -333,7 +329,7 @@ class SimNode(Node):
         stamp = messages.time_msg(st.time)
         fid = self.p["frame_id"]
         fox = self.fox
-        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        ns = messages.to_ns(stamp)
         sends = []
         # nothing is built for a topic nobody listens to (a late joiner still gets the last frame, then fresh ones)
         for pub, on, make in ((self.pub_markers, self.p["markers"],
@@ -385,8 +381,7 @@ class SimNode(Node):
             msg.status[0].message = self.fault
         self.pub_diag.publish(msg)
         if self.fox is not None and self.fox.wanted("/diagnostics"):
-            stamp = msg.header.stamp
-            self.fox.log("/diagnostics", serialize_message(msg), stamp.sec * 1_000_000_000 + stamp.nanosec)
+            self.fox.log("/diagnostics", serialize_message(msg), messages.to_ns(msg.header.stamp))
 
     def _publish_all(self) -> None:
         self._publish_clock()
