@@ -11,6 +11,7 @@ from test_scene_loader import FIELDS, assert_same_model
 
 from atom_previz.engine import SceneError, World, load_scene
 from atom_previz.engine import scene as scene_mod
+from atom_previz.engine.scene import packaged_scenes
 from atom_previz.engine.scene_files import save_scene
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -122,29 +123,83 @@ def test_cli_bad_npz_exit_2_one_line(tmp_path):
     assert "s.yaml: atoms.file: atoms.npz: positions has shape (3, 4); expected (N, 3)" in r.stderr
 
 
-@pytest.mark.parametrize("name", ["paper_4_1_bond", "paper_4_5_strings_rigid", "paper_4_6_nonrigid_strings",
-                                  "pusher", "stiff_packing"])
+MOTION_FIELDS = FIELDS + ("fixed", "plane_point", "plane_normal", "plane_names")
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, np.ndarray):
+        return a.tobytes() == b.tobytes() and a.dtype == b.dtype and a.shape == b.shape
+    return a == b
+
+
+@pytest.mark.parametrize("name", sorted(packaged_scenes()))
 def test_run_save_load_continue_equals_one_run_bit_for_bit(tmp_path, name):
-    """Bit for bit: a World keeps the scene's atom order for these scenes (none is big and scattered)."""
+    """Every packaged scene (fixed atoms, planes, actuators, several components): 120 steps, saved, loaded and run
+    180 more equals 300 steps in one run, bit for bit, time and step count included. A World keeps the scene's
+    atom order for these scenes (none is big and scattered), and 300 steps cross neighbour-list rebuilds."""
     model = load_scene(name)
     whole = World(model)
     whole.step(300)
     first = World(model)
     first.step(120)
-    save_scene(first.model, first.state.x, first.state.v, tmp_path / "saved.yaml")
+    save_scene(first.model, first.state.x, first.state.v, tmp_path / "saved.yaml", time=first.state.time,
+               step=first.state.step, force=first.control.force)
     saved = load_scene(tmp_path / "saved.yaml")
-    for f in FIELDS:
-        if f not in ("x0", "v0"):
-            a, b = getattr(saved, f), getattr(model, f)
-            assert (a.tobytes() == b.tobytes() and a.dtype == b.dtype) if isinstance(a, np.ndarray) else a == b, f
+    for f in MOTION_FIELDS:
+        if f not in ("x0", "v0", "name"):
+            assert _same(getattr(saved, f), getattr(model, f)), f
     assert saved.components == model.components
     assert [(a.name, a.atoms.tolist()) for a in saved.actuators] == [(a.name, a.atoms.tolist())
                                                                       for a in model.actuators]
     assert saved.x0.tobytes() == first.state.x.tobytes() and saved.v0.tobytes() == first.state.v.tobytes()
     rest = World(saved)
+    assert (rest.state.step, rest.state.time) == (120, first.state.time)
     rest.step(180)
     assert rest.state.x.tobytes() == whole.state.x.tobytes()
     assert rest.state.v.tobytes() == whole.state.v.tobytes()
+    assert (rest.state.step, rest.state.time) == (whole.state.step, whole.state.time)
+    rest.reset()  # back to where the saved scene starts, not to step 0
+    assert (rest.state.step, rest.state.time) == (120, first.state.time)
+
+
+@pytest.mark.parametrize("saved_at", [150, 163])  # on a control period (every 5 steps) and between two
+def test_a_scene_saved_mid_way_through_a_controlled_run_continues_it_exactly(tmp_path, saved_at):
+    """gripper_lift under its scripted controller: the saved scene holds the last command and where each actuator
+    started, so the controller continued from it gives the run's targets and commands at the run's steps."""
+    from atom_previz.control.scripted import Script, ScriptedRun
+
+    model = load_scene("gripper_lift")
+    script = Script.load("gripper_lift")
+    whole = World(model)
+    ScriptedRun(whole, script.controller(model)).step(400)
+    first = World(model)
+    ScriptedRun(first, script.controller(model)).step(saved_at)
+    save_scene(first.model, first.state.x, first.state.v, tmp_path / "mid" / "s.yaml", time=first.state.time,
+               step=first.state.step, force=first.control.force)
+    saved = load_scene(tmp_path / "mid" / "s.yaml")
+    rest = World(saved)
+    assert rest.control.force.tobytes() == first.control.force.tobytes()
+    ScriptedRun(rest, script.controller(saved)).step(400 - saved_at)
+    assert rest.state.x.tobytes() == whole.state.x.tobytes()
+    assert rest.state.v.tobytes() == whole.state.v.tobytes()
+    assert np.abs(whole.state.x - first.state.x).max() > 1.0  # the fingers moved after the save
+
+
+def test_explicit_form_says_fixed_atoms_time_step_forces_and_actuator_homes(tmp_path):
+    (tmp_path / "s.yaml").write_text(
+        "atoms: {positions: [[0, 0, 5], [3, 0, 5], [6, 0, 5]], forces: [[0, 0, 0], [1, 0, 0], [0, 0, 0]]}\n"
+        "fixed: [2]\nstep: 40\ntime: 0.4\ngravity: [0, 0, -9.81]\n"
+        "planes: [{name: floor, point: [0, 0, 0], normal: [0, 0, 1]}]\n"
+        "actuators: {push: {atoms: [1], home: [2.0, 0, 5]}, pull: [0]}\n")
+    m = load_scene(tmp_path / "s.yaml")
+    assert m.fixed.tolist() == [False, False, True] and m.plane_names == ("floor",)
+    assert (m.start_step, m.start_time) == (40, 0.4)
+    assert m.actuator("push").home.tolist() == [2.0, 0, 5] and m.actuator("pull").home is None
+    w = World(m)
+    assert (w.state.step, w.state.time) == (40, 0.4) and w.control.force[1].tolist() == [1.0, 0, 0]
+    w.step(10)
+    assert w.state.step == 50 and w.state.time == pytest.approx(0.5, abs=1e-15)
+    assert w.state.x[2].tolist() == [6, 0, 5] and w.state.x[0, 2] < 5  # fixed stays, the others fall
 
 
 def test_cli_save_scene_then_run_it_continues(tmp_path):
@@ -161,9 +216,13 @@ def test_cli_save_scene_then_run_it_continues(tmp_path):
                            capture_output=True, text=True, timeout=300)
     a, b = json.loads(cont.stdout), json.loads(whole.stdout)
     assert a["positions"] == b["positions"] and a["velocities"] == b["velocities"]
-    bad = subprocess.run(run + ["paper_4_1_bond", "--steps", "1", "--save-scene", str(tmp_path / "no" / "x.yaml")],
+    made = subprocess.run(run + ["paper_4_1_bond", "--steps", "1", "--save-scene", str(tmp_path / "new" / "x.yaml")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert made.returncode == 0 and (tmp_path / "new" / "x.yaml").is_file()  # the folder is made, as --record does
+    (tmp_path / "afile").write_text("")
+    bad = subprocess.run(run + ["paper_4_1_bond", "--steps", "1", "--save-scene", str(tmp_path / "afile" / "x.yaml")],
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--save-scene needs a file path" in bad.stderr
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "afile is a file, not a folder" in bad.stderr
 
 
 def test_a_reordered_world_continues_to_1e_12(tmp_path):

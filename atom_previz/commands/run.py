@@ -45,9 +45,11 @@ def main(args) -> int:
         return fail("--record needs a directory")
     if not (np.isfinite(args.record_rate) and args.record_rate > 0):
         return fail(f"--record-rate must be a positive number of Hz, got {args.record_rate}")
-    if args.save_scene is not None and (not args.save_scene.strip() or Path(args.save_scene).is_dir()
-                                        or not Path(args.save_scene).resolve().parent.is_dir()):
-        return fail(f"--save-scene needs a file path in an existing folder, got {args.save_scene!r}")
+    if args.save_scene is not None and (not args.save_scene.strip() or Path(args.save_scene).is_dir()):
+        return fail(f"--save-scene needs a file path (its folder is made if missing), got {args.save_scene!r}")
+    if args.save_scene is not None and _file_in_the_way(Path(args.save_scene)):
+        return fail(f"--save-scene {args.save_scene}: {_file_in_the_way(Path(args.save_scene))} is a file, "
+                    "not a folder")
     try:
         model = load_scene(args.scene)
     except SceneError as e:
@@ -133,11 +135,20 @@ def _save_scene(world, path: str) -> int:
     from atom_previz.console import fail
     from atom_previz.engine.scene_files import save_scene
 
+    st = world.state
     try:
-        save_scene(world.model, world.state.x, world.state.v, path)
+        save_scene(world.model, st.x, st.v, path, time=st.time, step=st.step, force=world.control.force)
     except OSError as e:
         return fail(f"--save-scene {path}: cannot write it: {e.strerror or e}")
     return 0
+
+
+def _file_in_the_way(path: Path) -> Path | None:
+    """The first ancestor of path that exists as a file (so its folder cannot be made), or None."""
+    for parent in path.resolve().parents:
+        if parent.exists():
+            return parent if not parent.is_dir() else None
+    return None
 
 
 class _Stop(Exception):

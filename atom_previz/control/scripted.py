@@ -135,7 +135,8 @@ class ScriptedController:
             raise ScriptError(f"{script.source}: scene {model.name!r} has no actuators to drive")
         self.atoms = [np.asarray(a.atoms) for a in model.actuators]
         self.counts = np.array([len(s) for s in self.atoms], dtype=np.float64)
-        self.home = np.array([model.x0[s].mean(axis=0) for s in self.atoms])
+        self.home = np.array([model.x0[s].mean(axis=0) if a.home is None else a.home
+                              for s, a in zip(self.atoms, model.actuators)])
         self.gravity = np.asarray(model.gravity, dtype=np.float64)
         self.times = np.array(script.times)
         self.frames = np.zeros((len(script.times), len(self.actuators), 3))  # offset per keyframe, actuator
@@ -194,7 +195,9 @@ class ScriptedRun:
         self.controller = controller
         self.period = max(1, int(round(controller.script.control_dt / world.dt)))
         self.on_command = on_command  # called with each (A, 3) force command (e.g. to record it)
-        self._next = world.state.step
+        # commands fall on whole control periods counted from step 0, so a saved run continued from its
+        # scene (which holds the last command) commands at the steps the whole run would have
+        self._next = -(-world.state.step // self.period) * self.period
 
     def step(self, n: int) -> None:
         w = self.world

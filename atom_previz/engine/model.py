@@ -35,6 +35,7 @@ class Actuator:
 
     name: str
     atoms: np.ndarray  # int64 global atom indices
+    home: np.ndarray | None = None  # (3,) what controller offsets are measured from; None: start centroid
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,9 @@ class Model:
     plane_point: np.ndarray | None = None  # (P, 3) float64 a point of each plane; None -> no planes
     plane_normal: np.ndarray | None = None  # (P, 3) float64 unit normal, pointing to the side atoms live on
     plane_names: tuple = ()
+    start_step: int = 0  # the state x0, v0 is after this many steps (a saved scene continues its run's count)
+    start_time: float = 0.0  # ... at this simulation time
+    force0: np.ndarray | None = None  # (N, 3) external forces held at the start (a saved run's last command)
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):

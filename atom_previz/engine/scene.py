@@ -29,8 +29,9 @@ MAX_COORD = 1e9  # |coordinate| limit at load: keeps cell grids and distances fa
 COINCIDENT = 1e-9  # atoms closer than this that bond or collide are refused (Eq. 3/4 divide by |d|^2)
 
 COMMON_KEYS = {"name", "description", "tau", "dt", "integrator", "steps", "bond_law", "gravity",
-               "max_speed", "skin"}
-EXPLICIT_KEYS = COMMON_KEYS | {"atoms", "bonds", "collisions", "damping", "actuators"}
+               "max_speed", "skin", "planes"}  # planes: read by parts.expand before these are checked
+# time, step: where a saved run stands (World starts there); fixed: atom indices that never move
+EXPLICIT_KEYS = COMMON_KEYS | {"atoms", "bonds", "collisions", "damping", "actuators", "fixed", "time", "step"}
 COMPONENTS_KEYS = COMMON_KEYS | {"components", "collide", "links"}
 COMPONENT_KEYS = {"name", "string", "block", "positions", "velocity", "atom_velocities", "damping",
                   "bonds", "self_collision", "actuators"}
@@ -302,6 +303,8 @@ def build_model(data, source: str = "<scene>", base: str | os.PathLike | None = 
         raise top.at("skin").error(f"must be a number or auto, got {data['skin']!r}")
     skin = 0.4 if skin_auto else _number(top.at("skin"), data.get("skin", 0.4), lo=0.0, lo_open=True, hi=100.0)
     name = _string(top.at("name"), data.get("name", Path(source).stem))
+    start_step = _integer(top.at("step"), data.get("step", 0), lo=0, hi=10**15)
+    start_time = _number(top.at("time"), data.get("time", 0.0))
     description = _string(top.at("description"), data.get("description", ""))
 
     x0 = parts["x0"]
@@ -310,7 +313,9 @@ def build_model(data, source: str = "<scene>", base: str | os.PathLike | None = 
         where = parts["atoms_ctx"].at(int(far[0])) if "atoms_ctx" in parts else top.at("components")
         raise where.error(f"atom {int(far[0])} starts at {x0[far[0]].tolist()}: coordinates must lie within "
                           f"+-{MAX_COORD:g}")
-    for arr in (x0, parts["v0"], parts["bond_rest"], parts["damping"]):
+    fixed = parts["fixed"] if parts.get("fixed") is not None else _fixed_atoms(expansion.fixed, parts["components"])
+    for arr in (x0, parts["v0"], parts["bond_rest"], parts["damping"]) + ((parts["force0"],) if parts.get(
+            "force0") is not None else ()):
         arr.setflags(write=False)
     model = Model(tau=tau, dt=dt, integrator=integrator, steps=steps, x0=x0, v0=parts["v0"],
                   bonds=parts["bonds"], bond_rest=parts["bond_rest"], bond_law=parts["bond_law"],
@@ -319,9 +324,10 @@ def build_model(data, source: str = "<scene>", base: str | os.PathLike | None = 
                   pairs=parts["pairs"], components=tuple(parts["components"]),
                   actuators=tuple(parts["actuators"]), max_speed=max_speed, skin=skin, skin_auto=skin_auto,
                   name=name,
-                  source=source, description=description, fixed=_fixed_atoms(expansion.fixed, parts["components"]),
+                  source=source, description=description, fixed=fixed,
                   plane_point=expansion.plane_point, plane_normal=expansion.plane_normal,
-                  plane_names=expansion.plane_names)
+                  plane_names=expansion.plane_names, start_step=start_step, start_time=start_time,
+                  force0=parts.get("force0"))
     for arr in (model.bonds, model.bond_law, model.group, model.group_index, model.rule, model.self_gap,
                 model.pairs, model.gravity, model.fixed, model.plane_point, model.plane_normal):
         arr.setflags(write=False)
@@ -352,7 +358,7 @@ def _explicit_form(top: _Ctx, data: dict, base) -> dict:
     if isinstance(atoms, dict) and "file" in atoms:
         arrays, fname = scene_files.read_arrays(actx, atoms, base, {
             "positions": (scene_files.FLOAT, (3,), True), "velocities": (scene_files.FLOAT, (3,), False),
-            "damping": (scene_files.FLOAT, (), False)}, MAX_ATOMS)
+            "damping": (scene_files.FLOAT, (), False), "forces": (scene_files.FLOAT, (3,), False)}, MAX_ATOMS)
         fctx = actx.at("file")
         x0 = _finite_rows(fctx, fname, "positions", arrays["positions"])
         pctx = fctx
@@ -361,6 +367,7 @@ def _explicit_form(top: _Ctx, data: dict, base) -> dict:
             raise fctx.error(f"{fname}: positions has no rows: a scene needs at least one atom")
         v0 = _finite_rows(fctx, fname, "velocities", arrays["velocities"]) if "velocities" in arrays \
             else np.zeros((n, 3))
+        force0 = _finite_rows(fctx, fname, "forces", arrays["forces"]) if "forces" in arrays else None
         if "damping" in arrays:
             if "damping" in data:
                 raise top.at("damping").error(f"given twice: here and as an array in {fname}")
@@ -369,7 +376,7 @@ def _explicit_form(top: _Ctx, data: dict, base) -> dict:
             if bad >= 0:
                 raise fctx.error(f"{fname}: damping[{bad}]: must be in [0, 1], got {file_damping[bad]!r}")
     else:
-        atoms = _mapping(actx, atoms, {"positions", "velocities", "file"})
+        atoms = _mapping(actx, atoms, {"positions", "velocities", "forces", "file"})
         if "positions" not in atoms:
             raise actx.at("positions").error("required: a list of [x, y, z] (or atoms: {file: NAME.npz})")
         pctx = actx.at("positions")
@@ -379,6 +386,7 @@ def _explicit_form(top: _Ctx, data: dict, base) -> dict:
             raise actx.at("positions").error("a scene needs at least one atom")
         v0 = _vec3_list(actx.at("velocities"), atoms["velocities"], n) if "velocities" in atoms \
             else np.zeros((n, 3))
+        force0 = _vec3_list(actx.at("forces"), atoms["forces"], n) if "forces" in atoms else None
 
     law = _bond_law_code(top.at("bond_law"), data.get("bond_law", "nonlinear"))
     bctx = top.at("bonds")
@@ -415,10 +423,25 @@ def _explicit_form(top: _Ctx, data: dict, base) -> dict:
         for name, idx in acts.items():
             if not isinstance(name, str) or not name:
                 raise uctx.error(f"actuator names must be non-empty strings, got {name!r}")
-            actuators.append(Actuator(name, _index_list(uctx.at(name), idx, n)))
+            home = None
+            if isinstance(idx, dict):  # {atoms: [...], home: [x, y, z]}: a saved run keeps its controller's origin
+                _mapping(uctx.at(name), idx, {"atoms", "home"})
+                if "atoms" not in idx:
+                    raise uctx.at(name).at("atoms").error("required: a list of atom indices")
+                home = _vec3(uctx.at(name).at("home"), idx["home"]) if "home" in idx else None
+                idx = idx["atoms"]
+                actuators.append(Actuator(name, _index_list(uctx.at(name).at("atoms"), idx, n), home))
+            else:
+                actuators.append(Actuator(name, _index_list(uctx.at(name), idx, n)))
+    fixed = None
+    if "fixed" in data:
+        fixed = np.zeros(n, dtype=bool)
+        if not isinstance(data["fixed"], list):
+            raise top.at("fixed").error(f"must be a list of atom indices, got {_kind(data['fixed'])}")
+        fixed[_index_list(top.at("fixed"), data["fixed"], n)] = True
     return dict(x0=x0, v0=v0, bonds=bonds, bond_rest=rest, bond_law=laws, damping=damping, group=group,
                 group_index=group_index, rule=rule, self_gap=self_gap, pairs=pairs, components=components,
-                actuators=actuators, bond_ctx=bctx, atoms_ctx=pctx)
+                actuators=actuators, bond_ctx=bctx, atoms_ctx=pctx, fixed=fixed, force0=force0)
 
 
 def _bond_list(bctx: _Ctx, raw, n: int) -> tuple[np.ndarray, np.ndarray]:

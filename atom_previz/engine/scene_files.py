@@ -104,17 +104,22 @@ def _scalar(v):
     return float(v) if isinstance(v, (float, np.floating)) else v
 
 
-def save_scene(model, x: np.ndarray, v: np.ndarray, path) -> list[Path]:
-    """Write model with state (x, v) as an explicit scene at path, its arrays in .npz files next to it.
+def save_scene(model, x: np.ndarray, v: np.ndarray, path, *, time: float | None = None, step: int = 0,
+               force: np.ndarray | None = None) -> list[Path]:
+    """Write model with state (x, v) after `step` steps at `time` as an explicit scene at path, its arrays in
+    .npz files next to it (the folder is made if missing).
 
-    Loading it gives model with x0 = x, v0 = v: the same bonds (order, rest, law), damping,
-    collision rules, components and actuators. Returns the files written.
+    Loading it gives model with x0 = x, v0 = v and everything else that shapes the motion: the same bonds
+    (order, rest, law), damping, collision rules, components, actuators (with the point a controller's offsets
+    are measured from), fixed atoms, planes, integrator, dt, and the held external forces `force` (e.g. a
+    controller's last command), starting at `step` and `time` (default step * dt). Returns the files written.
     """
     import yaml
 
     from .model import BOND_LAWS, RULE_EXCEPT_BONDED
 
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     stem = path.name[:-len(path.suffix)] if path.suffix else path.name
     files = {"atoms": f"{stem}.atoms.npz", "bonds": f"{stem}.bonds.npz", "collisions": f"{stem}.collisions.npz"}
     n = model.n_atoms
@@ -124,6 +129,8 @@ def save_scene(model, x: np.ndarray, v: np.ndarray, path) -> list[Path]:
              "velocities": np.ascontiguousarray(v, dtype=np.float64)}
     if not uniform_damping:
         atoms["damping"] = damping
+    if force is not None and np.any(force):
+        atoms["forces"] = np.ascontiguousarray(force, dtype=np.float64)
     laws = np.asarray(model.bond_law, dtype=np.int8)
     one_law = laws.size == 0 or bool((laws == laws[0]).all())
     bonds = {"i": np.asarray(model.bonds[:, 0], dtype=np.int64), "k": np.asarray(model.bonds[:, 1], dtype=np.int64),
@@ -132,6 +139,7 @@ def save_scene(model, x: np.ndarray, v: np.ndarray, path) -> list[Path]:
         bonds["law"] = laws
     scene = {"name": model.name, "description": model.description, "tau": float(model.tau), "dt": float(model.dt),
              "integrator": model.integrator, "steps": int(model.steps),
+             "step": int(step), "time": float(step * model.dt if time is None else time),
              "bond_law": BOND_LAWS[int(laws[0])] if laws.size and one_law else "nonlinear",
              "gravity": [float(g) for g in model.gravity], "max_speed": float(model.max_speed),
              "skin": "auto" if model.skin_auto else float(model.skin),
@@ -151,11 +159,19 @@ def save_scene(model, x: np.ndarray, v: np.ndarray, path) -> list[Path]:
                 "pairs": np.asarray(model.pairs, dtype=np.int64).reshape(-1, 2)}
         scene["collisions"] = {"file": files["collisions"]}
         written.append(_savez(path.parent / files["collisions"], coll))
-    if model.actuators:
-        scene["actuators"] = {a.name: [int(i) for i in a.atoms] for a in model.actuators}
+    if model.actuators:  # home: where the actuator started, so a scripted controller keeps its targets
+        scene["actuators"] = {a.name: {"atoms": [int(i) for i in a.atoms],
+                                       "home": [float(c) for c in (model.x0[a.atoms].mean(axis=0)
+                                                                   if a.home is None else a.home)]}
+                              for a in model.actuators}
+    if model.fixed.any():
+        scene["fixed"] = [int(i) for i in np.flatnonzero(model.fixed)]
+    if model.plane_names:
+        scene["planes"] = [{"name": name, "point": [float(c) for c in p], "normal": [float(c) for c in nrm]}
+                           for name, p, nrm in model.planes_list()]
     written.append(_savez(path.parent / files["atoms"], atoms))
     written.append(_savez(path.parent / files["bonds"], bonds))
-    path.write_text("# written by `atom_previz run --save-scene`: the final state of a run, as a scene\n"
+    path.write_text("# written by `atom_previz run --save-scene`: the state of a run, as a scene that continues it\n"
                     + yaml.safe_dump({k: _scalar(val) for k, val in scene.items()}, sort_keys=False,
                                      default_flow_style=None, width=120))
     return [path, *written]

@@ -461,7 +461,10 @@ class World:
         self._gravity = np.ascontiguousarray(model.gravity, dtype=np.float64)
         self._damping = np.ascontiguousarray(model.damping, dtype=np.float64)
         self.control = Control(n)
+        if self.model.force0 is not None:  # a saved run's held command
+            self.control.force[:] = self.model.force0
         self.state = State(self.model.x0.copy(), self.model.v0.copy())
+        self.set_state(self.model.x0, self.model.v0, self.model.start_time, self.model.start_step)
         if self._perm is None:  # the kernels work on the public arrays themselves
             self._x = self._v = self._f = None
         else:  # the kernels' copies, in cell order (copied in and out around each step)
@@ -555,14 +558,17 @@ class World:
         return self.model.dt
 
     def reset(self) -> None:
-        """Back to the scene's initial state at time 0 (control forces are kept)."""
-        self.set_state(self.model.x0, self.model.v0, 0.0, 0)
+        """Back to the scene's initial state, at its start time and step (control forces are kept)."""
+        self.set_state(self.model.x0, self.model.v0, self.model.start_time, self.model.start_step)
 
     def set_state(self, x, v, time: float = 0.0, step: int = 0) -> None:
+        """The state (x, v) at `time` after `step` steps; later times are time + (steps since) * dt."""
         self.state.x[:] = x
         self.state.v[:] = v
         self.state.time = float(time)
         self.state.step = int(step)
+        # time = step * dt + offset: exactly step * dt when the state is at step * dt (0 + x == x)
+        self._time_offset = float(time) - int(step) * self.model.dt
         self._meta[META_VALID] = 0
         self._meta[META_FCACHE] = 0
         self._fmeta[FIXED_BINNED] = 0  # the fixed atoms may have been moved: bin them again
@@ -599,7 +605,7 @@ class World:
                                          self._damping, self._gravity, force, self.model.tau,
                                          self.model.dt, self.model.max_speed, self._fault)
             st.step += done
-            st.time = st.step * self.model.dt
+            st.time = st.step * self.model.dt + self._time_offset
             left -= done
             if status == STATUS_GROW:
                 self._grow_list()

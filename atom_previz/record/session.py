@@ -124,7 +124,7 @@ class WorldRecorder:
         st = self.world.state
         if st.step == self.last_step:
             return False
-        last_t = self.last_step * self.world.dt
+        last_t = self._last_time
         return math.floor(st.time * self.rate + 1e-9) > math.floor(last_t * self.rate + 1e-9)
 
     def maybe_record_state(self, **diag) -> bool:
@@ -150,6 +150,7 @@ class WorldRecorder:
         if ok:
             self.states += 1
             self.last_step = w.state.step
+            self._last_time = w.state.time
         return ok
 
     def record_command(self, topic: str, msg) -> bool:
