@@ -106,3 +106,50 @@ def test_a_dropped_command_fails(tmp_path):
     assert rep.first_mismatch_step is not None and rep.first_mismatch_step > 150
     r = verify(d)
     assert r.returncode == 1 and f"first difference: step {rep.first_mismatch_step}, atom " in r.stdout
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "atom_previz", *args], capture_output=True, text=True, timeout=300,
+                          cwd=ROOT)
+
+
+def test_the_tutorials_controlled_run_bag_verifies(tmp_path):
+    """run --controller holds each command until the next and never clamps (the gripper asks for up to 200 per
+    atom, 2,400 per finger); its bag says so, and verify reproduces every recorded state."""
+    r = _run("run", "gripper_lift", "--controller", "gripper_lift", "--record", str(tmp_path / "bag"))
+    assert r.returncode == 0, r.stderr
+    rep = replay_bag(tmp_path / "bag")
+    assert rep.commands > 100 and rep.states_compared > 200 and rep.exact, rep
+    assert not rep.notes
+    v = _run("verify", str(tmp_path / "bag"))
+    assert v.returncode == 0 and f"{rep.states_compared}/{rep.states_compared} recorded states" in v.stdout, v.stdout
+
+
+def test_a_scripted_controller_bag_verifies_and_one_from_before_the_rules_were_written_too(tmp_path):
+    """A pusher script whose servo asks for forces far over the node's clamp: recorded as `run` records it, and as
+    `run` recorded before its bags named the command rules (no command_timeout/max_force, no node key)."""
+    from atom_previz.control.scripted import Script, ScriptedRun
+
+    (tmp_path / "push.yaml").write_text(
+        "kind: scripted\nscene: pusher\ncontrol_dt: 0.03\ngains: {kp: 80, kd: 4, max_accel: 500}\n"
+        "keyframes:\n  - {time: 0.2}\n  - {time: 1.5, offsets: {hand: [8, 3, 0]}}\n")
+    for name, info in (("now", {"command_timeout": "0.0", "max_force": "0.0"}), ("before", None)):
+        model = load_scene("pusher")
+        w = World(model)
+        rec = WorldRecorder(w, tmp_path / name, rate=40.0, info=info)
+        runner = ScriptedRun(w, Script.load(str(tmp_path / "push.yaml")).controller(model),
+                             on_command=lambda f, rec=rec: rec.record_command(
+                                 "actuators", Float64MultiArray(data=[float(c) for c in f.ravel()])))
+        rec.record_state()
+        peak = 0.0
+        while w.state.step < 200:
+            runner.step(rec.steps_until_due())
+            peak = max(peak, float(np.abs(w.control.force).max()) * 4)
+            rec.maybe_record_state()
+        assert rec.close() is not None
+        assert peak > 100.0  # the node's default clamp would have cut these
+        rep = replay_bag(tmp_path / name)
+        assert rep.commands > 20 and rep.states_compared > 30 and rep.exact, (name, rep)
+        assert bool(rep.notes) == (name == "before")
+        if name == "before":
+            assert "recorded by `run`" in rep.notes[0]

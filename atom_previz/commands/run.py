@@ -78,8 +78,10 @@ def main(args) -> int:
                 print(f"atom_previz: recording error: {text}", file=sys.stderr)
 
         args._recorder = None
+        # run holds each command until the next and never clamps: the bag says so, so verify replays it alike
         args._recorder = WorldRecorder(world, args.record, rate=args.record_rate, compression=args.record_compression,
-                                       on_error=on_error)
+                                       on_error=on_error, info={"recorded_by": "run", "command_timeout": "0.0",
+                                                                "max_force": "0.0"})
         if errors:  # an unusable folder: an error before the first step, not a whole run without its bag
             return fail(f"--record: {errors[0]}")
         if args.controller:

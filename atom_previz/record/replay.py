@@ -137,6 +137,20 @@ def _model_of(info: dict):
     return model
 
 
+def command_rules(info: dict) -> tuple[float, float, str]:
+    """(command timeout, max force, a note or "") the bag's commands were applied with.
+
+    A bag names them; one that does not is from before they were written: without a `node` key it was
+    recorded by `run`, which holds each command until the next and never clamps (0, 0); a node's bag
+    is replayed with the node's defaults (0.5, 100), and the note says so."""
+    if "command_timeout" in info and "max_force" in info:
+        return float(info["command_timeout"]), float(info["max_force"]), ""
+    if "node" not in info:
+        return 0.0, 0.0, ("the bag does not name command_timeout/max_force; recorded by `run`, so replayed as run "
+                          "applies commands (held until the next, no clamp)")
+    return 0.5, 100.0, "the bag does not name command_timeout/max_force; assumed the node's defaults 0.5 and 100"
+
+
 def replay_bag(bag_path) -> ReplayReport:
     """Replay the bag's commands headless from the scene's initial state; compare every recorded state."""
     from atom_previz.engine import World
@@ -146,13 +160,15 @@ def replay_bag(bag_path) -> ReplayReport:
     info = bag.info
     dt = float(info["dt"])
     world = World(_model_of(info), integrator=info.get("integrator") or None, dt=dt)
-    timeout = float(info.get("command_timeout", "0.5"))
-    max_force = float(info.get("max_force", "100.0"))
+    timeout, max_force, note = command_rules(info)
     commands, states = bag_commands_and_states(bag_path, world.dt)
     rep = ReplayReport(commands=len(commands), recorded_fault=info.get("fault", ""))
     rep.torque_commands = sum(c.has_torque for c in commands)
-    if "command_timeout" not in info:
-        rep.notes.append("the bag does not name command_timeout/max_force; assumed 0.5 and 100")
+    if note:
+        rep.notes.append(note)
+    if "command_rules_changed_at" in info:
+        rep.notes.append(f"command_timeout or max_force changed at t={info['command_rules_changed_at']} during the "
+                         f"recording; replayed with the values it started with ({timeout:g}, {max_force:g})")
     if not states:
         rep.notes.append("no recorded states")
         return rep

@@ -679,6 +679,9 @@ class SimNode(Node):
                 self.commands.timeout = value
             elif name == "max_force":
                 self.commands.max_force = value
+            if name in ("command_timeout", "max_force") and value != old and self.recorder is not None:
+                # the bag names the rules it started with; verify says from when they no longer held
+                self.recorder.add_info({"command_rules_changed_at": repr(self.world.state.time)})
 
 
 # --- start-up ---------------------------------------------------------------------------------------
