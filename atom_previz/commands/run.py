@@ -29,6 +29,9 @@ def add_arguments(p) -> None:
                         "name (config/controllers/NAME.yaml, e.g. gripper_lift); recorded commands go on ~/actuators")
     p.add_argument("--record-compression", choices=("none", "zstd", "lz4"), default="none",
                    help="MCAP chunk compression (default none, as rosbag2)")
+    p.add_argument("--strict", action="store_true",
+                   help="an atom passing through a plane or another atom, or two colliding atoms starting closer "
+                        "than 1, is an error (exit 3) instead of a warning")
 
 
 def main(args) -> int:
@@ -36,6 +39,7 @@ def main(args) -> int:
 
     from atom_previz.console import fail
     from atom_previz.engine import SceneError, SimulationError, World, load_scene
+    from atom_previz.engine.slips import SlipWatch
 
     if args.steps is not None and args.steps < 0:
         return fail(f"--steps must be >= 0, got {args.steps}")
@@ -65,6 +69,9 @@ def main(args) -> int:
             return fail(f"--controller: {e}")
         args._step = runner.step
     steps = model.steps if args.steps is None else args.steps
+    args._watch = SlipWatch(world)  # deep overlaps at the start, then pass-throughs between checks
+    if args.strict and args._watch.first is not None:
+        return fail(f"{model.source}: {args._watch.first.describe(model)} (--strict)", 3)
     e0 = world.energy()
     p0 = world.momentum()
     if args.record:
@@ -98,18 +105,22 @@ def main(args) -> int:
             return code
     else:
         try:
-            args._step(steps)
+            slip = args._watch.advance(args._step, steps, stop=args.strict)
         except SimulationError as e:
+            _warn_slips(args._watch, model)  # what went wrong before the blow-up, often its cause
             return fail(f"{model.source}: {e}", 3)
+        if slip is not None and args.strict:
+            return fail(f"{model.source}: {slip.describe(model)} (--strict)", 3)
     wall = time.perf_counter() - t0
+    _warn_slips(args._watch, model)
     st = world.state
     if args.save_scene:
         code = _save_scene(world, args.save_scene)
         if code:
             return code
     if args.json:
-        json.dump({"time": st.time, "steps": st.step, "positions": st.x.tolist(), "velocities": st.v.tolist()},
-                  sys.stdout)
+        json.dump({"time": st.time, "steps": st.step, "positions": st.x.tolist(), "velocities": st.v.tolist(),
+                   "slips": args._watch.summary(model)}, sys.stdout)
         sys.stdout.write("\n")
         return 4 if args.record and args._recorder.error else 0
     e1 = world.energy()
@@ -117,13 +128,21 @@ def main(args) -> int:
     print(f"scene       {model.name}: {model.description}")
     print(f"atoms       {model.n_atoms} in {len(model.components)} component(s), {model.n_bonds} bonds")
     print(f"integrator  {world.integrator}, dt {world.dt:g} (tau {model.tau:g})")
-    print(f"ran         {st.step} steps to t = {st.time:.6g} in {wall * 1e3:.1f} ms "
-          f"({st.step / wall if wall > 0 else float('inf'):.0f} steps/s)")
+    taken = st.step - model.start_step
+    stepping = args._watch.step_seconds or wall
+    print(f"ran         {taken} steps to t = {st.time:.6g} in {stepping * 1e3:.1f} ms "
+          f"({taken / stepping if stepping > 0 else float('inf'):.0f} steps/s); "
+          f"slip checks {args._watch.check_seconds * 1e3:.1f} ms")
     terms = ", ".join(f"{k} {v:.6g}" for k, v in world.energy_terms().items())
     print(f"energy      {e0:.6g} -> {e1:.6g} ({terms})")
     print(f"momentum    {np.round(p0, 6).tolist()} -> {np.round(p1, 6).tolist()}")
     print(f"contacts    {world.contacts()} now; {world.neighbor_builds} neighbour-list builds, "
           f"{world.force_evaluations} force evaluations")
+    w = args._watch
+    checked = "every step checked" if w.checked == 1.0 else f"{w.checked:.0%} of steps checked for pairs, planes all"
+    print(f"slips       {w.count}" + (f": the first at {w.first.describe(model)}" if w.first else " (no atom passed "
+                                     "through a plane or another atom; none started closer than 1)")
+          + f"; {checked}")
     for c in model.components:
         v = st.v[c.start:c.stop].mean(axis=0)
         x = st.x[c.start:c.stop].mean(axis=0)
@@ -143,6 +162,15 @@ def _save_scene(world, path: str) -> int:
     except OSError as e:
         return fail(f"--save-scene {path}: cannot write it: {e.strerror or e}")
     return 0
+
+
+def _warn_slips(watch, model) -> None:
+    """One warning line on stderr when atoms passed through a plane or each other (or started deep inside)."""
+    if watch.count:
+        more = f"; {watch.count} checks found one, the last at {watch.last.describe(model)}" if watch.count > 1 \
+            else ""
+        print(f"atom_previz: warning: {model.source}: {watch.first.describe(model)}{more} (--strict makes it "
+              "an error)", file=sys.stderr)
 
 
 def _file_in_the_way(path: Path) -> Path | None:
@@ -183,11 +211,16 @@ def _run_recorded(world, steps, args):
         while world.state.step < end:
             if stopped:
                 raise _Stop(stopped[0])
-            args._step(min(end - world.state.step, rec.steps_until_due()))
+            slip = args._watch.advance(args._step, min(end - world.state.step, rec.steps_until_due()),
+                                       stop=args.strict)
+            if slip is not None and args.strict:
+                code = fail(f"{world.model.source}: {slip.describe(world.model)} (--strict)", 3)
+                break
             if rec.ok and rec.due():
                 wall = time.perf_counter() - t0
                 rec.record_state(real_time_factor=world.state.time / wall if wall > 0 else float("inf"))
     except SimulationError as e:
+        _warn_slips(args._watch, world.model)
         code = fail(f"{world.model.source}: {e}", 3)
     except _Stop as s:
         name = signal.Signals(s.signum).name

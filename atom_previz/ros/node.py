@@ -40,6 +40,7 @@ from visualization_msgs.msg import MarkerArray
 
 from atom_previz.engine import SceneError, SimulationError, World, load_scene
 from atom_previz.engine.jit import use_threads
+from atom_previz.engine.slips import SlipWatch
 from atom_previz.ros import messages
 from atom_previz.ros.commands import CommandError, Commands
 from atom_previz.ros.params import BY_NAME, PARAMETERS, ParamError, check, load_defaults, validate
@@ -144,6 +145,10 @@ class SimNode(Node):
         self._stepper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="atom_previz_step",
                                            initializer=use_threads, initargs=(self.threads,))
         self._batch = None  # (future of the steps in flight, number of steps)
+        # pass-through checks on the stepping thread: at most 2 % of its time once a big scene's checks add up
+        self.slips = SlipWatch(self.world, share=0.02, allowance=0.0)
+        self._slips_reported = 0
+        self._report_slips()  # deep overlaps and atoms behind a plane at the start
         self.recorder = None
         self._recording_faulted = False  # a fault finished the bag; ~/reset starts the next episode's
         self._episode = 0
@@ -237,7 +242,7 @@ class SimNode(Node):
 
     def _run_batch(self, k: int) -> float:
         t0 = time.perf_counter()
-        self.world.step(k)
+        self.slips.advance(self.world.step, k)  # checked for pass-throughs as it steps (engine/slips.py)
         return time.perf_counter() - t0
 
     def _join(self) -> None:
@@ -252,10 +257,19 @@ class SimNode(Node):
             self._on_fault(e)
             return
         self._record_state()
+        self._report_slips()
         cost = elapsed / k
         self._step_cost = cost if self._step_cost is None else 0.8 * self._step_cost + 0.2 * cost
         st = self.world.state
         self.commands.apply(st.x, st.time, self.world.control.force)
+
+    def _report_slips(self) -> None:
+        """A warning (throttled) when atoms passed through a plane or each other since the last report."""
+        w = self.slips
+        if w.count > self._slips_reported:
+            self._slips_reported = w.count
+            self._warn("slips", f"{self.model.source}: {w.last.describe(self.model)} ({w.count} in all; "
+                                "/diagnostics slips, last_slip)")
 
     def _settle(self) -> None:
         w = self.world
@@ -366,7 +380,9 @@ class SimNode(Node):
         values = messages.world_values(self.model, state, pairs, contacts, self.world.integrator, self.world.dt)
         extra = {"faulted": bool(self.fault), "commands_clamped": self.clamped, "commands_active": self.commands.active,
                  "step_time_ms": (self._step_cost or 0.0) * 1e3, "publish_time_ms": self._publish_cost * 1e3,
-                 "cloud_rate_hz": self._cloud_rate(now), "schedule_drops": self.schedule_drops}
+                 "cloud_rate_hz": self._cloud_rate(now), "schedule_drops": self.schedule_drops,
+                 "slips": self.slips.count, "last_slip": self.slips.last.describe(self.model) if self.slips.last
+                 else "", "slip_checked_share": self.slips.checked}
         if self.fox is not None:
             clients, behind = self.fox.clients()
             extra.update(foxglove_rejected=self.foxglove_rejected, foxglove_dropped=self.fox.dropped(),
@@ -454,8 +470,9 @@ class SimNode(Node):
             self._recording_faulted = False
             self._episode += 1
         self.world.reset()
+        self.slips.restart()
         self.commands.clear()
-        self.commands.apply(self.world.state.x, 0.0, self.world.control.force)
+        self.commands.apply(self.world.state.x, self.world.state.time, self.world.control.force)
         self.world.control.force[:] = 0.0
         self.fault = ""
         self._anchor(time.monotonic())
@@ -463,7 +480,7 @@ class SimNode(Node):
             self._open_recorder()
         self._publish_all()
         response.success = True
-        response.message = f"reset to the initial state of {self.model.name}, time 0"
+        response.message = f"reset to the initial state of {self.model.name}, time {self.model.start_time:g}"
         return response
 
     def _on_pause(self, request, response):
@@ -488,7 +505,7 @@ class SimNode(Node):
             return response
         self.commands.apply(st.x, st.time, self.world.control.force)
         try:
-            self.world.step(1)
+            self.slips.advance(self.world.step, 1)
         except SimulationError as e:
             self._on_fault(e)
             response.success = False

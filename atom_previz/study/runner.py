@@ -19,17 +19,13 @@ dt is larger) the runner applies the study's failure criterion:
            of the run exceeds ENERGY_SECULAR times the largest over the first
            third (growth that does not stop: bounded oscillation is allowed).
            Without gravity and above the floor S = E0, so E~ = E;
-  slip     two atoms went through each other: the separation of a bonded pair,
-           or of a colliding pair closer than 2, turned by more than 90 degrees
-           between two checks; for declared `watch` pairs (head-on scenes) any
-           sign change of the separation along its initial direction counts
-           (this also catches a collision skipped over in one step); and a
-           colliding pair never seen in contact whose straight path between two
-           checks passes within one radius (a collision skipped); or a moving
-           atom in front of a plane at one check and on or behind it at the next
-           (it went through the plane, which is one-sided and never pushes back).
-           Moving-fixed pairs are pairs like any other (World.neighbor_pairs
-           lists them).
+  slip     an atom went through a plane or another atom between two checks
+           (engine/slips.py, the criteria `run` and `sim` warn with): a bonded
+           pair or a colliding pair closer than 2 whose separation turned by
+           more than 90 degrees, a colliding pair whose straight path passed
+           within one radius, a moving atom from in front of a plane to behind
+           it, or a declared `watch` pair (head-on scenes) whose separation
+           changed sign along its initial direction.
 
 Time spent inside World.step is measured separately from the checks.
 """
@@ -102,6 +98,7 @@ def run(task: dict) -> dict:
     not flip), stop_on_fail (default True), tag (returned as is).
     """
     from atom_previz.engine import SimulationError, World
+    from atom_previz.engine.slips import first_slip, listed_pairs
 
     model = _apply_overrides(scene_model(task["scene"]), task.get("overrides", {}))
     dt = float(task["dt"])
@@ -120,9 +117,6 @@ def run(task: dict) -> dict:
     energy_stride = sample_stride or max(check_stride, (n_steps(T / n_energy, dt) // check_stride) * check_stride)
     stop_on_fail = task.get("stop_on_fail", True)
 
-    bonds = np.asarray(model.bonds, dtype=np.int64).reshape(-1, 2)
-    declared = np.asarray(model.pairs, dtype=np.int64).reshape(-1, 2)
-    rule_based = bool(np.any(np.asarray(model.rule) != 0))
     watch = np.asarray(task.get("watch", []), dtype=np.int64).reshape(-1, 2)
     x0 = w.state.x.copy()
     watch_dir = x0[watch[:, 1]] - x0[watch[:, 0]] if watch.size else None
@@ -147,6 +141,7 @@ def run(task: dict) -> dict:
     wall = 0.0
     done = 0
     x_prev = x0.copy()
+    prev_pairs = listed_pairs(w)
     while done < total:
         k = min(check_stride, total - done)
         t0 = time.perf_counter()
@@ -175,9 +170,11 @@ def run(task: dict) -> dict:
                 failed = f"energy grew {es_ / e_ref:.3g}x its scale (bound {ENERGY_GROSS:g}x)"
                 status = "energy"
         if not failed:
-            slip = _slipped(w, x_prev, x, bonds, declared, rule_based, watch, watch_dir)
-            if slip:
-                failed = slip
+            pairs = listed_pairs(w)
+            slip = first_slip(w, x_prev, x, watch, watch_dir, pairs=pairs, prev_pairs=prev_pairs)
+            prev_pairs = pairs
+            if slip is not None:
+                failed = slip.reason
                 status = "slip"
         if failed and fail_time is None:
             reason, fail_time = failed, t
@@ -206,50 +203,3 @@ def run(task: dict) -> dict:
     if sample_stride:
         out.update(t=np.array(ts), x=np.array(xs), e=np.array(es), p=np.array(ps))
     return out
-
-
-def _slipped(w, x_prev, x, bonds, declared, rule_based, watch, watch_dir) -> str:
-    if bonds.size:
-        d0 = x_prev[bonds[:, 1]] - x_prev[bonds[:, 0]]
-        d1 = x[bonds[:, 1]] - x[bonds[:, 0]]
-        bad = np.flatnonzero(np.einsum("ij,ij->i", d0, d1) < 0)
-        if bad.size:
-            i, k = bonds[bad[0]]
-            return f"bonded atoms {i} and {k} slipped through each other"
-    pairs = declared
-    if rule_based:
-        nb = w.neighbor_pairs()
-        pairs = np.concatenate([pairs, nb]) if pairs.size else nb
-    if pairs.size:
-        d0 = x_prev[pairs[:, 1]] - x_prev[pairs[:, 0]]
-        d1 = x[pairs[:, 1]] - x[pairs[:, 0]]
-        close = np.minimum(np.einsum("ij,ij->i", d0, d0), np.einsum("ij,ij->i", d1, d1)) < 4.0
-        bad = np.flatnonzero(close & (np.einsum("ij,ij->i", d0, d1) < 0))
-        if bad.size:
-            i, k = pairs[bad[0]]
-            return f"colliding atoms {i} and {k} went through each other"
-        # a collision skipped between two checks: the straight path between them brings
-        # the centres within one radius while neither check saw the pair in contact
-        dd = d1 - d0
-        s = np.clip(-np.einsum("ij,ij->i", d0, dd) / np.maximum(np.einsum("ij,ij->i", dd, dd), 1e-300), 0.0, 1.0)
-        closest = d0 + s[:, None] * dd
-        skipped = np.flatnonzero(~close & (np.einsum("ij,ij->i", closest, closest) < 1.0))
-        if skipped.size:
-            i, k = pairs[skipped[0]]
-            return f"atoms {i} and {k} skipped their collision (passed within 1 between checks)"
-    m = w.model
-    if m.plane_point.shape[0]:  # through a plane: in front of it at the last check, on or behind it now
-        moving = ~m.fixed
-        s0 = np.einsum("apd,pd->ap", x_prev[:, None, :] - m.plane_point[None], m.plane_normal)
-        s1 = np.einsum("apd,pd->ap", x[:, None, :] - m.plane_point[None], m.plane_normal)
-        bad = np.argwhere((s0 > 0.0) & (s1 <= 0.0) & moving[:, None])
-        if bad.size:
-            i, p = bad[0]
-            return f"atom {i} went through plane {m.plane_names[p]}"
-    if watch.size:
-        d1 = x[watch[:, 1]] - x[watch[:, 0]]
-        bad = np.flatnonzero(np.einsum("ij,ij->i", d1, watch_dir) < 0)
-        if bad.size:
-            i, k = watch[bad[0]]
-            return f"atoms {i} and {k} passed through each other"
-    return ""

@@ -1,0 +1,273 @@
+"""Atoms passing where the laws should stop them: through a plane, through each other, or starting deep inside
+each other. One set of criteria for the study's `slip` failure and for the warnings of `run` and `sim`.
+
+Between two checks (positions x_prev, then x):
+  bond       a bonded pair's separation turned by more than 90 degrees;
+  collision  a colliding pair (World.neighbor_pairs, moving-fixed pairs included, or a declared pair)
+             closer than 2 at either check whose separation turned by more than 90 degrees;
+  skipped    such a pair, in contact at neither check, whose straight path between them passes within
+             one radius (a collision stepped over);
+  plane      a moving atom in front of a plane at the last check and on or behind it now (a plane is
+             one-sided: nothing pushes it back);
+  watch      a declared watch pair's separation changed sign along its initial direction (head-on scenes).
+And at the start:
+  overlap    two atoms that may collide start closer than OVERLAP (the contact law then kicks them apart
+             at high speed: two atoms 0.3 apart leave at speed ~23);
+  behind     a moving atom starts on or behind a plane (it never feels it).
+"""
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+
+OVERLAP = 1.0  # colliding atoms closer than this at the start are reported
+
+
+@dataclass(frozen=True)
+class Slip:
+    """One pass-through (or start overlap): where, when, which atoms (scene order) or plane."""
+
+    kind: str  # "bond" | "collision" | "skipped" | "plane" | "watch" | "overlap" | "behind"
+    atoms: tuple
+    step: int = 0
+    time: float = 0.0
+    plane: str = ""
+    distance: float = float("nan")  # overlap: the pair's distance at the start
+
+    def _text(self, name) -> str:
+        a = [name(i) for i in self.atoms]
+        if self.kind == "bond":
+            return f"bonded atoms {a[0]} and {a[1]} slipped through each other"
+        if self.kind == "collision":
+            return f"colliding atoms {a[0]} and {a[1]} went through each other"
+        if self.kind == "skipped":
+            return f"atoms {a[0]} and {a[1]} skipped their collision (passed within 1 between checks)"
+        if self.kind == "plane":
+            return f"atom {a[0]} went through plane {self.plane}"
+        if self.kind == "watch":
+            return f"atoms {a[0]} and {a[1]} passed through each other"
+        if self.kind == "behind":
+            return f"atom {a[0]} starts on or behind plane {self.plane}, so it never feels it"
+        return f"atoms {a[0]} and {a[1]} may collide but start {self.distance:.3g} apart (closer than {OVERLAP:g})"
+
+    @property
+    def reason(self) -> str:
+        """What happened, in plain atom indices (the study's wording)."""
+        return self._text(str)
+
+    def describe(self, model) -> str:
+        """One line for a user: the step and time, each atom with its component and index in it."""
+        return f"step {self.step} (t={self.time:.6g}): " + self._text(lambda i: f"{i} ({atom_name(model, i)})")
+
+    def as_dict(self, model=None) -> dict:
+        out = {"kind": self.kind, "step": self.step, "time": self.time, "atoms": [int(a) for a in self.atoms],
+               "plane": self.plane, "reason": self.reason}
+        if model is not None:
+            out["text"] = self.describe(model)
+        return out
+
+
+def atom_name(model, i: int) -> str:
+    """'COMPONENT #k': atom i's component and its index within it."""
+    c = model.components[int(model.group[i])]
+    return f"{c.name} #{int(model.group_index[i])}"
+
+
+def first_overlap(world, threshold: float = OVERLAP) -> Slip | None:
+    """The closest pair of atoms that may collide (moving-fixed included), if closer than threshold."""
+    pairs = world.neighbor_pairs()
+    if not pairs.size:
+        return None
+    x = world.state.x
+    d = x[pairs[:, 1]] - x[pairs[:, 0]]
+    r2 = np.einsum("ij,ij->i", d, d)
+    j = int(np.argmin(r2))
+    if r2[j] >= threshold * threshold:
+        return None
+    st = world.state
+    return Slip("overlap", (int(pairs[j, 0]), int(pairs[j, 1])), st.step, st.time, distance=float(np.sqrt(r2[j])))
+
+
+def listed_pairs(world) -> np.ndarray:
+    """(P, 2) the pairs the collision rules list now (World.neighbor_pairs; none without a rule)."""
+    if bool(np.any(world.model.rule != 0)):
+        return world.neighbor_pairs()
+    return np.zeros((0, 2), dtype=np.int64)
+
+
+def first_slip(world, x_prev: np.ndarray, x: np.ndarray, watch: np.ndarray | None = None,
+               watch_dir: np.ndarray | None = None, pairs: np.ndarray | None = None,
+               prev_pairs: np.ndarray | None = None) -> Slip | None:
+    """The first pass-through between positions x_prev and x (the world's state now), or None.
+
+    pairs: listed_pairs(world) now (computed if None); prev_pairs: listed_pairs at x_prev, checked too, as a
+    pair that stepped clean past each other is listed at one of the two checks only."""
+    m = world.model
+    st = world.state
+
+    def slip(kind, atoms, plane=""):
+        return Slip(kind, tuple(int(a) for a in atoms), st.step, st.time, plane)
+
+    bonds = m.bonds
+    if bonds.size:
+        d0 = x_prev[bonds[:, 1]] - x_prev[bonds[:, 0]]
+        d1 = x[bonds[:, 1]] - x[bonds[:, 0]]
+        bad = np.flatnonzero(np.einsum("ij,ij->i", d0, d1) < 0)
+        if bad.size:
+            return slip("bond", bonds[bad[0]])
+    nb = listed_pairs(world) if pairs is None else pairs
+    if prev_pairs is not None and prev_pairs.size:
+        nb = np.unique(np.concatenate([prev_pairs, nb]), axis=0)
+    declared = m.pairs.reshape(-1, 2)
+    pairs = np.concatenate([declared, nb]) if declared.size else nb
+    if pairs.size:
+        d0 = x_prev[pairs[:, 1]] - x_prev[pairs[:, 0]]
+        d1 = x[pairs[:, 1]] - x[pairs[:, 0]]
+        close = np.minimum(np.einsum("ij,ij->i", d0, d0), np.einsum("ij,ij->i", d1, d1)) < 4.0
+        bad = np.flatnonzero(close & (np.einsum("ij,ij->i", d0, d1) < 0))
+        if bad.size:
+            return slip("collision", pairs[bad[0]])
+        # the straight path between the two checks brings the centres within one radius, neither check in contact
+        dd = d1 - d0
+        s = np.clip(-np.einsum("ij,ij->i", d0, dd) / np.maximum(np.einsum("ij,ij->i", dd, dd), 1e-300), 0.0, 1.0)
+        closest = d0 + s[:, None] * dd
+        skipped = np.flatnonzero(~close & (np.einsum("ij,ij->i", closest, closest) < 1.0))
+        if skipped.size:
+            return slip("skipped", pairs[skipped[0]])
+    through = first_plane_slip(world, x_prev, x)
+    if through is not None:
+        return through
+    if watch is not None and watch.size:
+        d1 = x[watch[:, 1]] - x[watch[:, 0]]
+        bad = np.flatnonzero(np.einsum("ij,ij->i", d1, watch_dir) < 0)
+        if bad.size:
+            return slip("watch", watch[bad[0]])
+    return None
+
+
+def plane_distances(model, x: np.ndarray) -> np.ndarray:
+    """(N, P) signed distance of each atom from each plane (positive on the side atoms live on)."""
+    return np.einsum("apd,pd->ap", x[:, None, :] - model.plane_point[None], model.plane_normal)
+
+
+def first_plane_slip(world, x_prev: np.ndarray, x: np.ndarray) -> Slip | None:
+    """A moving atom in front of a plane at x_prev and on or behind it at x (true at any time apart: a plane
+    is one-sided, so nothing pushes an atom that got behind it back)."""
+    m = world.model
+    if not m.plane_point.shape[0]:
+        return None
+    bad = np.argwhere((plane_distances(m, x_prev) > 0.0) & (plane_distances(m, x) <= 0.0) & ~m.fixed[:, None])
+    if not bad.size:
+        return None
+    i, p = bad[0]
+    return Slip("plane", (int(i),), world.state.step, world.state.time, m.plane_names[p])
+
+
+def first_behind(world) -> Slip | None:
+    """A moving atom that starts on or behind a plane: it never feels it (and falls forever under gravity)."""
+    m = world.model
+    if not m.plane_point.shape[0]:
+        return None
+    bad = np.argwhere((plane_distances(m, world.state.x) <= 0.0) & ~m.fixed[:, None])
+    if not bad.size:
+        return None
+    i, p = bad[0]
+    return Slip("behind", (int(i),), world.state.step, world.state.time, m.plane_names[p])
+
+
+class SlipWatch:
+    """Steps a World and checks it as it goes: how many checks found a slip (each names its first), the first
+    and the last.
+
+    Every check window ends with one step of `base` (tau, or dt when larger) checked by all the criteria
+    (first_slip, as the study checks), and the plane criterion covers the whole window (it holds at any
+    time apart). The window is `base` (every step checked) while the checks cost at most CHECK_SHARE of the
+    stepping time plus CHECK_ALLOWANCE seconds; beyond that it doubles, so a big scene pays little and has
+    its pair criteria sampled (`checked` says what share of its steps)."""
+
+    CHECK_SHARE = 0.1
+    CHECK_ALLOWANCE = 1.0
+    MAX_WINDOW = 1024
+
+    def __init__(self, world, start: bool = True, share: float | None = None, allowance: float | None = None):
+        self.world = world
+        if share is not None:
+            self.CHECK_SHARE = share
+        if allowance is not None:
+            self.CHECK_ALLOWANCE = allowance
+        self.base = max(1, int(round(world.model.tau / world.dt)))
+        self.window = self.base
+        self.count = 0
+        self.first: Slip | None = None
+        self.last: Slip | None = None
+        self.steps = 0
+        self.checked_steps = 0
+        self.step_seconds = 0.0
+        self.check_seconds = 0.0
+        self._x = world.state.x.copy()
+        self._pairs = listed_pairs(world)  # those at self._x
+        if start:
+            self._note(first_overlap(world))
+            self._note(first_behind(world))
+
+    def _note(self, s: Slip | None) -> Slip | None:
+        if s is not None:
+            self.count += 1
+            self.first = self.first or s
+            self.last = s
+        return s
+
+    @property
+    def checked(self) -> float:
+        """The share of the steps taken that every criterion checked (1.0: all)."""
+        return self.checked_steps / self.steps if self.steps else 1.0
+
+    def restart(self) -> None:
+        """After the state was set from outside (a reset): the next check compares with it."""
+        self._x[:] = self.world.state.x
+        self._pairs = listed_pairs(self.world)
+
+    def _step(self, step, k: int) -> None:
+        t0 = _time.perf_counter()
+        step(k)
+        self.step_seconds += _time.perf_counter() - t0
+        self.steps += k
+
+    def advance(self, step, n: int, stop: bool = False) -> Slip | None:
+        """step(k) until n steps are done, checking as the window says; the first slip found in this call
+        (with stop, stepping ends there)."""
+        found = None
+        w = self.world
+        end = w.state.step + n
+        while w.state.step < end:
+            k = min(self.window, end - w.state.step)
+            s = None
+            if k > self.base:  # the window's first part: only the plane criterion spans it
+                self._step(step, k - self.base)
+                t0 = _time.perf_counter()
+                s = self._note(first_plane_slip(w, self._x, w.state.x))
+                self._x[:] = w.state.x
+                self._pairs = listed_pairs(w)
+                self.check_seconds += _time.perf_counter() - t0
+                k = self.base
+            if s is None:
+                self._step(step, k)
+                t0 = _time.perf_counter()
+                pairs = listed_pairs(w)
+                s = self._note(first_slip(w, self._x, w.state.x, pairs=pairs, prev_pairs=self._pairs))
+                self._x[:] = w.state.x
+                self._pairs = pairs
+                self.checked_steps += k
+                self.check_seconds += _time.perf_counter() - t0
+            found = found or s
+            if s is not None and stop:
+                break
+            if self.check_seconds > self.CHECK_SHARE * self.step_seconds + self.CHECK_ALLOWANCE:
+                self.window = min(self.MAX_WINDOW * self.base, 2 * self.window)
+        return found
+
+    def summary(self, model=None) -> dict:
+        return {"count": self.count, "first": self.first.as_dict(model) if self.first else None,
+                "last": self.last.as_dict(model) if self.last else None, "checked": self.checked}
