@@ -58,6 +58,8 @@ def main(args) -> int:
         model = load_scene(args.scene)
     except SceneError as e:
         return fail(str(e))
+    for line in model.warnings:  # loads, but likely not what was meant (degrees for radians, a 1-atom sphere)
+        print(f"atom_previz: warning: {line}", file=sys.stderr)
     world = World(model, integrator=args.integrator, dt=args.dt)
     args._step = world.step
     if args.controller:

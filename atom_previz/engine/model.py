@@ -73,6 +73,7 @@ class Model:
     start_step: int = 0  # the state x0, v0 is after this many steps (a saved scene continues its run's count)
     start_time: float = 0.0  # ... at this simulation time
     force0: np.ndarray | None = None  # (N, 3) external forces held at the start (a saved run's last command)
+    warnings: tuple = ()  # one line each ("FILE: key: what"): what loads but is likely not what was meant
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):

@@ -918,8 +918,36 @@ def first_close_pair(x, members, radius, group, group_index, rule, self_gap, bon
     return -1, -1
 
 
-def pairs_within(x: np.ndarray, cutoff: float) -> np.ndarray:
-    """All pairs (i < k) closer than cutoff, through the cell grid (no N^2 loop)."""
+class TooManyPairs(ValueError):
+    """pairs_within found more pairs than max_pairs: .count is the count (exact), or an upper bound."""
+
+    def __init__(self, count: int, exact: bool):
+        super().__init__(count)
+        self.count = count
+        self.exact = exact
+
+
+def estimate_pairs_within(x: np.ndarray, cutoff: float, samples: int = 256) -> float:
+    """About how many pairs (i < k) are closer than cutoff: the partners of `samples` atoms spread evenly
+    through the array, counted against every atom, times n / samples / 2 (numpy, no grid: milliseconds)."""
+    n = x.shape[0]
+    if n < 2:
+        return 0.0
+    pick = np.unique(np.linspace(0, n - 1, min(n, samples)).astype(np.int64))
+    c2 = float(cutoff) ** 2
+    partners = 0
+    for i in pick:
+        d = x - x[i]
+        partners += int(np.count_nonzero(np.einsum("ij,ij->i", d, d) < c2)) - 1
+    return partners * n / pick.shape[0] / 2.0
+
+
+def pairs_within(x: np.ndarray, cutoff: float, max_pairs: int | None = None) -> np.ndarray:
+    """All pairs (i < k) closer than cutoff, through the cell grid (no N^2 loop).
+
+    With max_pairs, raises TooManyPairs when there are more, before they are listed: at once when
+    estimate_pairs_within says more than 1.25 times as many (then .count is that estimate), else from the
+    count of the grid build's rows (exact)."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     n = x.shape[0]
     members = np.arange(n, dtype=np.int64)
@@ -933,6 +961,10 @@ def pairs_within(x: np.ndarray, cutoff: float) -> np.ndarray:
     rules = CollisionRules(members, group, members, rule, np.ones(1, dtype=np.int64), zero_csr, empty)
     bonds = Bonds(zero_csr, empty, np.zeros(0), np.zeros(0, dtype=np.int8))
     cells = CellGrid(cell_start, cell_atoms, grid)
+    if max_pairs is not None:
+        estimate = estimate_pairs_within(x, cutoff)
+        if estimate > 1.25 * max_pairs:
+            raise TooManyPairs(int(round(estimate)), False)
     width = 16
     while True:
         verlet = VerletList(0.0, np.zeros((n, 4)), np.zeros((n, width), dtype=np.int32), np.zeros(n, dtype=np.int32),
@@ -940,6 +972,10 @@ def pairs_within(x: np.ndarray, cutoff: float) -> np.ndarray:
         if build(x, rules, bonds, float(cutoff), verlet, cells):
             break
         width = int(verlet.meta[META_NEED])
+    if max_pairs is not None:
+        count = int(verlet.nbr_n.sum())
+        if count > max_pairs:
+            raise TooManyPairs(count, True)
     return rows_to_pairs(verlet.nbr, verlet.nbr_n)
 
 

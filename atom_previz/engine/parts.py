@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import sizes
+
 MAX_DEPTH = 8  # parts using parts, at most this deep
 NEW_COMPONENT_KEYS = ("use", "pose", "shape", "mesh", "fixed")
 USE_KEYS = {"name", "use", "pose", "velocity", "damping", "fixed"}
@@ -291,11 +293,26 @@ def user_name(ctx, v, what="names") -> str:
     return v
 
 
-def parse_pose(ctx, v) -> Pose:
+def parse_pose(ctx, v, warnings: list | None = None) -> Pose:
+    """`pose: {position, rpy}`; an rpy angle over 2 pi in size adds a line to warnings (degrees by mistake?)."""
     _mapping(ctx, v, {"position", "rpy"})
     t = _vec3(ctx.at("position"), v["position"]) if "position" in v else None
-    r = rpy_matrix(*_vec3(ctx.at("rpy"), v["rpy"])) if "rpy" in v else None
+    r = None
+    if "rpy" in v:
+        rpy = _vec3(ctx.at("rpy"), v["rpy"])
+        big = [f"{a:g}" for a in rpy if abs(a) > 2 * math.pi]
+        if big and warnings is not None:
+            warnings.append(str(ctx.at("rpy").error(
+                f"{', '.join(big)} is more than 2 pi in size: radians? (rpy is in radians; 90 degrees is "
+                f"{math.pi / 2:.6g})")))
+        r = rpy_matrix(*rpy)
     return Pose(r, t)
+
+
+def thin_axes(x: np.ndarray, extent: np.ndarray, spacing: float) -> list[str]:
+    """The axes along which a filled shape of this extent holds fewer than 2 lattice layers (a side of 0,
+    a plate, is meant to be one layer and does not count)."""
+    return ["xyz"[a] for a in range(3) if extent[a] > 0 and not (np.diff(np.sort(x[:, a])) > spacing / 2).any()]
 
 
 def parse_planes(ctx, v):
@@ -327,8 +344,10 @@ def parse_planes(ctx, v):
 class Expansion:
     """What expand() found: the plain scene, and what the plain form cannot say."""
 
-    def __init__(self, data, where=None, fixed=None, plane_names=(), plane_point=None, plane_normal=None):
+    def __init__(self, data, where=None, fixed=None, plane_names=(), plane_point=None, plane_normal=None,
+                 warnings=()):
         self.data = data  # the scene in the plain components (or explicit) form
+        self.warnings = tuple(warnings)  # one line each: what loads but is likely not what was meant
         self.where = where  # per leaf component: (file, key path) its errors name; None = scene.py's own
         self.fixed = fixed  # per leaf component: True if its atoms never move; None = none fixed
         self.plane_names = plane_names
@@ -357,6 +376,7 @@ class _Expander:
         self.pairs: set = set()  # collide pairs of leaf indices from part files and group entries
         self.atoms = 0
         self.actuator_names: set = set()
+        self.warnings: list[str] = []
 
     def _folder(self, ctx) -> Path:
         """The folder ctx's file names are relative to: base for the scene itself, else beside the file."""
@@ -424,10 +444,26 @@ class _Expander:
         try:
             x = fill_shape(kind, dims, spacing, self.max_atoms - self.atoms)
         except OverflowError as e:
-            raise ctx.error(f"holds {e.args[0]} atoms: the scene would have more than {self.max_atoms}") from None
+            raise self._too_many(ctx, e.args[0], spacing) from None
         if x.shape[0] == 0:
             raise ctx.error(f"too small to hold one lattice point at spacing {spacing:g}")
+        self._warn_thin(ctx, x, extent, spacing)
         return x
+
+    def _too_many(self, ctx, count: int, spacing: float):
+        """The refusal of a shape or mesh over the atom limit, counted before its atoms are allocated."""
+        fit = spacing * (count / max(1, self.max_atoms - self.atoms)) ** (1 / 3) * 1.01
+        return ctx.error(f"holds {count} atoms: the scene would have more than {self.max_atoms} "
+                         f"({sizes.human(count * sizes.BYTES_PER_ATOM)} to step); a spacing of {fit:.3g} would fit")
+
+    def _warn_thin(self, ctx, x: np.ndarray, extent: np.ndarray, spacing: float) -> None:
+        thin = thin_axes(x, extent, spacing)
+        if len(thin) >= 2:  # a point or a line where a solid was described (one thin side is a plate: meant)
+            # half a side holds 2 layers along it, inside a box, cylinder or sphere: resolve all thin sides but one
+            enough = sorted((float(extent["xyz".index(a)]) for a in thin), reverse=True)[len(thin) - 2] / 2
+            self.warnings.append(str(ctx.error(
+                f"spacing {spacing:g} gives {x.shape[0]} atom(s), fewer than 2 layers along {', '.join(thin)}: a "
+                f"coarse stand-in for the shape (a spacing of at most {enough:.3g} resolves it)")))
 
     def _mesh(self, ctx, spec) -> np.ndarray:
         _mapping(ctx, spec, {"file", "spacing", "scale"})
@@ -457,12 +493,13 @@ class _Expander:
         try:
             x = fill_triangles(triangles, spacing, self.max_atoms - self.atoms)
         except OverflowError as e:
-            raise ctx.error(f"holds {e.args[0]} atoms: the scene would have more than {self.max_atoms}") from None
+            raise self._too_many(ctx, e.args[0], spacing) from None
         except ValueError:
             raise ctx.at("file").error(f"mesh {str(path)!r}: a lattice column crosses its surface an odd number "
                                        "of times (is it closed and free of self-intersections?)") from None
         if x.shape[0] == 0:
             raise ctx.error(f"too small to hold one lattice point at spacing {spacing:g}")
+        self._warn_thin(ctx, x, extent, spacing)
         return x
 
     def components(self, ctx, comps, prefix: str, pose: Pose, inherit: dict, depth: int, chain: tuple):
@@ -482,7 +519,7 @@ class _Expander:
             full = prefix + name
             here = self.context(ctx.source, f"{ctx.path}[{c}]({full})")
             first = len(self.leaves)
-            own = parse_pose(here.at("pose"), comp["pose"]) if "pose" in comp else Pose()
+            own = parse_pose(here.at("pose"), comp["pose"], self.warnings) if "pose" in comp else Pose()
             placed = own.then(pose)
             if "fixed" in comp and not isinstance(comp["fixed"], bool):
                 raise here.at("fixed").error(f"must be true or false, got {_kind(comp['fixed'])}")
@@ -721,4 +758,4 @@ def expand(top, data: dict, *, load_part, context, generate, max_atoms: int, bas
     data["components"] = plain
     fixed = [leaf.fixed for leaf in ex.leaves]
     return Expansion(data, where=[leaf.where for leaf in ex.leaves], fixed=fixed if any(fixed) else None,
-                     plane_names=names, plane_point=points, plane_normal=normals)
+                     plane_names=names, plane_point=points, plane_normal=normals, warnings=ex.warnings)

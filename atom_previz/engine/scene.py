@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import neighbors, scene_files, scene_yaml
+from . import neighbors, scene_files, scene_yaml, sizes
 from .parts import expand as expand_parts
 from .model import (BOND_LAWS, INTEGRATORS, RULE_ALL, RULE_EXCEPT_BONDED, RULE_NONE, Actuator,
                     Component, Model)
@@ -327,7 +327,7 @@ def build_model(data, source: str = "<scene>", base: str | os.PathLike | None = 
                   source=source, description=description, fixed=fixed,
                   plane_point=expansion.plane_point, plane_normal=expansion.plane_normal,
                   plane_names=expansion.plane_names, start_step=start_step, start_time=start_time,
-                  force0=parts.get("force0"))
+                  force0=parts.get("force0"), warnings=expansion.warnings)
     for arr in (model.bonds, model.bond_law, model.group, model.group_index, model.rule, model.self_gap,
                 model.pairs, model.gravity, model.fixed, model.plane_point, model.plane_normal):
         arr.setflags(write=False)
@@ -621,13 +621,23 @@ def _generate(ctx: _Ctx, comp: dict, base=None) -> np.ndarray:
     return start + idx * spacing
 
 
-def _pairs_within(x: np.ndarray, cutoff: float) -> np.ndarray:
-    """All pairs (i < k) closer than cutoff, through the cell grid (no N^2 loop)."""
-    return neighbors.pairs_within(x, cutoff)
+def _too_many_bonds(ctx: _Ctx, count: int, room: int, exact: bool, within: float | None = None) -> SceneError:
+    """The refusal of a bond rule over the scene's room: the count, its memory, what would fit."""
+    budget = sizes.memory_budget()
+    limit = (f"at most {room} fit: the bond limit {MAX_BONDS}" if room < budget // sizes.BYTES_PER_BOND
+             else f"at most {room} fit in the memory budget {sizes.human(budget)} ({sizes.MEMORY_ENV} sets it)")
+    fit = 1.02 * count / max(room, 1)  # with a margin: the estimate and the lattice's edges move a little
+    # at a fixed lattice spacing bonds grow as within^3; at a fixed within as spacing^-6 (atoms^2 per volume)
+    hint = (f"within {within / fit ** (1 / 3):.3g}, or a spacing {fit ** (1 / 6):.3f} times as large, would fit"
+            if within is not None else "use 'within' for large parts")
+    held = sizes.human(count * sizes.BYTES_PER_BOND)
+    return ctx.error(f"gives {count if exact else f'about {count:.3g}'} bonds ({held}); {limit} with the scene's "
+                     f"other bonds; {hint}")
 
 
-def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, ordered: bool, default_law: int):
-    """Bond rules of one component -> (pairs (B, 2) local indices, rest (B,), law (B,))."""
+def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, ordered: bool, default_law: int, room: int = MAX_BONDS):
+    """Bond rules of one component -> (pairs (B, 2) local indices, rest (B,), law (B,)); more than room bonds
+    are refused before they are listed."""
     n = x.shape[0]
     none = (np.zeros((0, 2), dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int8))
     if spec is None or spec == "none":
@@ -652,15 +662,16 @@ def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, ordered: bool, default_law:
     elif rule == "rigid":
         if spec["rigid"] is not True:
             raise ctx.at("rigid").error("must be true")
-        if n * (n - 1) // 2 > MAX_BONDS:
-            raise ctx.at("rigid").error(f"{n} atoms give {n * (n - 1) // 2} bonds; use 'within' for large parts")
+        if n * (n - 1) // 2 > room:
+            raise _too_many_bonds(ctx.at("rigid"), n * (n - 1) // 2, room, True)
         i, k = np.triu_indices(n, 1)
         pairs = np.stack([i, k], axis=1).astype(np.int64)
     else:
         d = _number(ctx.at("within"), spec["within"], lo=0.0, lo_open=True)
-        pairs = _pairs_within(x, d)
-        if pairs.shape[0] > MAX_BONDS:
-            raise ctx.at("within").error(f"gives {pairs.shape[0]} bonds (at most {MAX_BONDS})")
+        try:
+            pairs = neighbors.pairs_within(x, d, max_pairs=room)
+        except neighbors.TooManyPairs as e:
+            raise _too_many_bonds(ctx.at("within"), e.count, room, e.exact, within=d) from None
     pairs = pairs.astype(np.int64).reshape(-1, 2)
     if "rest" in spec:
         rest = np.full(pairs.shape[0], _number(ctx.at("rest"), spec["rest"], lo=0.0))
@@ -698,6 +709,10 @@ def _components_form(top: _Ctx, data: dict, where=None, base=None) -> dict:
     default_law = _bond_law_code(top.at("bond_law"), data.get("bond_law", "nonlinear"))
     xs, vs, damp, groups, gidx, bonds, rests, laws = [], [], [], [], [], [], [], []
     components, actuators, names = [], [], {}
+    try:
+        room = sizes.bond_room(sizes.memory_budget(), MAX_BONDS)  # bonds the scene may hold
+    except sizes.BudgetError as e:
+        raise SceneError(str(e)) from None
     self_rules = []
     offset = 0
     for c, comp in enumerate(comps):
@@ -723,7 +738,8 @@ def _components_form(top: _Ctx, data: dict, where=None, base=None) -> dict:
             for a, vel in av.items():
                 v[_index(avctx, a, n, allow_negative=True)] = _vec3(avctx.at(str(a)), vel)
         damp.append(np.full(n, _number(ctx.at("damping"), comp.get("damping", 0.0), lo=0.0, hi=1.0)))
-        pairs, rest, law = _component_bonds(ctx.at("bonds"), comp.get("bonds"), x, "block" not in comp, default_law)
+        pairs, rest, law = _component_bonds(ctx.at("bonds"), comp.get("bonds"), x, "block" not in comp, default_law,
+                                            room - sum(b.shape[0] for b in bonds))
         bonds.append(pairs + offset)
         rests.append(rest)
         laws.append(law)

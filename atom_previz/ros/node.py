@@ -101,6 +101,8 @@ class SimNode(Node):
         except ValueError as e:
             raise StartupError(f"parameter dt/integrator: {e}") from None
         self.model = self.world.model
+        for line in self.model.warnings:
+            self.get_logger().warning(line)
 
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", VIS_QOS)
         self.pub_cloud = self.create_publisher(PointCloud2, "~/cloud", VIS_QOS)
