@@ -384,6 +384,12 @@ def test_render_filmstrip_plot_and_gif_from_a_bag_and_a_scene(bag_dir, tmp_path,
     assert (tmp_path / "p.png").read_bytes()[:8] == png
     assert main(["render", str(bag_dir), "--gif", "--frames", "5", "-o", str(tmp_path / "a.gif")]) == 0
     assert (tmp_path / "a.gif").read_bytes()[:6] == b"GIF89a"
+    from PIL import Image
+
+    wide = ["render", str(bag_dir), "--gif", "--frames", "2", "--width", "640", "-o", str(tmp_path / "w.gif")]
+    assert main(wide) == 0
+    assert Image.open(tmp_path / "a.gif").size[0] == 400 and Image.open(tmp_path / "w.gif").size[0] == 640
+    assert main(["render", str(bag_dir), "--gif", "--width", "3", "-o", str(tmp_path / "x.gif")]) == 2
     assert main(["render", "paper_4_1_bond", "--plot", "y", "--steps", "200", "-o", str(tmp_path / "s.png")]) == 0
     assert (tmp_path / "s.png").stat().st_size > 5000
     from atom_previz.record import render

@@ -162,3 +162,21 @@ def test_astronomical_coordinates_are_refused_and_the_grid_survives_them():
     assert w.contacts() == 0
     w.set_state(np.array([[-1e308, 0, 0], [1e308, 5, 0]]), np.zeros((2, 3)))
     assert w.contacts() == 0
+
+
+@pytest.mark.parametrize("text", ["atoms: {positions: [[0, 0, 0]]}\nplane: []\n",
+                                  "components:\n  - {name: a, block: {counts: [1, 1, 1], start: [0, 0, 0], "
+                                  "spacing: 2}}\nplane: []\n"])
+def test_an_unknown_top_level_key_lists_planes_among_the_allowed(text):
+    with pytest.raises(SceneError, match=r"s.yaml: plane: unknown key \(allowed here: .*\bplanes\b"):
+        load_scene_text(text, "s.yaml")
+
+
+def test_coincident_atoms_are_named_by_component_and_index_in_it():
+    scene = ("components:\n  - {name: table, block: {counts: [3, 1, 1], start: [0, 0, 0], spacing: 2}}\n"
+             "  - {name: ball, positions: [[9, 9, 9], [4, 0, 0]]}\n")
+    with pytest.raises(SceneError, match=r"atoms 2 \(table #2\) and 4 \(ball #1\) may collide but start at the same"):
+        load_scene_text(scene, "s.yaml")
+    bonded = "atoms: {positions: [[0, 0, 0], [0, 0, 0]]}\nbonds: [[0, 1, 1.0]]\n"
+    with pytest.raises(SceneError, match=r"atoms 0 \(atoms #0\) and 1 \(atoms #1\) are bonded but start at the same"):
+        load_scene_text(bonded, "s.yaml")

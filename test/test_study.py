@@ -238,3 +238,23 @@ def test_an_atom_through_a_plane_is_a_slip():
     assert coarse["status"] == "slip" and coarse["reason"] == "atom 0 went through plane floor", coarse["reason"]
     fine = runner.run(dict(scene=scene, integrator="symplectic_euler", dt=TAU / 10, T=1.0, check_dt=TAU))
     assert fine["status"] == "ok" and fine["x_final"][0, 2] > 1.0, (fine["reason"], fine["x_final"])
+
+
+def test_advise_steps_count_steps_of_the_scenes_dt_as_run_does(tmp_path):
+    """A scene with dt = tau / 4: advise --steps 400 covers what `run --steps 400` does, 1 time unit."""
+    from atom_previz.study.advise import advise
+
+    (tmp_path / "s.yaml").write_text("tau: 0.01\ndt: 0.0025\nsteps: 400\natoms: {positions: [[0, 0, 0], [2.5, 0, 0]],"
+                                     " velocities: [[1, 0, 0], [0, 0, 0]]}\ncollisions: all\n")
+
+    class Seen(Exception):
+        pass
+
+    class Executor:  # stops advise at its sweep: what it asked for is all this test reads
+        def map(self, fn, tasks, label=""):
+            raise Seen([t["T"] for t in tasks])
+
+    for steps in (None, 400):
+        with pytest.raises(Seen) as e:
+            advise(str(tmp_path / "s.yaml"), 0.01, Executor(), steps=steps, log=lambda *a: None)
+        assert e.value.args[0] == pytest.approx([1.0] * len(e.value.args[0]))

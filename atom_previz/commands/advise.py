@@ -8,7 +8,8 @@ def add_arguments(p) -> None:
                    help="max position error over the scene's run (length units; an atom's radius is 1)")
     p.add_argument("--json", action="store_true",
                    help='print {"integrator", "dt", "error", "stable_dt", ...} as one JSON object')
-    p.add_argument("--steps", type=int, help="run length in steps of tau (default: the scene's `steps`)")
+    p.add_argument("--steps", type=int, help="run length in steps of the scene's dt, as `run --steps` counts "
+                                             "them (default: the scene's `steps`)")
     p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask distributed scheduler")
     p.add_argument("--serial", action="store_true", help="run everything in this process")

@@ -20,6 +20,8 @@ def add_arguments(p) -> None:
                                                    "or the first and last of each component if more than 40)")
     p.add_argument("--steps", type=int, help="scene only: steps to run (default: the scene's)")
     p.add_argument("--title", help="picture title (default: the scene name)")
+    p.add_argument("--width", type=int, default=400, metavar="PX",
+                   help="--gif: the animation's width in pixels (default 400; the height follows the view)")
 
 
 def main(args) -> int:
@@ -35,6 +37,8 @@ def main(args) -> int:
         return fail(f"--columns must be >= 1, got {args.columns}")
     if args.steps is not None and args.steps < 1:
         return fail(f"--steps must be >= 1, got {args.steps}")
+    if not 16 <= args.width <= 4096:
+        return fail(f"--width must be from 16 to 4096 pixels, got {args.width}")
     at = None
     if args.at:
         try:
@@ -51,7 +55,7 @@ def main(args) -> int:
         if args.plot:
             r.coordinate_plot(traj, str(out), args.plot, args.atoms, args.title)
         elif gif:
-            r.animation(traj, str(out), args.frames, args.view, title=args.title)
+            r.animation(traj, str(out), args.frames, args.view, title=args.title, width=args.width)
         else:
             r.filmstrip(traj, str(out), args.frames, at, args.view, args.columns, args.title)
     except r.RenderError as e:

@@ -114,6 +114,10 @@ class Model:
                 return c
         raise KeyError(name)
 
+    def atom_name(self, i: int) -> str:
+        """'COMPONENT #k': atom i's component and its index within it (what a user wrote)."""
+        return f"{self.components[int(self.group[i])].name} #{int(self.group_index[i])}"
+
     def planes_list(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """(name, point (3,), unit normal (3,)) of each plane."""
         return list(zip(self.plane_names, self.plane_point, self.plane_normal))

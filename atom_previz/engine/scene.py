@@ -835,7 +835,8 @@ def _check_singularities(model: Model, top: _Ctx, bond_ctx: _Ctx) -> None:
         bad = np.flatnonzero(d2 < COINCIDENT ** 2)
         if bad.size:
             i, k = (int(a) for a in model.bonds[bad[0]])
-            raise bond_ctx.error(f"atoms {i} and {k} are bonded but start at the same position "
+            raise bond_ctx.error(f"atoms {i} ({model.atom_name(i)}) and {k} ({model.atom_name(k)}) are bonded but "
+                                 f"start at the same position "
                                  f"{x[i].tolist()} (Eq. 3 divides by their distance squared)")
     from .world import _csr
 
@@ -855,5 +856,6 @@ def _check_singularities(model: Model, top: _Ctx, bond_ctx: _Ctx) -> None:
     if i >= 0:
         i, k = int(i), int(k)
         raise top.at("collisions" if "atoms" == model.components[0].name else "components").error(
-            f"atoms {i} and {k} may collide but start at the same position {x[i].tolist()} "
+            f"atoms {i} ({model.atom_name(i)}) and {k} ({model.atom_name(k)}) may collide but start at the same "
+            f"position {x[i].tolist()} "
             "(Eq. 4 divides by their distance squared)")

@@ -59,7 +59,7 @@ class Slip:
 
     def describe(self, model) -> str:
         """One line for a user: the step and time, each atom with its component and index in it."""
-        return f"step {self.step} (t={self.time:.6g}): " + self._text(lambda i: f"{i} ({atom_name(model, i)})")
+        return f"step {self.step} (t={self.time:.6g}): " + self._text(lambda i: f"{i} ({model.atom_name(i)})")
 
     def as_dict(self, model=None) -> dict:
         out = {"kind": self.kind, "step": self.step, "time": self.time, "atoms": [int(a) for a in self.atoms],
@@ -67,12 +67,6 @@ class Slip:
         if model is not None:
             out["text"] = self.describe(model)
         return out
-
-
-def atom_name(model, i: int) -> str:
-    """'COMPONENT #k': atom i's component and its index within it."""
-    c = model.components[int(model.group[i])]
-    return f"{c.name} #{int(model.group_index[i])}"
 
 
 def first_overlap(world, threshold: float = OVERLAP) -> Slip | None:

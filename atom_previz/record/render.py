@@ -336,7 +336,8 @@ def coordinate_plot(traj: Trajectory, out: str, axis: str = "y", atoms: str | No
 
 
 def animation(traj: Trajectory, out: str, frames: int | None = None, view: str = "auto", fps: int = 15,
-              title: str | None = None, dpi: int = 80):
+              title: str | None = None, dpi: int = 80, width: int = 400):
+    """A GIF of the trajectory, `width` pixels wide (the height follows the view's aspect)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -349,7 +350,8 @@ def animation(traj: Trajectory, out: str, frames: int | None = None, view: str =
     lo, hi = _limits(xy_all)
     span = hi - lo
     aspect = span[1] / span[0] if span[0] > 0 else 1.0
-    fig, ax = plt.subplots(figsize=(5.0, max(2.0, 5.0 * aspect) + 0.4))
+    scale = width / 400.0  # 400 px: 5 in at 80 dpi
+    fig, ax = plt.subplots(figsize=(5.0 * scale, (max(2.0, 5.0 * aspect) + 0.4) * scale))
     ax.set_aspect("equal")
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])

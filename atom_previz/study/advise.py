@@ -33,7 +33,7 @@ def _head_on(model) -> bool:
 def advise(scene: str, tol: float, executor, steps: int | None = None, k_range=ADVISE_K, log=print) -> dict:
     model = scene_model(scene)  # raises SceneError for a bad scene
     tau = model.tau
-    T = (steps if steps is not None else model.steps) * tau
+    T = (steps if steps is not None else model.steps) * model.dt  # steps of the scene's dt, as run counts them
     sdt = sw.sample_dt_for(T, tau)
     grid = sw.dt_grid(tau, *k_range)
     watch = [[0, 1]] if _head_on(model) else []
