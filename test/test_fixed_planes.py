@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from atom_previz.engine import World, build_model, neighbors
-from atom_previz.engine.quantities import kinetic_energy
 from engine_cases import TOL, brute_run, run_world
 
 INTEGRATORS = ["symplectic_euler", "euler", "velocity_verlet", "rk4"]
@@ -95,15 +94,21 @@ def test_fixed_atoms_never_move_and_bond_and_collide(integrator):
     fixed = model.fixed
     w = World(model, integrator=integrator)
     x0 = model.x0[fixed].copy()
+    ball = slice(model.component("ball").start, model.component("ball").stop)
     touched = 0
-    for _ in range(30):
+    rising = -np.inf
+    for _ in range(40):
         w.step(10)
         assert np.array_equal(w.state.x[fixed], x0)  # bit for bit
         assert not w.state.v[fixed].any()
         p = w.neighbor_pairs()
         touched = max(touched, int((fixed[p[:, 0]] ^ fixed[p[:, 1]]).sum()))
+        rising = max(rising, float(w.state.v[ball, 2].mean()))
     assert touched > 0  # moving atoms were listed against fixed ones
-    assert kinetic_energy(w.state.v, fixed) == pytest.approx(w.kinetic_energy(), rel=1e-12)  # fixed: none
+    # the ball falls at its terminal speed 0.4 (damping) and meets the floor at about step 350: it only rises
+    # when the fixed floor pushes it back up (by step 400 with every integrator; explicit Euler, which gains
+    # energy in the contact, tears the ball's bonds soon after)
+    assert rising > 0 and w.state.x[ball, 2].min() > 1.0
     assert w.state.x[~fixed][:, 2].min() > -4.0  # nothing went through the ground
 
 
@@ -240,3 +245,41 @@ def test_energy_is_conserved_against_planes_and_fixed_atoms(integrator):
         near = min(near, np.linalg.norm(x[:2] - x[2], axis=1).min())
     assert low < 1.0 and near < 2.0  # the floor plane and the fixed atom were hit (in contact)
     assert np.abs(np.array(e) - e0).max() < 1e-3 * abs(e0)
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_an_atom_behind_a_plane_within_its_reach_feels_nothing(integrator):
+    """A plane is one-sided: an atom 0.5 behind it (where the contact would push, were it in front) drifts
+    straight on, while its mirror twin 0.5 in front is pushed away."""
+    m = build_model({"atoms": {"positions": [[0, 0, -0.5], [10, 0, 0.5]], "velocities": [[0.1, 0, 0], [0.1, 0, 0]]},
+                     "planes": [{"name": "floor", "point": [0, 0, 0], "normal": [0, 0, 1]}]}, "s.yaml")
+    w = World(m, integrator=integrator)
+    w.step(50)
+    assert w.state.x[0].tolist() == pytest.approx([0.05, 0, -0.5], abs=1e-12) and w.state.v[0, 2] == 0.0
+    assert w.state.x[1, 2] > 1.0 and w.state.v[1, 2] > 0
+
+
+def wall_scene(speed=3.0, skin=2.0):
+    """Atoms thrown at a fixed wall from 25 radii away, 12 apart: their lists are rebuilt on the way, and the
+    nearest partner each list leaves out is a wall atom, whose distance alone says when the list must be
+    rebuilt before they touch (a long skin makes the fixed grid's cells, and so its other bound, coarse)."""
+    return build_model({
+        "tau": 0.01, "skin": skin,
+        "components": [
+            {"name": "wall", "block": {"counts": [1, 14, 14], "start": [0, -13, -13], "spacing": 2.0},
+             "fixed": True},
+            {"name": "row", "block": {"counts": [1, 2, 2], "start": [25, -5.3, -6.1], "spacing": 12.0},
+             "velocity": [-speed, 0.01, 0.02]},
+        ]}, source="<wall>")
+
+
+@pytest.mark.parametrize("build", ["all-pairs", "grid"], indirect=True)
+def test_atoms_thrown_at_a_fixed_wall_bounce_across_list_rebuilds_as_the_reference(build):
+    model = wall_scene()
+    w = World(model)
+    w.step(1500)
+    assert w.neighbor_builds > 5  # the moving atoms' lists were rebuilt on the way in and out
+    x, v = brute_run(model, 1500)
+    assert np.abs(w.state.x - x).max() < TOL and np.abs(w.state.v - v).max() < TOL
+    row = slice(model.component("row").start, None)
+    assert (w.state.v[row, 0] > 0).all() and w.state.x[row, 0].min() > 1.5  # bounced back off the wall

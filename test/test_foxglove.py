@@ -332,3 +332,59 @@ def test_play_serves_a_bag_to_foxglove(tmp_path):
         proc.terminate()
         proc.wait(timeout=30)
     assert proc.returncode == 0
+
+
+# --- the server's own parts, in process: no node, no client, milliseconds ---------------------------------
+def test_the_inbox_is_bounded_and_counts_what_it_drops():
+    from atom_previz.ros.foxglove import Inbox
+
+    box = Inbox(size=3)
+    assert [box.put(i) for i in range(5)] == [True, True, True, False, False] and box.dropped == 2
+    assert box.drain() == [0, 1, 2] and box.drain() == []
+    assert box.put(9) and box.drain() == [9] and box.dropped == 2
+
+
+def _in_process_server(get_params):
+    from atom_previz.ros.foxglove import FoxgloveServer
+
+    return FoxgloveServer("127.0.0.1", 0, name="test", inputs={}, services={}, get_params=get_params,
+                          set_param=lambda name, value: "", reject=lambda kind, text: None)
+
+
+def _answer(server, call):
+    """Run call on a server thread while this thread serves the inbox, as the node's tick does."""
+    done: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: done.put(call()), daemon=True).start()
+    for _ in range(2000):
+        server.serve()
+        try:
+            return done.get(timeout=0.005)
+        except queue.Empty:
+            continue
+    raise AssertionError("no answer")
+
+
+def test_get_parameters_answers_only_the_names_asked_for_or_all():
+    server = _in_process_server(lambda: {"real_time_factor": 1.0, "paused": False, "scene": "s"})
+    try:
+        asked = _answer(server, lambda: server.on_get_parameters(None, ["paused", "nope"]))
+        assert [p.name for p in asked] == ["paused"]
+        assert sorted(p.name for p in _answer(server, lambda: server.on_get_parameters(None, []))) == [
+            "paused", "real_time_factor", "scene"]
+    finally:
+        server.stop()
+
+
+def test_a_full_server_inbox_drops_and_counts_client_requests():
+    from atom_previz.ros.foxglove import INBOX_SIZE
+
+    server = _in_process_server(lambda: {})
+    try:
+        for i in range(INBOX_SIZE + 7):  # the node's thread is busy: nothing serves the inbox meanwhile
+            server.inbox.put(("reject", "test", str(i)))
+        assert server.dropped() == 7
+        with pytest.raises(RuntimeError, match="request queue full"):
+            server.on_get_parameters(None, ["paused"])
+        assert server.dropped() == 8
+    finally:
+        server.stop()

@@ -227,6 +227,49 @@ links: [[left_base, 0, ball, -1], [left_base, -1, left_tip, 0], [right_base, -1,
                                                        "gripper/right/base/pull", "gripper/right/tip/push"]
 
 
+def test_use_values_replace_the_childrens_own_and_the_outer_use_wins(tmp_path):
+    """docs/scenes.md: velocity, damping and fixed on a use replace each child's own; an outer use wins over
+    an inner one, however deep."""
+    write(tmp_path / "inner.yaml", """
+        components:
+          - {name: c, block: {counts: [2, 1, 1], start: [0, 0, 0], spacing: 2}, damping: 0.01,
+             velocity: [1, 0, 0]}
+          - {name: d, positions: [[0, 6, 0]], damping: 0.02}
+    """)
+    write(tmp_path / "middle.yaml", """
+        components: [{name: i, use: inner.yaml, damping: 0.2, velocity: [0, 2, 0]}]
+    """)
+    cases = {"": (0.2, [0, 2, 0]), ", damping: 0.5": (0.5, [0, 2, 0]),
+             ", velocity: [0, 0, 3]": (0.2, [0, 0, 3]), ", damping: 0.5, velocity: [0, 0, 3]": (0.5, [0, 0, 3])}
+    for extra, (damping, velocity) in cases.items():
+        m = load_scene(write(tmp_path / "scene.yaml", f"components: [{{name: m, use: middle.yaml{extra}}}]\n"))
+        assert m.damping.tolist() == [damping] * 3, extra
+        assert m.v0.tolist() == [velocity] * 3, extra
+    own = load_scene(write(tmp_path / "own.yaml", "components: [{name: m, use: inner.yaml}]\n"))
+    assert own.damping.tolist() == [0.01, 0.01, 0.02] and own.v0.tolist() == [[1, 0, 0]] * 2 + [[0, 0, 0]]
+
+
+def test_fixed_on_a_nested_use_fixes_every_child_and_they_never_move(tmp_path):
+    write(tmp_path / "inner.yaml", """
+        components:
+          - {name: c, block: {counts: [2, 2, 1], start: [0, 0, 0], spacing: 2}, bonds: {within: 3}}
+    """)
+    write(tmp_path / "middle.yaml", "components: [{name: i, use: inner.yaml, fixed: true}]\n")
+    m = load_scene(write(tmp_path / "scene.yaml", """
+        gravity: [0, 0, -9.81]
+        components:
+          - {name: m, use: middle.yaml}
+          - {name: free, positions: [[20, 0, 0]]}
+    """))
+    assert m.fixed.tolist() == [True] * 4 + [False]
+    w = World(m)
+    w.step(50)
+    np.testing.assert_array_equal(w.state.x[:4], m.x0[:4])
+    assert w.state.x[4, 2] < -0.1  # the free atom fell
+    outer = load_scene(write(tmp_path / "outer.yaml", "components: [{name: m, use: inner.yaml, fixed: true}]\n"))
+    assert outer.fixed.all()
+
+
 def test_scene_text_resolves_parts_and_meshes_against_base(tmp_path, monkeypatch):
     """load_scene_text(text, source, base): the scene's own `use:` and mesh names are relative to base, as
     its `{file:}` arrays are; a part's names stay relative to the part file."""
@@ -286,13 +329,21 @@ def test_fixed_and_planes_reach_the_model_and_the_world(tmp_path):
 
 
 def test_run_steps_a_plane_scene(tmp_path):
+    """A ball falls onto the plane and bounces: run reaches the plane within its steps, and the ball ends above it
+    moving up, after its centre came within 1 of the plane (the contact pushed it)."""
     f = write(tmp_path / "scene.yaml", """
+        gravity: [0, 0, -9.81]
         components: [{name: ball, positions: [[0, 0, 3]]}]
         planes: [{name: ground, point: [0, 0, 0], normal: [0, 0, 1]}]
     """)
-    r = subprocess.run([sys.executable, "-m", "atom_previz", "run", str(f), "--steps", "10"], capture_output=True,
-                       text=True)
+    r = subprocess.run([sys.executable, "-m", "atom_previz", "run", str(f), "--steps", "100", "--json"],
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+    import json
+
+    out = json.loads(r.stdout)
+    z, vz = out["positions"][0][2], out["velocities"][0][2]
+    assert 0 < z < 3 and vz > 0 and out["slips"]["count"] == 0  # bounced back off the plane
 
 
 # --------------------------------------------------------------------------- bad input

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from test_scene import BAD
 from test_scene_fuzz import SCENES, SOURCES, mutated
 
@@ -55,6 +56,14 @@ ROW_CASES = {
     "no sign": rows_scene(lambda f: f"{f:.3e}".replace("e-", "e")),  # 1.234e05: a string in YAML 1.1
     "no point": rows_scene(lambda f: f"{f:.0e}"),  # 1e-05: a string too
     "ints": rows_scene(lambda f: str(int(round(f * 10)))),
+    # uppercase exponents as YAML 1.1 reads them: 1.5E+05 a float, 1.5E5 and 1E-05 strings
+    "upper exponent": rows_scene(lambda f: f"{f:.3E}"),
+    "upper no sign": rows_scene(lambda f: f"{f:.1E}".replace("E-", "E").replace("E+", "E")),
+    "upper plus": rows_scene(lambda f: f"{abs(f) + 1e5:.1E}"),
+    "upper no point": rows_scene(lambda f: f"{f:.0E}"),
+    "plus exponent": rows_scene(lambda f: f"{-abs(f) * 10:.1e}".replace("e+0", "e+")),
+    "fixed exponents": rows_scene().replace("[0, 1,", "[1.5E5, 1.5E+05,").replace(", 2,", ", 1E-05,")
+                       .replace("[1, 2,", "[-0.5e+1, 2,"),
     "leading zero": rows_scene().replace("[0, 1,", "[00, 1,"),
     "literal block": "description: |\n" + "".join(f"  - [{i}, 0, 0]\n" for i in range(12))
                      + "atoms: {positions: [[0, 0, 0]]}\n",
@@ -155,3 +164,35 @@ def test_the_chain_in_yaml_loads_as_the_same_model_as_in_code():
     text = yaml.safe_dump(data, default_flow_style=None, width=200)
     m = load_scene_text(text, "<bench chain>")
     assert_same_model(m, ref)
+
+
+NUMBER_FORMATS = (repr, "{:.3e}", "{:.3E}", "{:.1E}", "{:.0e}", "{:.0E}", "{:+.2e}", "{:+.2E}", "{:.4f}", "{:.0f}")
+
+
+@st.composite
+def number_rows(draw):
+    """A row scene whose every number takes a format of NUMBER_FORMATS, some with the exponent's sign dropped:
+    numbers YAML 1.1 reads as floats, and look-alikes it reads as strings."""
+    n = draw(st.integers(8, 14))
+    values = draw(st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=6 * n + n - 1, max_size=6 * n + n - 1))
+    fmts = draw(st.lists(st.sampled_from(NUMBER_FORMATS), min_size=len(values), max_size=len(values)))
+    unsigned = draw(st.lists(st.booleans(), min_size=len(values), max_size=len(values)))
+    text = [(f(v) if callable(f) else f.format(v)) for f, v in zip(fmts, values)]
+    text = [t.replace("e+", "e").replace("E-", "E") if u else t for t, u in zip(text, unsigned)]
+    pos = "\n".join(f"    - [{', '.join(text[3 * i:3 * i + 3])}]" for i in range(n))
+    vel = "\n".join(f"    - [{', '.join(text[3 * (n + i):3 * (n + i) + 3])}]" for i in range(n))
+    rest = text[6 * n:]
+    bonds = "\n".join(f"  - [{i}, {i + 1}, {rest[i]}]" for i in range(n - 1))
+    return f"atoms:\n  positions:\n{pos}\n  velocities:\n{vel}\nbonds:\n{bonds}\ncollisions: all\n"
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(number_rows())
+def test_rows_of_numbers_in_any_format_read_the_same_on_every_path(text):
+    ref = outcome(text, False, False)
+    for c, rows in PATHS:
+        got = outcome(text, c, rows)
+        if isinstance(ref, str):
+            assert got == ref
+        else:
+            assert_same_model(got, ref)

@@ -180,11 +180,33 @@ def test_advise_free_fall_finds_velocity_verlet_exact(tmp_path, capsys):
 
 @pytest.mark.parametrize("scene", [CHAIN, BOX], ids=["swinging_chain_under_gravity", "resting_box"])
 def test_advise_answers_within_its_own_stability_limit(tmp_path, capsys, scene):
+    """The advice, checked outside advise: its integrator and dt run the scene stably (the study's criterion) and
+    stay within tol of an rk4 run at a sixteenth of the scene's tau, at every tau of the run."""
+    from atom_previz.engine import World, load_scene
+    from atom_previz.study.sweep import dispatch
+
     (tmp_path / "s.yaml").write_text(scene)
+    model = load_scene(tmp_path / "s.yaml")
+    T = model.steps * model.dt
+    ref = World(model, integrator="rk4", dt=model.tau / 16)
+    ref_x = []
+    for _ in range(model.steps):
+        ref.step(16)
+        ref_x.append(ref.state.x.copy())
     for tol in (0.01, 1.0):
         code, rec = _advise(capsys, tmp_path / "s.yaml", tol)
         assert code == 0 and rec["integrator"], rec
-        assert rec["error"] <= tol and rec["dt"] <= rec["stable_dt"], rec
+        r = dispatch(dict(scene=str(tmp_path / "s.yaml"), integrator=rec["integrator"], dt=rec["dt"], T=T,
+                          check_dt=model.tau))
+        assert r["status"] == "ok", r["reason"]
+        w = World(model, integrator=rec["integrator"], dt=rec["dt"])
+        per_tau = model.tau / rec["dt"]
+        errors = []
+        for k in range(1, model.steps + 1):
+            w.step(int(round(k * per_tau)) - w.state.step)
+            if abs(w.state.time - k * model.tau) < 1e-9:  # compare where both have a state
+                errors.append(float(np.abs(w.state.x - ref_x[k - 1]).max()))
+        assert errors and max(errors) <= tol, (rec, max(errors))
 
 
 def test_advise_says_why_nothing_meets_the_tolerance(capsys):
@@ -258,3 +280,12 @@ def test_advise_steps_count_steps_of_the_scenes_dt_as_run_does(tmp_path):
         with pytest.raises(Seen) as e:
             advise(str(tmp_path / "s.yaml"), 0.01, Executor(), steps=steps, log=lambda *a: None)
         assert e.value.args[0] == pytest.approx([1.0] * len(e.value.args[0]))
+
+
+def test_grid_limits_stop_at_the_first_failure_even_when_a_coarser_dt_is_stable_again():
+    from atom_previz.study.sweep import grid_limits
+
+    dts = [0.04, 0.01, 0.02, 0.08]  # any order: sorted first
+    assert grid_limits(dts, ["slip", "ok", "ok", "ok"]) == (0.02, 0.04)  # a gap: the 0.08 run is not trusted
+    assert grid_limits(dts, ["ok", "ok", "ok", "ok"]) == (0.08, None)
+    assert grid_limits(dts, ["ok", "blowup", "ok", "ok"]) == (None, 0.01)
