@@ -550,3 +550,32 @@ def test_package_xml_and_setup_cfg_for_ros2_run():
     assert cfg["develop"]["script_dir"] == "$base/lib/atom_previz"
     assert cfg["install"]["install_scripts"] == "$base/lib/atom_previz"
     assert "sim = atom_previz.commands.sim:console" in (ROOT / "setup.py").read_text()
+
+
+def test_diagnostics_count_slips_and_name_the_last(tmp_path, monkeypatch, capfd):
+    """An atom thrown through a floor and two atoms placed 0.3 apart: /diagnostics counts both (the overlap at
+    the start, the plane when it happens) and names the last; the log warns (at most once a second)."""
+    import time
+
+    path = tmp_path / "slip.yaml"
+    path.write_text("planes: [{name: floor, point: [0, 0, 0], normal: [0, 0, 1]}]\ncollisions: all\n"
+                    "atoms: {positions: [[0, 0, 0.5], [20, 0, 5], [20.3, 0, 5]], velocities: [[0, 0, -300], "
+                    "[0, 0, 0], [0, 0, 0]]}\n")
+    node = in_process_sim(path, 163)
+    sent = []
+    monkeypatch.setattr(node.pub_diag, "publish", sent.append)
+    try:
+        end = time.monotonic() + 30
+        while time.monotonic() < end and node.slips.count < 2:
+            node._tick()
+            time.sleep(node._tick_period)
+        node._join()
+        node._report_slips()
+        node._publish_diagnostics(time.monotonic())
+        v = diag_values(sent[-1])
+        assert int(v["slips"]) == 2 and float(v["slip_checked_share"]) == 1.0, v
+        assert v["last_slip"].startswith("step 1 (t=0.01): atom 0 (atoms #0) went through plane floor"), v
+        err = capfd.readouterr().err
+        assert "slip.yaml: step 0 (t=0): atoms 1 (atoms #1) and 2 (atoms #2) may collide but start 0.3 apart" in err
+    finally:
+        close_in_process_sim(node)

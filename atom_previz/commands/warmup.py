@@ -27,8 +27,11 @@ def add_arguments(p) -> None:
 
 
 def _exercise(world) -> None:
-    """One step and what run and the node read afterwards (energy, momentum, contacts, impulses)."""
-    world.step(2)
+    """Steps as run and the node take them (checked for pass-throughs) and what they read afterwards (energy,
+    momentum, contacts, impulses)."""
+    from atom_previz.engine.slips import SlipWatch
+
+    SlipWatch(world).advance(world.step, 2)
     world.energy()
     world.momentum()
     world.contacts()

@@ -21,8 +21,10 @@ import time as _time
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 OVERLAP = 1.0  # colliding atoms closer than this at the start are reported
+_NO_PAIRS = np.zeros((0, 2), dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,70 @@ def listed_pairs(world) -> np.ndarray:
     return np.zeros((0, 2), dtype=np.int64)
 
 
+# the kinds the kernels return: none, then what first_slip names
+_NONE, _BOND, _COLLISION, _SKIPPED = 0, 1, 2, 3
+
+
+@njit(cache=True, inline="always")
+def _separations(x_prev, x, i, k):
+    """(d0.d0, d1.d1, d0.d1, d0.dd, dd.dd) of the separations d0 (at x_prev), d1 (at x), dd = d1 - d0."""
+    a0 = x_prev[k, 0] - x_prev[i, 0]
+    a1 = x_prev[k, 1] - x_prev[i, 1]
+    a2 = x_prev[k, 2] - x_prev[i, 2]
+    b0 = x[k, 0] - x[i, 0]
+    b1 = x[k, 1] - x[i, 1]
+    b2 = x[k, 2] - x[i, 2]
+    e0, e1, e2 = b0 - a0, b1 - a1, b2 - a2
+    return (a0 * a0 + a1 * a1 + a2 * a2, b0 * b0 + b1 * b1 + b2 * b2, a0 * b0 + a1 * b1 + a2 * b2,
+            a0 * e0 + a1 * e1 + a2 * e2, e0 * e0 + e1 * e1 + e2 * e2)
+
+
+@njit(cache=True, inline="always")
+def _crossed(x_prev, x, i, k, skipped):
+    """The pair went through each other: closer than 2 at a check and turned by more than 90 degrees, or (skipped)
+    in contact at neither check while the straight path between them passed within one radius."""
+    r0, r1, turn, toward, dd = _separations(x_prev, x, i, k)
+    close = min(r0, r1) < 4.0
+    if not skipped:
+        return close and turn < 0.0
+    if close:
+        return False
+    s = min(1.0, max(0.0, -toward / max(dd, 1e-300)))
+    return r0 + 2.0 * s * toward + s * s * dd < 1.0  # |d0 + s dd|^2
+
+
+@njit(cache=True)
+def _first_crossed(x_prev, x, pairs, skipped):
+    """The index of the first pair that crossed (_crossed), or -1."""
+    for p in range(pairs.shape[0]):
+        if _crossed(x_prev, x, pairs[p, 0], pairs[p, 1], skipped):
+            return p
+    return -1
+
+
+@njit(cache=True)
+def _first_turned(x_prev, x, bonds):
+    """The index of the first bond whose separation turned by more than 90 degrees, or -1."""
+    for b in range(bonds.shape[0]):
+        if _separations(x_prev, x, bonds[b, 0], bonds[b, 1])[2] < 0.0:
+            return b
+    return -1
+
+
+def _first_pair_slip(x_prev, x, bonds, declared, before, now):
+    """(kind, i, k) of the first bond that turned by more than 90 degrees, else the first colliding pair (declared,
+    then listed at the last check, then now) that crossed, else the first that skipped its collision; kind 0: none."""
+    b = _first_turned(x_prev, x, bonds)
+    if b >= 0:
+        return _BOND, bonds[b, 0], bonds[b, 1]
+    for kind, skipped in ((_COLLISION, False), (_SKIPPED, True)):
+        for pairs in (declared, before, now):
+            p = _first_crossed(x_prev, x, pairs, skipped) if pairs.shape[0] else -1
+            if p >= 0:
+                return kind, pairs[p, 0], pairs[p, 1]
+    return _NONE, -1, -1
+
+
 def first_slip(world, x_prev: np.ndarray, x: np.ndarray, watch: np.ndarray | None = None,
                watch_dir: np.ndarray | None = None, pairs: np.ndarray | None = None,
                prev_pairs: np.ndarray | None = None) -> Slip | None:
@@ -100,36 +166,11 @@ def first_slip(world, x_prev: np.ndarray, x: np.ndarray, watch: np.ndarray | Non
     pair that stepped clean past each other is listed at one of the two checks only."""
     m = world.model
     st = world.state
-
-    def slip(kind, atoms, plane=""):
-        return Slip(kind, tuple(int(a) for a in atoms), st.step, st.time, plane)
-
-    bonds = m.bonds
-    if bonds.size:
-        d0 = x_prev[bonds[:, 1]] - x_prev[bonds[:, 0]]
-        d1 = x[bonds[:, 1]] - x[bonds[:, 0]]
-        bad = np.flatnonzero(np.einsum("ij,ij->i", d0, d1) < 0)
-        if bad.size:
-            return slip("bond", bonds[bad[0]])
-    nb = listed_pairs(world) if pairs is None else pairs
-    if prev_pairs is not None and prev_pairs.size:
-        nb = np.unique(np.concatenate([prev_pairs, nb]), axis=0)
-    declared = m.pairs.reshape(-1, 2)
-    pairs = np.concatenate([declared, nb]) if declared.size else nb
-    if pairs.size:
-        d0 = x_prev[pairs[:, 1]] - x_prev[pairs[:, 0]]
-        d1 = x[pairs[:, 1]] - x[pairs[:, 0]]
-        close = np.minimum(np.einsum("ij,ij->i", d0, d0), np.einsum("ij,ij->i", d1, d1)) < 4.0
-        bad = np.flatnonzero(close & (np.einsum("ij,ij->i", d0, d1) < 0))
-        if bad.size:
-            return slip("collision", pairs[bad[0]])
-        # the straight path between the two checks brings the centres within one radius, neither check in contact
-        dd = d1 - d0
-        s = np.clip(-np.einsum("ij,ij->i", d0, dd) / np.maximum(np.einsum("ij,ij->i", dd, dd), 1e-300), 0.0, 1.0)
-        closest = d0 + s[:, None] * dd
-        skipped = np.flatnonzero(~close & (np.einsum("ij,ij->i", closest, closest) < 1.0))
-        if skipped.size:
-            return slip("skipped", pairs[skipped[0]])
+    now = listed_pairs(world) if pairs is None else pairs
+    before = _NO_PAIRS if prev_pairs is None else prev_pairs
+    kind, i, k = _first_pair_slip(x_prev, x, m.bonds, m.pairs.reshape(-1, 2), before, now)
+    if kind != _NONE:
+        return Slip(("", "bond", "collision", "skipped")[kind], (int(i), int(k)), st.step, st.time)
     through = first_plane_slip(world, x_prev, x)
     if through is not None:
         return through
@@ -137,7 +178,7 @@ def first_slip(world, x_prev: np.ndarray, x: np.ndarray, watch: np.ndarray | Non
         d1 = x[watch[:, 1]] - x[watch[:, 0]]
         bad = np.flatnonzero(np.einsum("ij,ij->i", d1, watch_dir) < 0)
         if bad.size:
-            return slip("watch", watch[bad[0]])
+            return Slip("watch", tuple(int(a) for a in watch[bad[0]]), st.step, st.time)
     return None
 
 
@@ -175,24 +216,22 @@ class SlipWatch:
     """Steps a World and checks it as it goes: how many checks found a slip (each names its first), the first
     and the last.
 
-    Every check window ends with one step of `base` (tau, or dt when larger) checked by all the criteria
-    (first_slip, as the study checks), and the plane criterion covers the whole window (it holds at any
-    time apart). The window is `base` (every step checked) while the checks cost at most CHECK_SHARE of the
-    stepping time plus CHECK_ALLOWANCE seconds; beyond that it doubles, so a big scene pays little and has
-    its pair criteria sampled (`checked` says what share of its steps)."""
+    Steps come in windows; the last `base` steps of each (tau, or dt when larger) are checked by all the
+    criteria (first_slip, as the study checks), and the plane criterion covers the rest of the window (it
+    holds at any time apart). The window is `base`, every step checked, while the checks cost at most `share`
+    of the stepping time plus `allowance` seconds plus `per_second` of the wall time since the start; beyond
+    that it doubles (up to MAX_WINDOW times base), so a big scene pays little and has its pair criteria
+    sampled (`checked` says what share of its steps). Within a window the steps go to `step` in one call."""
 
-    CHECK_SHARE = 0.1
-    CHECK_ALLOWANCE = 1.0
     MAX_WINDOW = 1024
 
-    def __init__(self, world, start: bool = True, share: float | None = None, allowance: float | None = None):
+    def __init__(self, world, start: bool = True, share: float = 0.1, allowance: float = 1.0,
+                 per_second: float = 0.0):
         self.world = world
-        if share is not None:
-            self.CHECK_SHARE = share
-        if allowance is not None:
-            self.CHECK_ALLOWANCE = allowance
+        self.share, self.allowance, self.per_second = share, allowance, per_second
         self.base = max(1, int(round(world.model.tau / world.dt)))
         self.window = self.base
+        self._left = self.base  # steps left in the current window
         self.count = 0
         self.first: Slip | None = None
         self.last: Slip | None = None
@@ -200,6 +239,7 @@ class SlipWatch:
         self.checked_steps = 0
         self.step_seconds = 0.0
         self.check_seconds = 0.0
+        self._started = _time.perf_counter()
         self._x = world.state.x.copy()
         self._pairs = listed_pairs(world)  # those at self._x
         if start:
@@ -222,44 +262,60 @@ class SlipWatch:
         """After the state was set from outside (a reset): the next check compares with it."""
         self._x[:] = self.world.state.x
         self._pairs = listed_pairs(self.world)
+        self._left = self.base
 
     def _step(self, step, k: int) -> None:
         t0 = _time.perf_counter()
         step(k)
         self.step_seconds += _time.perf_counter() - t0
         self.steps += k
+        self._left -= k
+
+    def _check(self, full: bool) -> Slip | None:
+        """Compare the state with the last check's (all criteria, or planes only) and take it as the next's."""
+        t0 = _time.perf_counter()
+        w = self.world
+        pairs = listed_pairs(w)
+        if full:
+            s = self._note(first_slip(w, self._x, w.state.x, pairs=pairs, prev_pairs=self._pairs))
+        else:
+            s = self._note(first_plane_slip(w, self._x, w.state.x))
+        self._x[:] = w.state.x
+        self._pairs = pairs
+        now = _time.perf_counter()
+        self.check_seconds += now - t0
+        return s
 
     def advance(self, step, n: int, stop: bool = False) -> Slip | None:
-        """step(k) until n steps are done, checking as the window says; the first slip found in this call
+        """step(k) until n steps are done, checking as the windows say; the first slip found in this call
         (with stop, stepping ends there)."""
         found = None
         w = self.world
         end = w.state.step + n
         while w.state.step < end:
-            k = min(self.window, end - w.state.step)
-            s = None
-            if k > self.base:  # the window's first part: only the plane criterion spans it
-                self._step(step, k - self.base)
-                t0 = _time.perf_counter()
-                s = self._note(first_plane_slip(w, self._x, w.state.x))
-                self._x[:] = w.state.x
-                self._pairs = listed_pairs(w)
-                self.check_seconds += _time.perf_counter() - t0
-                k = self.base
-            if s is None:
-                self._step(step, k)
-                t0 = _time.perf_counter()
-                pairs = listed_pairs(w)
-                s = self._note(first_slip(w, self._x, w.state.x, pairs=pairs, prev_pairs=self._pairs))
-                self._x[:] = w.state.x
-                self._pairs = pairs
-                self.checked_steps += k
-                self.check_seconds += _time.perf_counter() - t0
+            left = end - w.state.step
+            if self._left > self.base:  # the window's unchecked part, to where its checked steps begin
+                self._step(step, min(left, self._left - self.base))
+                if self._left == self.base:
+                    s = self._check(full=False)
+                    found = found or s
+                    if s is not None and stop:
+                        break
+                continue
+            k = min(left, self._left)
+            self._step(step, k)
+            self.checked_steps += k
+            if self._left > 0:
+                continue  # the checked steps go on in the next call
+            s = self._check(full=True)
             found = found or s
+            budget = (self.share * self.step_seconds + self.allowance
+                      + self.per_second * (_time.perf_counter() - self._started))
+            if self.check_seconds > budget:
+                self.window = min(self.MAX_WINDOW * self.base, 2 * self.window)
+            self._left = self.window
             if s is not None and stop:
                 break
-            if self.check_seconds > self.CHECK_SHARE * self.step_seconds + self.CHECK_ALLOWANCE:
-                self.window = min(self.MAX_WINDOW * self.base, 2 * self.window)
         return found
 
     def summary(self, model=None) -> dict:

@@ -147,8 +147,9 @@ class SimNode(Node):
         self._stepper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="atom_previz_step",
                                            initializer=use_threads, initargs=(self.threads,))
         self._batch = None  # (future of the steps in flight, number of steps)
-        # pass-through checks on the stepping thread: at most 2 % of its time once a big scene's checks add up
-        self.slips = SlipWatch(self.world, share=0.02, allowance=0.0)
+        # pass-through checks on the stepping thread: at most 1 % of its stepping time plus 1 % of a core (and
+        # 0.1 s to start with), so a small scene has every step checked and a big one's real time is not spent
+        self.slips = SlipWatch(self.world, share=0.01, allowance=0.1, per_second=0.01)
         self._slips_reported = 0
         self._report_slips()  # deep overlaps and atoms behind a plane at the start
         self.recorder = None
