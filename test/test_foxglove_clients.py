@@ -123,6 +123,8 @@ def test_a_click_pokes_the_nearest_component_by_the_documented_impulse_and_only_
 
 
 def test_a_burst_of_client_messages_is_each_handled_or_counted_as_dropped(crowd):
+    """Accounting only: how many of the burst the inbox drops depends on when the node's ticks fall, so the
+    bound itself is asserted in process (test_foxglove.py: the inbox tests)."""
     a = crowd
     d0 = _fresh(a, "/diagnostics")["values"]
     a.send(op="advertise", topic=f"{NS}/wrench", encoding="json", schemaName=WRENCH)

@@ -242,3 +242,19 @@ def test_a_reordered_world_continues_to_1e_12(tmp_path):
     rest.step(40)
     np.testing.assert_allclose(rest.state.x, whole.state.x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(rest.state.v, whole.state.v, rtol=0, atol=1e-12)
+
+
+def test_cli_a_controlled_run_saved_mid_way_continues_under_its_controller(tmp_path):
+    run = [sys.executable, "-m", "atom_previz", "run"]
+    ctl = ["--controller", "gripper_lift"]
+
+    def final(*args):
+        r = subprocess.run(run + [*args, "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout)
+
+    first = final("gripper_lift", *ctl, "--steps", "163", "--save-scene", str(tmp_path / "mid" / "s.yaml"))
+    rest = final(str(tmp_path / "mid" / "s.yaml"), *ctl, "--steps", "237")
+    whole = final("gripper_lift", *ctl, "--steps", "400")
+    assert first["steps"] == 163 and rest["steps"] == whole["steps"] == 400 and rest["time"] == whole["time"]
+    assert rest["positions"] == whole["positions"] and rest["velocities"] == whole["velocities"]
