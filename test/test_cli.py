@@ -21,7 +21,8 @@ def test_run_json_prints_exactly_one_object_with_the_final_state():
     r = cli("run", "paper_4_4_nonaligned_rest", "--steps", "300", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)  # fails if there is anything else on stdout
-    assert set(out) == {"time", "steps", "positions", "velocities"}
+    assert set(out) == {"time", "steps", "positions", "velocities", "slips"}
+    assert out["slips"]["count"] == 0
     assert out["steps"] == 300 and abs(out["time"] - 3.0) < 1e-12
     assert np.array(out["positions"]).shape == (2, 3)
     np.testing.assert_allclose(out["velocities"], [[7.5361, 4.3098, 0], [2.4639, -4.3098, 0]], atol=2e-4)
@@ -69,6 +70,7 @@ def test_a_blow_up_stops_with_step_and_atoms_named_and_no_nan_escapes():
     r = cli("run", "paper_4_1_bond", "--integrator", "euler", "--steps", "100000", "--json")
     assert r.returncode == 3 and r.stdout == ""
     assert r.stderr.count("\n") == 1 and "blew up at step" in r.stderr
+    assert "; before it, at step " in r.stderr and "slipped through each other" in r.stderr  # what led to it
 
 
 def test_world_reset_restores_the_initial_state():

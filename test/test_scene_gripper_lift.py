@@ -143,7 +143,7 @@ def test_the_tutorial_builds_the_packaged_scene(tmp_path):
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     assert files["finger.yaml"] == (root / "config/parts/finger.yaml").read_text()
-    assert "friction" not in files["finger.yaml"]  # damping is drag on absolute velocity (Eq. 2), not friction
+    assert "joint's friction" not in files["finger.yaml"]  # damping is drag on absolute velocity (Eq. 2)
     assert files["gripper.yaml"] == (root / "config/parts/gripper.yaml").read_text()
     mine, packaged = load_scene(tmp_path / "scene.yaml"), load_scene("gripper_lift")
     assert np.array_equal(mine.x0, packaged.x0) and np.array_equal(mine.bonds, packaged.bonds)

@@ -15,7 +15,7 @@ def add_arguments(p) -> None:
     p.add_argument("--dt", type=float, help="integration step (default: the scene's `dt`, = tau)")
     p.add_argument("--integrator", choices=INTEGRATORS, help="default: the scene's `integrator`")
     p.add_argument("--json", action="store_true",
-                   help='print one JSON object {"time", "steps", "positions", "velocities"}')
+                   help='print one JSON object {"time", "steps", "positions", "velocities", "slips"}')
     p.add_argument("--record", metavar="DIR",
                    help="record a rosbag2 bag (MCAP) into DIR: markers, cloud, poses, /clock, /diagnostics; "
                         "log times = simulation time")
@@ -109,8 +109,7 @@ def main(args) -> int:
         try:
             slip = args._watch.advance(args._step, steps, stop=args.strict)
         except SimulationError as e:
-            _warn_slips(args._watch, model)  # what went wrong before the blow-up, often its cause
-            return fail(f"{model.source}: {e}", 3)
+            return fail(f"{model.source}: {e}{_slip_before(args._watch, model)}", 3)
         if slip is not None and args.strict:
             return fail(f"{model.source}: {slip.describe(model)} (--strict)", 3)
     wall = time.perf_counter() - t0
@@ -175,6 +174,11 @@ def _warn_slips(watch, model) -> None:
               "an error)", file=sys.stderr)
 
 
+def _slip_before(watch, model) -> str:
+    """The first slip before a blow-up (often its cause), to end the error's one line with."""
+    return f"; before it, at {watch.first.describe(model)}" if watch.first is not None else ""
+
+
 def _file_in_the_way(path: Path) -> Path | None:
     """The first ancestor of path that exists as a file (so its folder cannot be made), or None."""
     for parent in path.resolve().parents:
@@ -222,8 +226,7 @@ def _run_recorded(world, steps, args):
                 wall = time.perf_counter() - t0
                 rec.record_state(real_time_factor=world.state.time / wall if wall > 0 else float("inf"))
     except SimulationError as e:
-        _warn_slips(args._watch, world.model)
-        code = fail(f"{world.model.source}: {e}", 3)
+        code = fail(f"{world.model.source}: {e}{_slip_before(args._watch, world.model)}", 3)
     except _Stop as s:
         name = signal.Signals(s.signum).name
         code = 128 + s.signum

@@ -16,36 +16,20 @@ import json
 import math
 from pathlib import Path
 
+from atom_previz.topics import TOPICS, recorded
+
 from .writer import Recorder
 
 NAMESPACE = "/atom_previz"
 
 
-def topic_types(namespace: str = NAMESPACE) -> dict:
-    """topic -> message class of everything a bag holds (the node's interface, docs/node.md)."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import PoseArray, WrenchStamped
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import PointCloud2
-    from std_msgs.msg import Float64MultiArray
-    from visualization_msgs.msg import MarkerArray
-
-    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    return {f"{ns}/markers": MarkerArray, f"{ns}/cloud": PointCloud2, "/clock": Clock,
-            "/diagnostics": DiagnosticArray, f"{ns}/wrench": WrenchStamped, f"{ns}/actuators": Float64MultiArray,
-            f"{ns}/poses": PoseArray}
-
-
-def topic_specs(topics: dict) -> dict:
-    """topic -> (class, offered QoS): what the node offers (~/markers, ~/cloud and ~/poses are transient
-    local, so RViz or a controller joining late gets the last state; the rest volatile)."""
+def topic_specs(namespace: str = NAMESPACE) -> dict:
+    """full topic name -> (type name, offered QoS) of everything a bag holds (atom_previz.topics: ~/markers,
+    ~/cloud and ~/poses are transient local, so RViz or a controller joining late gets the last state)."""
     from .schema import qos_profile
 
-    out = {}
-    for name, cls in topics.items():
-        latched = name.endswith(("/markers", "/cloud", "/poses"))
-        out[name] = (cls, [qos_profile(durability="transient_local" if latched else "volatile")])
-    return out
+    return {name: (t.type, [qos_profile(durability="transient_local" if t.latched else "volatile")])
+            for name, t in recorded(namespace).items()}
 
 
 def scene_info(model, rate: float, extra: dict | None = None) -> dict:
@@ -89,12 +73,9 @@ class WorldRecorder:
         self.rate = float(rate)
         self.frame_id = frame_id
         self.bonds = bonds
-        self.topics = topic_types(namespace)
-        names = list(self.topics)
-        self.markers_topic, self.cloud_topic, self.clock_topic, self.diag_topic = names[:4]
-        self.wrench_topic, self.actuators_topic, self.poses_topic = names[4:7]
+        self.topic = {t.key: t.resolve(namespace) for t in TOPICS}  # key -> full name
         self.recorder = Recorder(on_error=on_error)
-        self.recorder.open(directory, topic_specs(self.topics), info=scene_info(world.model, rate, info),
+        self.recorder.open(directory, topic_specs(namespace), info=scene_info(world.model, rate, info),
                            compression=compression)
         self.states = 0
         self.commands = 0
@@ -142,11 +123,13 @@ class WorldRecorder:
         ns = stamp_ns(w.state.time)
         stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         rec = self.recorder
-        ok = (rec.write(self.markers_topic, m.marker_array_cdr(w.model, w.state, stamp, self.frame_id, self.bonds), ns)
-              and rec.write(self.cloud_topic, m.point_cloud_cdr(w.model, w.state, stamp, self.frame_id), ns)
-              and rec.write(self.poses_topic, m.pose_array_cdr(w.model, w.state, stamp, self.frame_id), ns)
-              and rec.write(self.clock_topic, m.clock(stamp), ns)
-              and rec.write(self.diag_topic, m.diagnostics(w, stamp, real_time_factor=real_time_factor, **diag), ns))
+        topic = self.topic
+        ok = (rec.write(topic["markers"], m.marker_array_cdr(w.model, w.state, stamp, self.frame_id, self.bonds), ns)
+              and rec.write(topic["cloud"], m.point_cloud_cdr(w.model, w.state, stamp, self.frame_id), ns)
+              and rec.write(topic["poses"], m.pose_array_cdr(w.model, w.state, stamp, self.frame_id), ns)
+              and rec.write(topic["clock"], m.clock(stamp), ns)
+              and rec.write(topic["diagnostics"], m.diagnostics(w, stamp, real_time_factor=real_time_factor, **diag),
+                            ns))
         if ok:
             self.states += 1
             self.last_step = w.state.step
@@ -157,7 +140,7 @@ class WorldRecorder:
         """Write a received force command (message or CDR bytes) at the current simulation time.
 
         `topic` is the full name (e.g. /atom_previz/wrench), or 'wrench' / 'actuators'."""
-        full = {"wrench": self.wrench_topic, "actuators": self.actuators_topic}.get(topic, topic)
+        full = self.topic[topic] if topic in ("wrench", "actuators") else topic
         ok = self.recorder.write(full, msg, stamp_ns(self.world.state.time))
         self.commands += ok
         return ok

@@ -17,18 +17,14 @@ import math
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 
 from atom_previz.control import MLP, Script, ScriptError, tasks
 from atom_previz.engine import SceneError, load_scene
-from atom_previz.ros import messages
+from atom_previz.ros import messages, qos
+from atom_previz.topics import TOPIC
 
-CLOUD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
 
 
 class StartupError(RuntimeError):
@@ -61,8 +57,9 @@ class ControllerNode(Node):
         else:
             self._load_weights(weights)
             what = str(weights)
-        self.pub = self.create_publisher(Float64MultiArray, f"{sim}/actuators", COMMAND_QOS)
-        self.sub = self.create_subscription(PointCloud2, f"{sim}/cloud", self._on_cloud, CLOUD_QOS)
+        actuators, cloud = TOPIC["actuators"], TOPIC["cloud"]  # the sim's topics, its QoS (atom_previz.topics)
+        self.pub = self.create_publisher(Float64MultiArray, actuators.resolve(sim), qos.offered(actuators))
+        self.sub = self.create_subscription(PointCloud2, cloud.resolve(sim), self._on_cloud, qos.requested(cloud))
         self.get_logger().info(f"controller: {what} -> {sim}/actuators at {self.rate:g} Hz (sim time)")
 
     def _load_script(self, script: str) -> None:

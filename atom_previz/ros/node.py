@@ -23,25 +23,21 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from rclpy.exceptions import ParameterException
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
+from geometry_msgs.msg import PointStamped, WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
-from visualization_msgs.msg import MarkerArray
 
 from atom_previz.engine import SceneError, SimulationError, World, load_scene
 from atom_previz.engine.jit import use_threads
 from atom_previz.engine.slips import SlipWatch
-from atom_previz.ros import messages
+from atom_previz.ros import messages, qos
+from atom_previz.topics import PUB, SUB, TOPIC, TOPICS
 from atom_previz.ros.commands import CommandError, Commands
 from atom_previz.ros.params import BY_NAME, PARAMETERS, ParamError, check, load_defaults, validate
 from atom_previz.ros.schedule import RateMeter, Schedule
@@ -49,7 +45,7 @@ from atom_previz.ros.schedule import RateMeter, Schedule
 NODE_NAME = "atom_previz"
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
-CLICKED_POINT = "/clicked_point"  # Foxglove's 3D panel publishes clicked points here (geometry_msgs/PointStamped)
+CLICKED_POINT = TOPIC["clicked_point"].name  # Foxglove's 3D panel publishes clicked points here
 POKE_SPEED = 1.0  # velocity change (atom radii per time unit) a click gives the nearest component
 MIN_LOOP_RATE = 100.0  # Hz: the stepping granularity when publish_rate is lower
 DIAGNOSTICS_PERIOD = 1.0  # s wall
@@ -59,12 +55,6 @@ LONG_STEP = 0.2  # a step longer than this share of a tick is long: batches then
 MAX_HORIZON = 0.05  # s wall: the longest such batch (commands wait for the batch in flight)
 MAX_LAG = 0.25  # s wall the simulation may fall behind its schedule and catch up; beyond, the backlog is dropped
 
-VIS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
 
 
 class StartupError(RuntimeError):
@@ -104,14 +94,17 @@ class SimNode(Node):
         for line in self.model.warnings:
             self.get_logger().warning(line)
 
-        self.pub_markers = self.create_publisher(MarkerArray, "~/markers", VIS_QOS)
-        self.pub_cloud = self.create_publisher(PointCloud2, "~/cloud", VIS_QOS)
-        self.pub_poses = self.create_publisher(PoseArray, "~/poses", VIS_QOS)
-        self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.sub_wrench = self.create_subscription(WrenchStamped, "~/wrench", self._on_wrench, COMMAND_QOS)
-        self.sub_actuators = self.create_subscription(Float64MultiArray, "~/actuators", self._on_actuators,
-                                                      COMMAND_QOS)
+        # the topic table (atom_previz.topics): publishers, and the handlers of what the node takes
+        self.pubs = {t.key: self.create_publisher(qos.message_class(t.type), t.name, qos.offered(t))
+                     for t in TOPICS if t.direction == PUB}
+        self.pub_markers, self.pub_cloud, self.pub_poses = (self.pubs[k] for k in ("markers", "cloud", "poses"))
+        self.pub_clock, self.pub_diag = self.pubs["clock"], self.pubs["diagnostics"]
+        self.handlers = {"wrench": self._on_wrench, "actuators": self._on_actuators,
+                         "clicked_point": self._on_clicked_point}
+        self.subs = {t.key: self.create_subscription(qos.message_class(t.type), t.name, self.handlers[t.key],
+                                                     qos.offered(t))
+                     for t in TOPICS if t.direction == SUB and t.dds}
+        self.sub_wrench, self.sub_actuators = self.subs["wrench"], self.subs["actuators"]
         self.commands = Commands(self.model, self.p["command_timeout"], self.p["max_force"],
                                  wrench_topic=self.sub_wrench.topic_name,
                                  actuators_topic=self.sub_actuators.topic_name)
@@ -586,9 +579,8 @@ class SimNode(Node):
         if host not in LOOPBACK:
             self.get_logger().warning(f"foxglove_host {host}: the Foxglove server is open beyond this machine; "
                                       "anyone who can reach it can push the atoms and reset the simulation")
-        inputs = {self.sub_wrench.topic_name: (WrenchStamped, self._on_wrench),
-                  self.sub_actuators.topic_name: (Float64MultiArray, self._on_actuators),
-                  CLICKED_POINT: (PointStamped, self._on_clicked_point)}
+        inputs = {t.resolve(self.get_fully_qualified_name()): (qos.message_class(t.type), self.handlers[t.key])
+                  for t in TOPICS if t.direction == SUB}
         kinds = {"reset": ("std_srvs/srv/Trigger", Trigger), "pause": ("std_srvs/srv/SetBool", SetBool),
                  "step": ("std_srvs/srv/Trigger", Trigger)}
         handlers = {"reset": self._on_reset, "pause": self._on_pause, "step": self._on_step}
@@ -602,12 +594,9 @@ class SimNode(Node):
             self.get_logger().warning(f"foxglove: cannot serve on {host}:{port} ({reason}); running without the "
                                       "Foxglove server (--foxglove-port PORT to choose another, 0 for none)")
             return None
-        for pub, type_name in ((self.pub_markers, "visualization_msgs/msg/MarkerArray"),
-                               (self.pub_cloud, "sensor_msgs/msg/PointCloud2"),
-                               (self.pub_poses, "geometry_msgs/msg/PoseArray"),
-                               (self.pub_diag, "diagnostic_msgs/msg/DiagnosticArray"),
-                               (self.pub_clock, "rosgraph_msgs/msg/Clock")):
-            fox.channel(pub.topic_name, type_name)
+        for t in TOPICS:
+            if t.direction == PUB:
+                fox.channel(self.pubs[t.key].topic_name, t.type)
         from atom_previz.engine.scene import packaged_file
 
         layout = packaged_file("foxglove/atom_previz.json")

@@ -1,0 +1,57 @@
+"""The node's topics, one table (as ros/params.PARAMETERS is for its parameters): name, type, QoS, latched,
+direction. The sim node, the controller node, the recorder and the Foxglove server read it; docs/node.md's
+topic table is tested against it. Pure data: no ROS import, so bags and pictures need no ROS.
+
+Adding a topic is one entry here plus what builds (or takes) its messages.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+PUB, SUB = "pub", "sub"
+
+
+@dataclass(frozen=True)
+class Topic:
+    key: str  # the short name code uses: TOPIC["cloud"]
+    name: str  # relative to the node ("~/cloud") or absolute ("/clock")
+    type: str  # "sensor_msgs/msg/PointCloud2"
+    direction: str  # PUB: the node publishes it; SUB: the node takes it
+    depth: int  # KEEP_LAST depth (every topic is reliable)
+    latched: bool = False  # transient local: a late joiner gets the last message
+    recorded: bool = True  # a bag holds it (a command topic: every command received, accepted or not)
+    dds: bool = True  # on DDS; False: only a Foxglove client publishes it
+    description: str = ""
+
+    def resolve(self, namespace: str) -> str:
+        """The full name under a node's fully qualified name, e.g. /atom_previz/cloud."""
+        if not self.name.startswith("~/"):
+            return self.name
+        ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+        return f"{ns}/{self.name[2:]}"
+
+
+# in the order bags hold them (their channel ids)
+TOPICS = (
+    Topic("markers", "~/markers", "visualization_msgs/msg/MarkerArray", PUB, 1, latched=True,
+          description="one SPHERE_LIST per component (scale 2.0 = atom diameter)"),
+    Topic("cloud", "~/cloud", "sensor_msgs/msg/PointCloud2", PUB, 1, latched=True,
+          description="x, y, z, vx, vy, vz float32; atom uint32; component uint16"),
+    Topic("clock", "/clock", "rosgraph_msgs/msg/Clock", PUB, 1, description="simulation time"),
+    Topic("diagnostics", "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", PUB, 10,
+          description="step, time, real-time factor, energy, momentum, contacts, commands, slips"),
+    Topic("wrench", "~/wrench", "geometry_msgs/msg/WrenchStamped", SUB, 10,
+          description="a force and torque on the component or actuator header.frame_id names"),
+    Topic("actuators", "~/actuators", "std_msgs/msg/Float64MultiArray", SUB, 10,
+          description="one force 3-vector per actuator, in scene order"),
+    Topic("poses", "~/poses", "geometry_msgs/msg/PoseArray", PUB, 1, latched=True,
+          description="one pose per component (centroid and Kabsch rotation)"),
+    Topic("clicked_point", "/clicked_point", "geometry_msgs/msg/PointStamped", SUB, 10, recorded=False, dds=False,
+          description="Foxglove's 3D panel publish tool: pokes the nearest component"),
+)
+TOPIC = {t.key: t for t in TOPICS}
+
+
+def recorded(namespace: str) -> dict:
+    """full topic name -> Topic of everything a bag of this node holds, in bag order."""
+    return {t.resolve(namespace): t for t in TOPICS if t.recorded}
