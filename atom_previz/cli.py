@@ -41,6 +41,9 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from atom_previz.engine.jit import prepare_cache
+
+    prepare_cache()  # before any kernel runs (docs/architecture.md, "numba's cache")
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] in COMMANDS and not any(a in ("-h", "--help") for a in argv[1:]):
         # build only the parser of the command used (other commands may need rclpy)

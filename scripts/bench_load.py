@@ -219,4 +219,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
+    from atom_previz.engine.jit import prepare_cache
+
+    prepare_cache()  # before any kernel runs, as every entry point does
     sys.exit(main())

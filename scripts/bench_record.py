@@ -39,7 +39,7 @@ collide: all
 
 def run(model, steps, directory=None, rate=30.0, compression="none"):
     from atom_previz.engine import World
-    from atom_previz.record.session import WorldRecorder
+    from atom_previz.ros.recording import WorldRecorder
 
     world = World(model)
     if directory is None:
@@ -105,4 +105,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
+    from atom_previz.engine.jit import prepare_cache
+
+    prepare_cache()  # before any kernel runs, as every entry point does
     raise SystemExit(main())

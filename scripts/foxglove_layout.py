@@ -55,6 +55,9 @@ def text() -> str:
 
 
 if __name__ == "__main__":
+    from atom_previz.engine.jit import prepare_cache
+
+    prepare_cache()  # before any kernel runs, as every entry point does
     if "--check" in sys.argv:
         sys.exit(0 if OUT.read_text() == text() else 1)
     OUT.parent.mkdir(parents=True, exist_ok=True)

@@ -30,7 +30,7 @@ def commands(n: int) -> dict:
     from test_reliability import SCENE, random_payloads
 
     from atom_previz.engine import SimulationError, World, load_scene_text
-    from atom_previz.ros.commands import CommandError, Commands
+    from atom_previz.control.commands import CommandError, Commands
 
     model = load_scene_text(SCENE, "two_strings.yaml")
     world = World(model)
@@ -105,4 +105,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
+    from atom_previz.engine.jit import prepare_cache
+
+    prepare_cache()  # before any kernel runs, as every entry point does
     sys.exit(main())

@@ -135,5 +135,8 @@ def main() -> int:
 
 
 if __name__ == "__main__":
+    from atom_previz.engine.jit import prepare_cache
+
+    prepare_cache()  # before any kernel runs, as every entry point does
     signal.signal(signal.SIGTERM, lambda *a: sys.exit(1))
     sys.exit(main())

@@ -12,6 +12,10 @@ _worker = os.environ.get("PYTEST_XDIST_WORKER", "")
 if _worker.startswith("gw") and _worker[2:].isdigit() and "ATOM_PREVIZ_TEST_DOMAIN" not in os.environ:
     os.environ["ATOM_PREVIZ_TEST_DOMAIN"] = str(20 + (60 * int(_worker[2:])) % 200)
 
+from atom_previz.engine.jit import prepare_cache  # noqa: E402
+
+prepare_cache()  # as every entry point does, before any kernel runs
+
 from atom_previz.engine import neighbors  # noqa: E402
 
 

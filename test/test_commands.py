@@ -1,9 +1,9 @@
-"""Force commands -> per-atom forces (atom_previz.ros.commands): pure numpy, no ROS."""
+"""Force commands -> per-atom forces (atom_previz.control.commands): pure numpy, no ROS."""
 import numpy as np
 import pytest
 
 from atom_previz.engine import World, build_model
-from atom_previz.ros.commands import CommandError, Commands
+from atom_previz.control.commands import CommandError, Commands
 
 
 @pytest.fixture

@@ -97,3 +97,45 @@ def test_only_entry_points_import_the_command_line():
         if name.startswith(("atom_previz.ros", "atom_previz.record", "atom_previz.engine", "atom_previz.study",
                             "atom_previz.control", "atom_previz.bench")):
             assert not {e for e in edges if e == "atom_previz.cli" or e.startswith("atom_previz.commands")}, name
+
+
+# the one-way package graph (docs/architecture.md, "Layers"): a package imports only from lower layers
+LAYERS = {"engine": 0, "topics": 0, "console": 0, "<root>": 0,
+          "control": 1, "study": 1, "bench": 1,
+          "record": 2,
+          "ros": 3,
+          "commands": 4, "cli": 5, "__main__": 6}
+
+
+def _package(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "<root>"
+
+
+def test_packages_import_one_way_only_at_module_and_function_level():
+    wrong = sorted(f"{a} -> {b}" for a, edges in import_graph().items() for b in edges
+                   if _package(a) != _package(b) and LAYERS[_package(b)] >= LAYERS[_package(a)])
+    assert wrong == []
+    assert set(LAYERS) >= {_package(m) for m in import_graph()}  # every package has its layer
+
+
+def test_no_module_imports_a_private_name_of_another_package():
+    wrong = []
+    for name, (tree, _) in _modules().items():
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and not node.level and (node.module or "").startswith("atom_previz"):
+                if _package(node.module) != _package(name):
+                    wrong += [f"{name}: {node.module}.{a.name}" for a in node.names
+                              if a.name.startswith("_") and not a.name.endswith("__")]
+    assert wrong == []
+
+
+def test_importing_the_engine_changes_nothing_on_disk(tmp_path):
+    """Cache housekeeping is an entry point's explicit call (jit.prepare_cache), not an import's side effect."""
+    import subprocess
+    import sys
+
+    code = ("import atom_previz.engine, atom_previz.engine.world, atom_previz.engine.jit as j; "
+            "print(bool(j._PREPARED))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout.strip() == "False", r.stderr

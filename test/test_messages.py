@@ -9,6 +9,7 @@ from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from atom_previz.engine import World, build_model, load_scene  # noqa: E402
+from atom_previz.record import palette  # noqa: E402
 from atom_previz.ros import messages as M  # noqa: E402
 
 
@@ -196,8 +197,8 @@ def test_markers_name_colour_and_grey_every_component_and_draw_the_planes(grippe
     assert [k.ns for k in spheres] == names and [k.id for k in spheres] == list(range(5))
     rgb = np.array([[k.color.r, k.color.g, k.color.b] for k in spheres])
     assert len({tuple(c) for c in rgb}) == 5  # a distinct colour each, fixed ones included
-    np.testing.assert_allclose(rgb, M.marker_colors(m), atol=1e-7)  # the same in every run: from the index
-    np.testing.assert_allclose(rgb[:4], M.component_colors(5)[:4], atol=1e-7)
+    np.testing.assert_allclose(rgb, palette.marker_colors(m), atol=1e-7)  # the same in every run: from the index
+    np.testing.assert_allclose(rgb[:4], palette.component_colors(5)[:4], atol=1e-7)
     # the fixed floor is greyed: its colour mixed into grey, far less saturated than the moving ones
     spread = rgb.max(axis=1) - rgb.min(axis=1)
     assert spread[4] < 0.5 * spread[:4].min()

@@ -20,7 +20,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from atom_previz.engine import World, load_scene  # noqa: E402
 from atom_previz.record import schema  # noqa: E402
 from atom_previz.record.reader import Bag, BagError, recover  # noqa: E402
-from atom_previz.record.session import WorldRecorder, stamp_ns  # noqa: E402
+from atom_previz.ros.recording import WorldRecorder, stamp_ns  # noqa: E402
 from atom_previz.record.writer import Recorder  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -440,7 +440,7 @@ def test_render_greys_fixed_parts_and_draws_planes_from_a_scene_and_its_bag(tmp_
     rectangle around the atoms seen from above)."""
     from atom_previz.engine import load_scene_text
     from atom_previz.record import render
-    from atom_previz.ros.messages import marker_colors
+    from atom_previz.record.palette import marker_colors
 
     model = load_scene_text("""
         name: pole_and_floor
@@ -481,3 +481,22 @@ def test_render_greys_fixed_parts_and_draws_planes_from_a_scene_and_its_bag(tmp_
     render.filmstrip(traj, str(tmp_path / "strip.png"), frames=2, view="xz")
     render.animation(traj, str(tmp_path / "anim.gif"), frames=2, view="iso")
     assert (tmp_path / "strip.png").stat().st_size > 0 and (tmp_path / "anim.gif").stat().st_size > 0
+
+
+def test_a_cloud_reads_the_same_from_its_cdr_bytes_as_from_the_message():
+    """record/cloud.py reads a bag's clouds without ROS: the same array as from rclpy's decoded message."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import PointCloud2
+
+    from atom_previz.engine import World, load_scene
+    from atom_previz.record.cloud import cloud_array
+    from atom_previz.ros import messages
+
+    w = World(load_scene("gripper_lift"))
+    w.step(30)
+    for frame in ("world", "a/much/longer_frame"):  # string lengths move the alignment of what follows
+        data = messages.point_cloud_cdr(w.model, w.state, 1.5, frame)
+        a, b = cloud_array(data), cloud_array(deserialize_message(data, PointCloud2))
+        assert a.shape == (80,) and a.tobytes() == b.tobytes()
+    with pytest.raises(ValueError, match="not a PointCloud2|not little-endian"):
+        cloud_array(b"\x00\x01\x00\x00\x05")

@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from atom_previz.engine import World, load_scene_text
-from atom_previz.ros.commands import CommandError, Commands
+from atom_previz.control.commands import CommandError, Commands
 
 from ros_helpers import ROOT, TWO_STRINGS_SCENE, close_in_process_sim, in_process_sim
 
@@ -457,7 +457,7 @@ def test_added_info_survives_close_and_recover(tmp_path):
     pytest.importorskip("rclpy")
     from atom_previz.engine import load_scene
     from atom_previz.record.reader import Bag, recover
-    from atom_previz.record.session import WorldRecorder
+    from atom_previz.ros.recording import WorldRecorder
 
     w = World(load_scene("paper_4_1_bond"))
     rec = WorldRecorder(w, tmp_path / "closed")

@@ -13,7 +13,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from atom_previz.engine import World, load_scene  # noqa: E402
 from atom_previz.record.replay import Command, replay_bag, run_commands  # noqa: E402
-from atom_previz.record.session import WorldRecorder  # noqa: E402
+from atom_previz.ros.recording import WorldRecorder  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = "paper_4_6_nonrigid_strings"

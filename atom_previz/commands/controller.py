@@ -30,6 +30,9 @@ def main(args) -> int:
 
 def console(argv=None) -> int:
     """Console script `controller` (what `ros2 run atom_previz controller` executes)."""
+    from atom_previz.engine.jit import prepare_cache
+
+    prepare_cache()
     from rclpy.utilities import remove_ros_args
 
     from atom_previz.console import OneLineParser

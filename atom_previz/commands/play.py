@@ -102,6 +102,9 @@ def _play_foxglove(args, bag) -> int:
 
 def console() -> int:
     """Console script `play` (`ros2 run atom_previz play BAG [--ros-args ...]`)."""
+    from atom_previz.engine.jit import prepare_cache
+
+    prepare_cache()
     from rclpy.utilities import remove_ros_args
 
     from atom_previz.console import OneLineParser

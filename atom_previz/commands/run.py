@@ -77,7 +77,7 @@ def main(args) -> int:
     e0 = world.energy()
     p0 = world.momentum()
     if args.record:
-        from atom_previz.record.session import WorldRecorder
+        from atom_previz.ros.recording import WorldRecorder
 
         errors = []
 

@@ -54,6 +54,9 @@ def main(args) -> int:
 
 def console(argv: list[str] | None = None) -> int:
     """Console script `sim` (what `ros2 run atom_previz sim` executes): flags, then --ros-args."""
+    from atom_previz.engine.jit import prepare_cache
+
+    prepare_cache()
     from rclpy.utilities import remove_ros_args
 
     from atom_previz.console import OneLineParser

@@ -81,6 +81,46 @@ def lock_cache_saves() -> None:
     cls.save = save
 
 
+_PREPARED = []
+
+
+def prepare_cache() -> None:
+    """What an entry point does once before any kernel runs: lock numba's cache saves (lock_cache_saves) and
+    drop the engine's on-disk cache when a module with kernels (or numba) changed. numba's cache checks only
+    each function's own file: a cached kernel that calls an edited kernel in another module would keep the
+    old code (or crash). Once per process; nothing to do under NUMBA_CACHE_DIR or on a read-only install."""
+    if _PREPARED:
+        return
+    _PREPARED.append(True)
+    import hashlib
+    from pathlib import Path
+
+    lock_cache_saves()
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    try:
+        import numba
+
+        here = Path(__file__).resolve().parent
+        digest = hashlib.sha1(numba.__version__.encode())
+        for src in sorted(here.glob("*.py")):
+            text = src.read_bytes()
+            if b"njit" in text or b"namedtuple" in text:  # kernels and their data; editing a loader keeps the cache
+                digest.update(src.name.encode() + text)
+        cache = here / "__pycache__"
+        stamp = cache / "numba-sources.sha1"
+        if stamp.exists() and stamp.read_text() == digest.hexdigest():
+            return
+        with cache_lock(str(cache)):  # no other process saving into the cache meanwhile
+            if stamp.exists() and stamp.read_text() == digest.hexdigest():
+                return
+            for f in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
+                f.unlink(missing_ok=True)
+            stamp.write_text(digest.hexdigest())
+    except OSError:  # a read-only install: numba falls back to its own cache rules
+        pass
+
+
 def use_threads(n: int) -> int:
     """Step with n numba threads in the calling thread (numba's count is per thread), clamped to
     [1, NUMBA_NUM_THREADS]; n = 0: NUMBA_NUM_THREADS (numba's default, every core). Returns the count set."""

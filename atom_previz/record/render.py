@@ -68,7 +68,7 @@ def from_bag(bag, max_states: int = 2000, keep=()) -> Trajectory:
 
     Keeps at most about `max_states` states (evenly strided, the last one always, and those at the
     steps in keep), so that a long bag of a large scene does not fill the memory."""
-    from atom_previz.ros.messages import cloud_array
+    from atom_previz.record.cloud import cloud_array
 
     cloud_topics = [t for t, ty in bag.topics.items() if ty == "sensor_msgs/msg/PointCloud2"]
     if not cloud_topics:
@@ -173,7 +173,7 @@ def _colors(traj: Trajectory) -> np.ndarray:
     """RGB per atom: the component's colour in RViz, unless its name is a colour ("red", "blue")."""
     from matplotlib.colors import BASE_COLORS, CSS4_COLORS, to_rgb
 
-    from atom_previz.ros.messages import component_colors, greyed
+    from atom_previz.record.palette import component_colors, greyed
 
     comp = component_colors(len(traj.components))
     for i, name in enumerate(traj.components):
@@ -209,7 +209,7 @@ def plane_polygons(traj: Trajectory, view: str, x: np.ndarray) -> list[np.ndarra
 def _draw_planes(ax, polygons) -> None:
     from matplotlib.patches import Polygon
 
-    from atom_previz.ros.messages import PLANE_RGBA
+    from atom_previz.record.palette import PLANE_RGBA
 
     for xy in polygons:
         ax.add_patch(Polygon(xy, closed=True, facecolor=PLANE_RGBA[:3], alpha=PLANE_RGBA[3],

@@ -70,11 +70,10 @@ def bag_commands_and_states(bag_path, dt: float):
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
     from geometry_msgs.msg import WrenchStamped
-    from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import Float64MultiArray
 
     from atom_previz.record.reader import find_mcap
-    from atom_previz.ros.messages import cloud_array
+    from atom_previz.record.cloud import cloud_array
 
     commands, states = [], {}
     with open(find_mcap(bag_path), "rb") as f:
@@ -89,7 +88,7 @@ def bag_commands_and_states(bag_path, dt: float):
                 commands.append(Command(step, "actuators", data=tuple(deserialize_message(msg.data,
                                                                                           Float64MultiArray).data)))
             elif ch.topic.endswith("/cloud"):
-                states[step] = cloud_array(deserialize_message(msg.data, PointCloud2)).copy()
+                states[step] = cloud_array(msg.data).copy()
     commands.sort(key=lambda c: c.step)  # stable: arrival order within a step is kept
     return commands, states
 
@@ -98,7 +97,7 @@ def run_commands(world, commands, last_step: int, timeout: float, max_force: flo
     """Drive `world` from its current state to `last_step`, applying `commands` (sorted by step) as the
     node does. on_step(world) is called at every step (before stepping on). -> (applied, rejected, fault)."""
     from atom_previz.engine import SimulationError
-    from atom_previz.ros.commands import CommandError, Commands
+    from atom_previz.control.commands import CommandError, Commands
 
     cmds = Commands(world.model, timeout, max_force)
     st, force = world.state, world.control.force

@@ -32,7 +32,7 @@ class DefinitionNotFound(LookupError):
     pass
 
 
-def _share_dirs() -> list[Path]:
+def share_dirs() -> list[Path]:
     """Where installed packages' share/<pkg> live: AMENT_PREFIX_PATH, then this interpreter's prefix."""
     prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     prefixes.append(sys.prefix)
@@ -47,11 +47,11 @@ def _share_dirs() -> list[Path]:
 
 @functools.lru_cache(maxsize=None)
 def _interface_file(package: str, name: str, ext: str) -> Path:
-    for share in _share_dirs():
+    for share in share_dirs():
         f = share / package / "msg" / f"{name}{ext}"
         if f.is_file():
             return f
-    raise DefinitionNotFound(f"{package}/msg/{name}{ext} not found under {', '.join(map(str, _share_dirs()))}")
+    raise DefinitionNotFound(f"{package}/msg/{name}{ext} not found under {', '.join(map(str, share_dirs()))}")
 
 
 def _split(type_name: str) -> tuple[str, str]:

@@ -26,7 +26,7 @@ import foxglove
 from foxglove import Capability, Channel, Schema
 from foxglove.websocket import ServerListener
 
-from atom_previz.record.schema import _share_dirs, full_definition
+from atom_previz.record.schema import share_dirs, full_definition
 
 MAX_CLIENT_MESSAGE = 65536  # bytes: a client message larger than this is refused (a wrench is ~100)
 INBOX_SIZE = 256  # client messages and calls waiting for the node's thread; beyond, new ones are dropped
@@ -55,7 +55,7 @@ def _type_names(type_name: str) -> set[str]:
 def srv_definitions(type_name: str) -> tuple[str, str]:
     """(request, response) definition texts of a service type 'pkg/srv/Name' (primitive fields only)."""
     pkg, _, name = type_name.partition("/srv/")
-    for share in _share_dirs():
+    for share in share_dirs():
         f = share / pkg / "srv" / f"{name}.srv"
         if f.is_file():
             lines = f.read_text(encoding="utf-8").splitlines()

@@ -22,7 +22,6 @@ unit (REP-103 frame ``world``, z up).
 """
 from __future__ import annotations
 
-import colorsys
 import math
 import struct
 import threading
@@ -38,8 +37,12 @@ from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-__all__ = ["CLOUD_DTYPE", "CLOUD_FIELDS", "ATOM_DIAMETER", "BONDS_NS", "PLANES_NS", "time_msg", "to_seconds",
-           "component_colors", "marker_colors", "marker_array", "marker_array_cdr", "point_cloud", "point_cloud_cdr",
+from atom_previz.record import cloud as record_cloud
+from atom_previz.record.cloud import POINT_STEP
+from atom_previz.record.palette import PLANE_RGBA, marker_colors
+
+__all__ = ["CLOUD_FIELDS", "ATOM_DIAMETER", "BONDS_NS", "PLANES_NS", "time_msg", "to_seconds",
+           "marker_array", "marker_array_cdr", "point_cloud", "point_cloud_cdr",
            "cloud_array", "pose_array", "pose_array_cdr", "pose_arrays", "clock", "diagnostics"]
 
 ATOM_DIAMETER = 2.0  # atoms have radius 1 (collisions at distance 2, Eq. 4)
@@ -48,22 +51,12 @@ BOND_WIDTH = 0.1
 PLANES_NS = "_planes"  # namespace of the planes' CUBE markers (id = the plane's index)
 PLANE_THICKNESS = 0.1  # a plane's cube: this thin, its top face on the plane
 PLANE_MARGIN = 10.0  # radii the cube reaches beyond the scene's initial atoms on each side
-PLANE_RGBA = (0.7, 0.7, 0.7, 0.5)
-FIXED_GREY, FIXED_TINT = 0.6, 0.35  # a fixed component: its colour, 35 % of it mixed into grey 0.6
 
 # --- PointCloud2 layout: little-endian, 32 bytes per point ---------------------------------------
 CLOUD_FIELDS = (("x", 0, PointField.FLOAT32), ("y", 4, PointField.FLOAT32), ("z", 8, PointField.FLOAT32),
                 ("vx", 12, PointField.FLOAT32), ("vy", 16, PointField.FLOAT32), ("vz", 20, PointField.FLOAT32),
                 ("atom", 24, PointField.UINT32), ("component", 28, PointField.UINT16))
-CLOUD_DTYPE = np.dtype({"names": ["x", "y", "z", "vx", "vy", "vz", "atom", "component"],
-                        "formats": ["<f4"] * 6 + ["<u4", "<u2"],
-                        "offsets": [0, 4, 8, 12, 16, 20, 24, 28], "itemsize": 32})
-POINT_STEP = 32
-
-# tab10 without its grey (grey marks what never moves: fixed components, planes)
-_PALETTE = [(0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
-            (0.58, 0.40, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76),
-            (0.74, 0.74, 0.13), (0.09, 0.75, 0.81)]
+# its reading (CLOUD_DTYPE, POINT_STEP, cloud_array of a message): atom_previz.record.cloud
 
 # sentinels used to find where the varying parts lie in a serialized template
 _SEC, _NSEC = 1_234_567_891, 987_654_321
@@ -93,31 +86,6 @@ def to_ns(stamp: Time) -> int:
 def _stamp_bytes(stamp) -> bytes:
     t = _stamp(stamp)
     return struct.pack("<iI", t.sec, t.nanosec)
-
-
-def component_colors(n: int) -> np.ndarray:
-    """(n, 3) RGB in [0, 1]: a distinct colour per component index, the same in every run (tab10 without
-    grey, then golden-ratio hues)."""
-    out = np.empty((n, 3))
-    for c in range(n):  # per component, not per atom
-        if c < len(_PALETTE):
-            out[c] = _PALETTE[c]
-        else:
-            out[c] = colorsys.hsv_to_rgb((c * 0.618033988749895) % 1.0, 0.65, 0.9)
-    return out
-
-
-def greyed(rgb: np.ndarray) -> np.ndarray:
-    """A fixed component's colour: FIXED_TINT of its own mixed into grey FIXED_GREY."""
-    return FIXED_TINT * rgb + (1.0 - FIXED_TINT) * FIXED_GREY
-
-
-def marker_colors(model) -> np.ndarray:
-    """(C, 3) the markers' colour of each component: component_colors, greyed for fixed components."""
-    rgb = component_colors(len(model.components))
-    fixed = model.fixed_components()
-    rgb[fixed] = greyed(rgb[fixed])
-    return rgb
 
 
 def _plane_markers(model, header) -> list:
@@ -341,14 +309,7 @@ def point_cloud(model, state, stamp, frame_id: str = "world") -> PointCloud2:
     return deserialize_message(point_cloud_cdr(model, state, stamp, frame_id), PointCloud2)
 
 
-def cloud_array(cloud) -> np.ndarray:
-    """A PointCloud2 (message or CDR bytes) of CLOUD_DTYPE layout -> structured array (N,)."""
-    if isinstance(cloud, (bytes, bytearray, memoryview)):
-        cloud = deserialize_message(bytes(cloud), PointCloud2)
-    names = [f.name for f in cloud.fields]
-    if names != list(CLOUD_DTYPE.names) or cloud.point_step != POINT_STEP or cloud.is_bigendian:
-        raise ValueError(f"not an atom_previz cloud (fields {names}, point_step {cloud.point_step})")
-    return np.frombuffer(cloud.data, dtype=CLOUD_DTYPE, count=cloud.width * cloud.height)
+cloud_array = record_cloud.cloud_array  # a PointCloud2 (message or CDR bytes) -> structured array (N,)
 
 
 # --- PoseArray ----------------------------------------------------------------------------------------

@@ -38,7 +38,7 @@ from atom_previz.engine.jit import use_threads
 from atom_previz.engine.slips import SlipWatch
 from atom_previz.ros import messages, qos
 from atom_previz.topics import PUB, SUB, TOPIC, TOPICS
-from atom_previz.ros.commands import CommandError, Commands
+from atom_previz.control.commands import CommandError, Commands
 from atom_previz.ros.params import BY_NAME, PARAMETERS, ParamError, check, load_defaults, validate
 from atom_previz.ros.schedule import RateMeter, Schedule
 
@@ -519,7 +519,7 @@ class SimNode(Node):
         """Start recording into parameter `record` (episode n > 0 after a reset: `record`.reset<n>)."""
         if not self.p["record"]:
             return
-        from atom_previz.record.session import WorldRecorder
+        from atom_previz.ros.recording import WorldRecorder
 
         directory = self.p["record"] + (f".reset{self._episode}" if self._episode else "")
         rec = WorldRecorder(self.world, directory, rate=self.p["record_rate"],

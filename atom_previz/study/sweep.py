@@ -222,6 +222,9 @@ def grid_limits(dts, statuses):
 
 def dispatch(task):
     """Entry point for executors: one function for every kind of task."""
+    from atom_previz.engine.jit import prepare_cache
+
+    prepare_cache()  # a worker process is an entry point too (once per process)
     if task.get("kind") == "stability":
         return run_stability(task)
     return run(task)

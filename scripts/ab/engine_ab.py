@@ -10,6 +10,13 @@ import numba
 from atom_previz.engine import World, load_scene
 from atom_previz.bench.scenes import chain_model, block_model
 
+try:  # a tree whose engine does its cache housekeeping on import has no prepare_cache
+    from atom_previz.engine.jit import prepare_cache
+except ImportError:
+    pass
+else:
+    prepare_cache()
+
 label = sys.argv[1]
 what = sys.argv[2:] or ["46", "chain1", "chain2", "block1"]
 out = {"tree": label}

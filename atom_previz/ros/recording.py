@@ -18,7 +18,7 @@ from pathlib import Path
 
 from atom_previz.topics import TOPICS, recorded
 
-from .writer import Recorder
+from atom_previz.record.writer import Recorder
 
 NAMESPACE = "/atom_previz"
 
@@ -26,7 +26,7 @@ NAMESPACE = "/atom_previz"
 def topic_specs(namespace: str = NAMESPACE) -> dict:
     """full topic name -> (type name, offered QoS) of everything a bag holds (atom_previz.topics: ~/markers,
     ~/cloud and ~/poses are transient local, so RViz or a controller joining late gets the last state)."""
-    from .schema import qos_profile
+    from atom_previz.record.schema import qos_profile
 
     return {name: (t.type, [qos_profile(durability="transient_local" if t.latched else "volatile")])
             for name, t in recorded(namespace).items()}
