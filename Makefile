@@ -28,17 +28,17 @@ sim: $(STAMP)
 scenes: $(STAMP)
 	$(PY) -m atom_previz scenes
 
-# node figures (issue 3): achieved real-time factor at 1k/10k/100k atoms, message build times
+# node figures: achieved real-time factor at 1k/10k/100k atoms, message build times
 bench-node: $(STAMP)
 	$(PY) scripts/bench_node.py
-# speed against accuracy (issue 5): the full study writes docs/study/ (~15 min on 2 shared cores)
+# speed against accuracy: the full study writes docs/study/ (~15 min on 2 shared cores)
 study: $(STAMP)
 	$(PY) -m atom_previz study --out docs/study
 
 study-quick: $(STAMP)
 	$(PY) -m atom_previz study --quick --out build/study-quick
 
-# issue 6: engine and LAMMPS (if installed: make bench-deps) on the same scenes, in one run
+# engine and LAMMPS (if installed: make bench-deps) on the same scenes, in one run
 bench: $(STAMP)
 	$(PY) -m atom_previz bench --chart docs/perf_scaling.png
 
@@ -58,7 +58,7 @@ $(BENCH_STAMP): $(STAMP) requirements-bench.txt
 warmup: $(STAMP)
 	$(PY) -m atom_previz warmup
 
-# issue 16: scene load time (YAML and npz, 10^3..10^6 atoms), cold and warm start; chart in docs/
+# scene load time (YAML and npz, 10^3..10^6 atoms), cold and warm start; chart in docs/
 bench-load: $(STAMP)
 	$(PY) scripts/bench_load.py $(ARGS)
 
@@ -69,7 +69,7 @@ clean-cache:
 clean: clean-cache
 	rm -rf $(VENV) build install log .pytest_cache
 
-# controllers (issue 7): train the pusher MLP (CMA-ES), measure it, run the demo over DDS
+# controllers: train the pusher MLP (CMA-ES), measure it, run the demo over DDS
 train: $(STAMP)
 	$(PY) -m atom_previz train --generations 150 --seed 0 --seeds-per-eval 6
 
@@ -80,12 +80,12 @@ demo: $(STAMP)
 	rm -rf out/demo_bag && mkdir -p out
 	$(PY) -m atom_previz demo --record out/demo_bag
 
-# recording figures (issue 4): steps/s with and without recording, bytes per simulated second
+# recording figures: steps/s with and without recording, bytes per simulated second
 .PHONY: bench-record pictures
 bench-record: $(STAMP)
 	$(PY) scripts/bench_record.py
 
-# the pictures in docs/ (issue 4): recorded headless into out/pictures, rendered from the bags
+# the pictures in docs/: recorded headless into out/pictures, rendered from the bags
 PICS := out/pictures
 pictures: $(STAMP)
 	rm -rf $(PICS) && mkdir -p $(PICS)
@@ -111,7 +111,7 @@ pictures: $(STAMP)
 		--at 0,150,250,300,450,800 --columns 3
 	$(PY) -m atom_previz render $(PICS)/gripper_lift --gif --view iso --frames 40 -o docs/gripper_lift.gif
 
-# reliability (issue 8): heavy checks (command flood, stalled subscriber) and the 10-minute soak
+# reliability: heavy checks (command flood, stalled subscriber) and the 10-minute soak
 .PHONY: reliability soak
 reliability: $(STAMP)
 	$(PY) -m pytest -s test/reliability/heavy_load.py

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Controller figures of issue 7: in-process API throughput and success rate over perturbed seeds.
+"""Controller figures: in-process API throughput and success rate over perturbed seeds.
 
     make bench-control     (or: .venv/bin/python scripts/bench_control.py [--seeds 20])
 """

@@ -1,17 +1,18 @@
-"""Scene loading and first-start figures (issue 16); prints them and charts load cost per atom.
+"""Scene loading and first-start figures; prints them and charts load cost per atom.
 
-    python scripts/bench_load.py [--quick] [--max-atoms N] [--no-startup | --only-startup] [--no-sim]
+    python scripts/bench_load.py [--quick] [--max-atoms N] [--no-startup | --only-startup | --only-chain] [--no-sim]
                                  [--chart docs/load_scaling.png]
 
-  * the 32,768-atom explicit chain (generated: positions, velocities, bonds, in YAML):
-    file size, load time, and the wall time of `run chain.yaml --steps 10` with numba's cache warm;
+  * the 32,768-atom explicit chain (generated: positions, velocities, bonds, in YAML rows, as one
+    json.dump line and in yaml.safe_dump's block style): file size, load time, and the wall time of
+    `run chain.yaml --steps 10` with numba's cache warm;
   * load time per atom, 10^3 .. 10^6 atoms, of the same chain as YAML lists and as .npz files
     (run --save-scene's layout), next to the engine's step cost per atom on it;
   * cold and warm start of `run paper_4_6_nonrigid_strings --steps 10` and of `sim` to its first
     ~/cloud: cold = a copy of the package with no numba cache (this tree's cache is not touched),
     then that copy after `warmup` (what `make venv` leaves on a fresh clone), then warm.
 
-Targets (issue 16): the 32k chain loads < 1 s and runs 10 steps < 3 s warm; 10^6 atoms from
+Targets: the 32k chain loads < 1 s and runs 10 steps < 3 s warm; 10^6 atoms from
 npz < 3 s; sim's first frame within 10 s on a fresh clone. Every figure depends on the machine's
 load: the script prints `uptime` first and last.
 """
@@ -36,8 +37,11 @@ def uptime() -> str:
         return "load average " + ", ".join(f.read().split()[:3]) + f" on {os.cpu_count()} cores"
 
 
-def write_yaml_chain(model, path: Path) -> None:
-    """The chain in the explicit form, lists written by libyaml's emitter (velocities to 6 decimals)."""
+def write_yaml_chain(model, path: Path, form: str = "rows") -> None:
+    """The chain in the explicit form (velocities to 6 decimals): rows written by libyaml's emitter, or as a
+    program would write it: one json.dump line ("json"), yaml.safe_dump's default block style ("block")."""
+    import json
+
     import numpy as np
     import yaml
 
@@ -45,7 +49,13 @@ def write_yaml_chain(model, path: Path) -> None:
             "steps": model.steps, "bond_law": "linear", "damping": 0.5, "collisions": "all",
             "atoms": {"positions": model.x0.tolist(), "velocities": np.round(model.v0, 6).tolist()},
             "bonds": [[i, k, r] for (i, k), r in zip(model.bonds.tolist(), model.bond_rest.tolist())]}
-    path.write_text(yaml.dump(data, Dumper=yaml.CSafeDumper, default_flow_style=None, width=200, sort_keys=False))
+    if form == "json":
+        path.write_text(json.dumps(data))
+    elif form == "block":
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+    else:
+        path.write_text(yaml.dump(data, Dumper=yaml.CSafeDumper, default_flow_style=None, width=200,
+                                  sort_keys=False))
 
 
 def best_of(fn, repeat: int) -> float:
@@ -95,6 +105,14 @@ def chain_figures(work: Path) -> None:
     print(f"32,768-atom explicit chain, YAML {path.stat().st_size / 1e6:.2f} MB: load {load:.3f} s "
           f"({load_cpu:.3f} s CPU; target < 1 s); "
           f"`run --steps 10` {walls[0][0]:.2f} s wall ({walls[0][1]:.2f} s CPU), warm (target < 3 s)")
+    for form, what in (("json", "one json.dump line"), ("block", "yaml.safe_dump's block style")):
+        gen = work / f"chain_32768_{form}.yaml"
+        write_yaml_chain(chain_model(32768), gen, form)
+        load = best_of(lambda gen=gen: load_scene(gen), 3)
+        run = [sys.executable, "-m", "atom_previz", "run", str(gen), "--steps", "10"]
+        walls = sorted((run_wall(run, ROOT), CPU["last"]) for _ in range(3))
+        print(f"  the same as {what}, {gen.stat().st_size / 1e6:.2f} MB: load {load:.3f} s; `run --steps 10` "
+              f"{walls[0][0]:.2f} s wall ({walls[0][1]:.2f} s CPU), warm (target < 2 s)")
 
 
 def scaling(work: Path, sizes: list[int], chart: str | None) -> None:
@@ -203,6 +221,7 @@ def main() -> int:
     p.add_argument("--no-startup", action="store_true", help="skip the cold / warm start figures")
     p.add_argument("--no-sim", action="store_true", help="skip sim's start (needs rclpy)")
     p.add_argument("--only-startup", action="store_true", help="only the cold / warm start figures")
+    p.add_argument("--only-chain", action="store_true", help="only the 32k chain's figures (YAML, JSON, block)")
     p.add_argument("--chart", default="docs/load_scaling.png")
     a = p.parse_args()
     print(f"machine: {uptime()}")
@@ -211,8 +230,9 @@ def main() -> int:
         work = Path(tmp)
         if not a.only_startup:
             chain_figures(work)
-            scaling(work, sizes, a.chart)
-        if not a.no_startup:
+            if not a.only_chain:
+                scaling(work, sizes, a.chart)
+        if not a.no_startup and not a.only_chain:
             startup(work, not a.no_sim)
     print(f"\nmachine: {uptime()}")
     return 0

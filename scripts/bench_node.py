@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Node figures (issue 3): achieved real-time factor and message build times.
+"""Node figures: achieved real-time factor and message build times.
 
     python scripts/bench_node.py [--sizes 1000 10000 100000] [--seconds 6] [--no-node]
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Recording overhead (issue 4): headless steps/s with and without recording, bytes per simulated second.
+"""Recording overhead: headless steps/s with and without recording, bytes per simulated second.
 
     python scripts/bench_record.py [--steps4 4000] [--steps10k 300] [--rate 30] [--compression none]
 

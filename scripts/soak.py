@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Soak (issue 8): `sim pusher --record` + `controller` over DDS at real time for --duration s.
+"""Soak: `sim pusher --record` + `controller` over DDS at real time for --duration s.
 
 Reports the sim's and the controller's RSS at start (after --warmup) and end, sampled every 10 s into
 out/soak/rss.csv; /diagnostics received vs expected (the node publishes it once per wall second) and

@@ -1,4 +1,4 @@
-"""Recording (issue 4): rosbag2 layout, read back by mcap, rosbags and Foxglove's libraries; faults."""
+"""Recording: rosbag2 layout, read back by mcap, rosbags and Foxglove's libraries; faults."""
 import errno
 import json
 import os

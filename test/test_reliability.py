@@ -1,4 +1,4 @@
-"""Reliability (issue 8): fuzzed commands, the faulted state, replay and determinism. Short; the heavy
+"""Reliability: fuzzed commands, the faulted state, replay and determinism. Short; the heavy
 load and memory checks are `make reliability` (test/reliability/), the soak is `make soak`."""
 from __future__ import annotations
 

@@ -1,8 +1,11 @@
 """The scene loader's fast layers (libyaml, json rows, array checks) read every file as the pure-Python path does."""
+import json
+
 import numpy as np
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
+from hypothesis import assume
 from hypothesis import strategies as st
 from test_scene import BAD
 from test_scene_fuzz import SCENES, SOURCES, mutated
@@ -77,6 +80,19 @@ ROW_CASES = {
              + "  velocities: *p\n",
     "duplicate key after": rows_scene() + "collisions: all\n",
     "top-level list": "".join(f"- [{i}, 0, 0]\n" for i in range(12)),
+    # scenes written by programs: json.dump (JSON is YAML) and yaml.safe_dump's block rows (- - 0.0)
+    "json": json.dumps(yaml.safe_load(rows_scene())),
+    "json with exponents": json.dumps(yaml.safe_load(rows_scene(lambda f: f"{f:.3e}"))),  # 1.234e-05: floats
+    "json unsigned exponents": json.dumps({"atoms": {"positions": [[1e5, 0.0, 0.0], [0.0, 1.5e-7, 3.0]]}}),
+    "json duplicate key": '{"atoms": {"positions": [[0, 0, 0]]}, "tau": 0.01, "tau": 0.02}',
+    "json nan": '{"atoms": {"positions": [[NaN, 0, 0]]}}',
+    "json escapes": '{"name": "a\\/b\\u00e9\\ud83d\\ude00", "atoms": {"positions": [[0, 0, 0]]}}',
+    "json tab": '{"atoms":\t{"positions": [[0, 0, 0]]}}',
+    "json top-level list": json.dumps([[0, 0, 0]] * 10),
+    "block rows": yaml.safe_dump(yaml.safe_load(rows_scene())),
+    "block rows exponents": yaml.safe_dump(yaml.safe_load(rows_scene(lambda f: f"{f:.3e}"))),
+    "block rows then deeper": yaml.safe_dump(yaml.safe_load(rows_scene())).replace("collisions: all\n",
+                                                                                   "    x: 1\ncollisions: all\n"),
 }
 
 
@@ -196,3 +212,42 @@ def test_rows_of_numbers_in_any_format_read_the_same_on_every_path(text):
             assert got == ref
         else:
             assert_same_model(got, ref)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated(), st.sampled_from(["json", "block"]))
+def test_mutated_scenes_written_by_programs_read_the_same_on_every_path(case, form):
+    """The fuzzed scenes as json.dump and yaml.safe_dump (block style) write them."""
+    name, text = case
+    try:
+        data = yaml.load(text, Loader=scene_yaml.UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        text = json.dumps(data) if form == "json" else yaml.safe_dump(data)
+    except (yaml.YAMLError, TypeError, ValueError, RecursionError):
+        assume(False)
+    ref = outcome(text, False, False, SOURCES[name])
+    for c, rows in PATHS:
+        got = outcome(text, c, rows, SOURCES[name])
+        if isinstance(ref, str):
+            assert got == ref
+        else:
+            assert_same_model(got, ref)
+
+
+@pytest.mark.parametrize("form", ["json", "block"])
+def test_the_32k_chain_written_by_a_program_takes_the_fast_layers(form):
+    """json.dump's one line and safe_dump's block rows are read by the json layer and the rows layer (not by
+    the YAML parser, which takes seconds for this many numbers): the same model as the reference reads."""
+    from atom_previz.bench.scenes import chain_model
+
+    ref = chain_model(32768)
+    data = {"tau": ref.tau, "bond_law": "linear", "damping": 0.5, "collisions": "all",
+            "atoms": {"positions": ref.x0.tolist(), "velocities": ref.v0.tolist()},
+            "bonds": [[i, k, r] for (i, k), r in zip(ref.bonds.tolist(), ref.bond_rest.tolist())]}
+    text = json.dumps(data) if form == "json" else yaml.safe_dump(data)
+    if form == "json":
+        assert scene_yaml._json(text) == data
+    else:
+        replaced, rows = scene_yaml._replace_rows(text)
+        assert len(rows) == 3 and len(replaced) < 1000 + text.count("\n")
+    m = load_scene_text(text, "s.yaml")
+    assert m.n_atoms == 32768 and np.array_equal(m.x0, ref.x0) and np.array_equal(m.bond_rest, ref.bond_rest)

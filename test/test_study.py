@@ -1,4 +1,4 @@
-"""Speed against accuracy (issue 5): the quick study, convergence orders, energy behaviour,
+"""Speed against accuracy: the quick study, convergence orders, energy behaviour,
 the stability limit against linear theory, slip-through detection, and the Dask path.
 
 Timing is printed by the study, never asserted here.

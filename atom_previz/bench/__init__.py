@@ -1,1 +1,1 @@
-"""Benchmarks (issue 6): the engine against LAMMPS on the same scenes. Scripts that print figures; no tests here."""
+"""Benchmarks: the engine against LAMMPS on the same scenes. Scripts that print figures; no tests here."""

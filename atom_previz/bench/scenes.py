@@ -137,7 +137,7 @@ def write_lammps_data(model, path) -> None:
 
 
 def lammps_input(data_file: str, steps: int, skin: float, bond_r0: float = SPACING_CHAIN) -> str:
-    """The peer's input for a bench scene (issue 6): harmonic bonds (rest bond_r0) and contacts, nve + viscous."""
+    """The peer's input for a bench scene: harmonic bonds (rest bond_r0) and contacts, nve + viscous."""
     return f"""# atom_previz bench twin of {data_file}
 units           lj
 atom_style      bond

@@ -1,6 +1,8 @@
 """Scene YAML -> plain data: a safe loader that refuses duplicate keys, fast on big numeric lists.
 
-Three layers, each giving the same data as the one below it, or handing over to it:
+Four layers, each giving the same data as the one below it, or handing over to it:
+  * json: a scene written by json.dump (one line of JSON, which is YAML) read by json's C reader, its numbers
+    as YAML 1.1 reads them, when no key repeats and no escape or tab leaves doubt;
   * rows: runs of block-sequence lines `- [number, ...]` (an explicit scene's atoms and
     bonds) are read with json (C speed) and the YAML parser sees one placeholder per run;
   * libyaml's C parser (yaml.CSafeLoader) where PyYAML was built with it;
@@ -54,8 +56,12 @@ else:  # pragma: no cover - PyYAML built without libyaml
 # point or without a sign (1e5, 1.5e5 are strings in YAML 1.1), which leave a run to YAML (_yaml_exponents).
 _FRACTION_EXP = re.compile(r"\.[0-9]+[eE]")
 _ROWS = re.compile(r"^( *)- \[[-+0-9., eE]*\] *(?:\n\1- \[[-+0-9., eE]*\] *)*$", re.MULTILINE)  # candidates
+# yaml.safe_dump's block style: each row `- - a` then `  - b` lines, at one indent
+_BLOCK_ROWS = re.compile(r"^( *)- - [-+0-9.eE]+ *(?:\n\1(?:- |  )- [-+0-9.eE]+ *)*$", re.MULTILINE)
 _SIGNIFICANT = re.compile(r"^( *)([^ \n#])", re.MULTILINE)  # the next line that is neither blank nor a comment
 MIN_ROWS = 8  # shorter runs are left to the YAML parser (no gain)
+# a JSON float literal that YAML 1.1 reads as a float too: a point, and a signed exponent if any
+_YAML_FLOAT = re.compile(r"^-?[0-9]+\.[0-9]*(?:[eE][-+][0-9]+)?$")
 _PREFIX = "atom_previz_rows_"
 
 
@@ -66,13 +72,27 @@ def _yaml_exponents(block: str) -> bool:
                       and len(_FRACTION_EXP.findall(block)) == e)
 
 
+def _flow_json(block: str, indent: str) -> str:
+    """A run of flow rows `- [a, b]` as one JSON array."""
+    return "[" + block.strip()[2:].replace(f"\n{indent}- ", ",") + "]"
+
+
+def _block_json(block: str, indent: str) -> str:
+    """A run of block rows (`- - a`, `  - b`) as one JSON array of arrays."""
+    body = block.strip()[4:].replace(f"\n{indent}- - ", "],[").replace(f"\n{indent}  - ", ",")
+    return "[[" + body + "]]"
+
+
 def _replace_rows(text: str):
     """-> (text with each run of rows replaced by `- TOKEN` and blank lines, {TOKEN: rows}), or None."""
     if _PREFIX in text or any(c in text for c in "\r\x85\u2028\u2029\t"):
         return None  # line breaks YAML counts that str.split does not, or a token clash: no fast path
     salt = secrets.token_hex(6)
     parts, rows, pos = [], {}, 0
-    for m in _ROWS.finditer(text):
+    runs = [(m, _flow_json) for m in _ROWS.finditer(text)]
+    if "- - " in text:
+        runs = sorted(runs + [(m, _block_json) for m in _BLOCK_ROWS.finditer(text)], key=lambda r: r[0].start())
+    for m, to_json in runs:
         block = m.group(0)
         newlines = block.count("\n")
         if newlines + 1 < MIN_ROWS:
@@ -85,7 +105,7 @@ def _replace_rows(text: str):
             continue
         token = f"{_PREFIX}{salt}_{len(rows)}"
         try:
-            rows[token] = json.loads("[" + block.strip()[2:].replace(f"\n{m.group(1)}- ", ",") + "]")
+            rows[token] = json.loads(to_json(block, m.group(1)))
         except ValueError:  # not numbers as both json and YAML read them (1.2.3, 01, [1,]): left to YAML
             continue
         parts += [text[pos:m.start()], f"{m.group(1)}- {token}", "\n" * newlines]
@@ -149,8 +169,46 @@ def parse(text: str, c: bool = True, rows: bool = True):
             gc.enable()
 
 
+class _NotYaml11(ValueError):
+    """The JSON text holds something YAML 1.1 reads otherwise (or a duplicate key): the YAML path decides."""
+
+
+def _json_object(pairs):
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        raise _NotYaml11("duplicate key")
+    return out
+
+
+def _json_float(literal: str) -> float | str:
+    """A JSON number with a point or an exponent, as YAML 1.1 reads it: a float, or (1e5, -7e-05: no point,
+    or an unsigned exponent) the string as written."""
+    return float(literal) if _YAML_FLOAT.match(literal) else literal
+
+
+def _json_constant(name: str):
+    raise _NotYaml11(name)  # NaN, Infinity: strings in YAML
+
+
+def _json(text: str):
+    """A scene written by json.dump (JSON is YAML): json's C reader, numbers read as YAML 1.1 reads them;
+    None when in doubt (then the YAML path reads it and words any error)."""
+    if not text.lstrip().startswith("{") or any(c in text for c in "\t\r\x85\u2028\u2029") or "\\u" in text:
+        return None  # tabs and line breaks YAML treats otherwise; \u escapes (surrogate pairs) left to YAML
+    try:
+        return json.loads(text, object_pairs_hook=_json_object, parse_float=_json_float,
+                          parse_constant=_json_constant)
+    except (ValueError, RecursionError):
+        return None
+
+
 def _parse(text: str, c: bool, rows: bool):
-    loader = CUniqueKeyLoader if c and HAS_LIBYAML else UniqueKeyLoader
+    if rows:
+        data = _json(text)
+        if data is not None:
+            return data
+    # libyaml takes a tab where the reference refuses one (after `{`, say): such a text is the reference's
+    loader = CUniqueKeyLoader if c and HAS_LIBYAML and "\t" not in text else UniqueKeyLoader
     if loader is UniqueKeyLoader and not rows:
         return yaml.load(text, Loader=UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     replaced = _replace_rows(text) if rows else None

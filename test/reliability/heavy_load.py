@@ -1,4 +1,4 @@
-"""Load (issue 8), heavy: `make reliability` (not in `make test`). Timing figures: noisy on a shared machine.
+"""Load, heavy: `make reliability` (not in `make test`). Timing figures: noisy on a shared machine.
 
 * a flood of 10,000 commands/s for 10 s (test/reliability/flood.py, its own process) does not slow the
   simulation by more than 10 % of its real-time factor; the latest command wins (the final release is in
