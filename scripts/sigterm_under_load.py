@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Stop `sim` with SIGTERM (or SIGINT) --runs times while busy processes load every core; print the pass count.
 
-Each run is what test/test_node.py's module does before `test_zz_sigterm_stops_cleanly`, shortened: the
+Each run is what test/test_node.py's SIGTERM test does, with the `sim` fixture's traffic, shortened: the
 two-string scene with the `sim` fixture's flags, a DDS subscriber on markers, cloud, /clock and
 /diagnostics, valid and rejected wrenches, then the signal after a random 0.2-2 s. A run passes when the
 node exits 0 within --timeout s, with no traceback and the rejection warned about. --foxglove adds the
