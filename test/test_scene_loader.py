@@ -38,6 +38,17 @@ def outcome(text, c, rows, source="s.yaml"):
         return str(e)
 
 
+def assert_every_path_reads_as_the_reference(text, source="s.yaml"):
+    """The fast paths give the reference's model, or its error line, word for word."""
+    ref = outcome(text, False, False, source)
+    for c, rows in PATHS:
+        got = outcome(text, c, rows, source)
+        if isinstance(ref, str):
+            assert got == ref
+        else:
+            assert_same_model(got, ref)
+
+
 def test_this_pyyaml_has_libyaml():
     assert scene_yaml.HAS_LIBYAML
 
@@ -134,13 +145,7 @@ def test_packaged_scenes_load_to_the_same_model_on_every_path(name, c, rows):
 @given(mutated())
 def test_mutated_scenes_read_the_same_on_every_path(case):
     name, text = case
-    ref = outcome(text, False, False, SOURCES[name])
-    for c, rows in PATHS:
-        got = outcome(text, c, rows, SOURCES[name])
-        if isinstance(ref, str):
-            assert got == ref
-        else:
-            assert_same_model(got, ref)
+    assert_every_path_reads_as_the_reference(text, SOURCES[name])
 
 
 def test_array_checks_name_the_entry_the_old_loop_named():
@@ -205,13 +210,7 @@ def number_rows(draw):
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(number_rows())
 def test_rows_of_numbers_in_any_format_read_the_same_on_every_path(text):
-    ref = outcome(text, False, False)
-    for c, rows in PATHS:
-        got = outcome(text, c, rows)
-        if isinstance(ref, str):
-            assert got == ref
-        else:
-            assert_same_model(got, ref)
+    assert_every_path_reads_as_the_reference(text)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -224,13 +223,7 @@ def test_mutated_scenes_written_by_programs_read_the_same_on_every_path(case, fo
         text = json.dumps(data) if form == "json" else yaml.safe_dump(data)
     except (yaml.YAMLError, TypeError, ValueError, RecursionError):
         assume(False)
-    ref = outcome(text, False, False, SOURCES[name])
-    for c, rows in PATHS:
-        got = outcome(text, c, rows, SOURCES[name])
-        if isinstance(ref, str):
-            assert got == ref
-        else:
-            assert_same_model(got, ref)
+    assert_every_path_reads_as_the_reference(text, SOURCES[name])
 
 
 @pytest.mark.parametrize("form", ["json", "block"])

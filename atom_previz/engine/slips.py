@@ -223,7 +223,7 @@ class SlipWatch:
     that it doubles (up to MAX_WINDOW times base), so a big scene pays little and has its pair criteria
     sampled (`checked` says what share of its steps). Within a window the steps go to `step` in one call."""
 
-    MAX_WINDOW = 1024
+    MAX_WINDOW = 1 << 20  # the budget decides; this only bounds the doubling
 
     def __init__(self, world, start: bool = True, share: float = 0.1, allowance: float = 1.0,
                  per_second: float = 0.0):
@@ -272,16 +272,19 @@ class SlipWatch:
         self._left -= k
 
     def _check(self, full: bool) -> Slip | None:
-        """Compare the state with the last check's (all criteria, or planes only) and take it as the next's."""
+        """Compare the state with the last check's (all criteria, or planes only) and take it as the next's.
+        A window's checked steps compare with the pairs listed at their start only when every step is checked
+        (listing them once more per window costs as much as the check: a sampled check does without)."""
         t0 = _time.perf_counter()
         w = self.world
-        pairs = listed_pairs(w)
         if full:
+            pairs = listed_pairs(w)
             s = self._note(first_slip(w, self._x, w.state.x, pairs=pairs, prev_pairs=self._pairs))
+            self._pairs = pairs
         else:
             s = self._note(first_plane_slip(w, self._x, w.state.x))
+            self._pairs = None
         self._x[:] = w.state.x
-        self._pairs = pairs
         now = _time.perf_counter()
         self.check_seconds += now - t0
         return s
