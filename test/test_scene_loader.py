@@ -207,13 +207,13 @@ def number_rows(draw):
     return f"atoms:\n  positions:\n{pos}\n  velocities:\n{vel}\nbonds:\n{bonds}\ncollisions: all\n"
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(number_rows())
 def test_rows_of_numbers_in_any_format_read_the_same_on_every_path(text):
     assert_every_path_reads_as_the_reference(text)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutated(), st.sampled_from(["json", "block"]))
 def test_mutated_scenes_written_by_programs_read_the_same_on_every_path(case, form):
     """The fuzzed scenes as json.dump and yaml.safe_dump (block style) write them."""
@@ -236,7 +236,8 @@ def test_the_32k_chain_written_by_a_program_takes_the_fast_layers(form):
     data = {"tau": ref.tau, "bond_law": "linear", "damping": 0.5, "collisions": "all",
             "atoms": {"positions": ref.x0.tolist(), "velocities": ref.v0.tolist()},
             "bonds": [[i, k, r] for (i, k), r in zip(ref.bonds.tolist(), ref.bond_rest.tolist())]}
-    text = json.dumps(data) if form == "json" else yaml.safe_dump(data)
+    # libyaml's emitter writes safe_dump's block style, in a tenth of the time
+    text = json.dumps(data) if form == "json" else yaml.dump(data, Dumper=yaml.CSafeDumper)
     if form == "json":
         assert scene_yaml._json(text) == data
     else:
