@@ -607,3 +607,32 @@ def test_diagnostics_count_slips_and_name_the_last(tmp_path, monkeypatch, capfd)
         assert "slip.yaml: step 0 (t=0): atoms 1 (atoms #1) and 2 (atoms #2) may collide but start 0.3 apart" in err
     finally:
         close_in_process_sim(node)
+
+
+def test_a_refused_poke_is_the_last_rejection_in_diagnostics(tmp_path, monkeypatch):
+    """A click with a non-finite point (or another frame) is refused like a command: counted, and named in
+    /diagnostics' last_rejection."""
+    import time
+
+    from geometry_msgs.msg import PointStamped
+
+    node = in_process_node(tmp_path, 165)
+    sent = []
+    monkeypatch.setattr(node.pub_diag, "publish", sent.append)
+    try:
+        bad = PointStamped()
+        bad.point.x = float("nan")
+        node.handlers["clicked_point"](bad)
+        node._publish_diagnostics(time.monotonic())
+        v = diag_values(sent[-1])
+        assert v["commands_rejected"] == "1"
+        assert v["last_rejection"] == "/clicked_point: point is [nan, 0.0, 0.0]; every value must be finite", v
+        other = PointStamped()
+        other.header.frame_id = "map"
+        node.handlers["clicked_point"](other)
+        node._publish_diagnostics(time.monotonic())
+        assert diag_values(sent[-1])["last_rejection"].startswith("/clicked_point: header.frame_id 'map', expected")
+        node.handlers["clicked_point"](PointStamped())  # a good click pokes the nearest component
+        assert node.stats.pokes == 1 and node.stats.rejected == 2
+    finally:
+        close_in_process_sim(node)

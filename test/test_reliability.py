@@ -98,7 +98,7 @@ def actuators_msg(data):
 def diag(node) -> dict:
     from atom_previz.ros import messages
 
-    msg = messages.diagnostics(node.world, node._stamp(), accepted=node.accepted, rejected=node.rejected)
+    msg = messages.diagnostics(node.world, node._stamp(), accepted=node.stats.accepted, rejected=node.stats.rejected)
     return {kv.key: kv.value for kv in msg.status[0].values}
 
 
@@ -106,7 +106,7 @@ def diag(node) -> dict:
 @given(cmds=st.lists(COMMAND, min_size=1, max_size=6))
 def test_fuzzed_payloads_into_the_node_handlers_keep_it_running_and_counted(node, cmds):
     ref = Commands(node.model, node.p["command_timeout"], node.p["max_force"])
-    a0, r0 = node.accepted, node.rejected
+    a0, r0 = node.stats.accepted, node.stats.rejected
     bad = 0
     for cmd in cmds:
         try:
@@ -120,12 +120,12 @@ def test_fuzzed_payloads_into_the_node_handlers_keep_it_running_and_counted(node
             bad += 1
             (node._on_wrench(wrench_msg(*cmd[1:])) if cmd[0] == "wrench" else node._on_actuators(actuators_msg(cmd[1])))
         node._tick()
-    assert node.rejected - r0 == bad and node.accepted - a0 == len(cmds) - bad
+    assert node.stats.rejected - r0 == bad and node.stats.accepted - a0 == len(cmds) - bad
     assert not node.fault
     st_ = node.world.state
     assert np.isfinite(st_.x).all() and np.isfinite(st_.v).all() and np.isfinite(node.world.control.force).all()
     d = diag(node)
-    assert int(d["commands_rejected"]) == node.rejected
+    assert int(d["commands_rejected"]) == node.stats.rejected
 
 
 def test_the_node_kept_stepping_through_the_fuzz(node):

@@ -41,6 +41,7 @@ from atom_previz.topics import PUB, SUB, TOPIC, TOPICS
 from atom_previz.control.commands import CommandError, Commands
 from atom_previz.ros.params import BY_NAME, PARAMETERS, ParamError, check, load_defaults, validate
 from atom_previz.ros.schedule import RateMeter, Schedule
+from atom_previz.ros.stats import Stats
 
 NODE_NAME = "atom_previz"
 
@@ -50,7 +51,6 @@ POKE_SPEED = 1.0  # velocity change (atom radii per time unit) a click gives the
 MIN_LOOP_RATE = 100.0  # Hz: the stepping granularity when publish_rate is lower
 DIAGNOSTICS_PERIOD = 1.0  # s wall
 RTF_WINDOW = 2.0  # s wall over which the achieved real-time factor is measured
-WARN_PERIOD = 2.0  # s wall between two warnings of one kind
 LONG_STEP = 0.2  # a step longer than this share of a tick is long: batches then run to the next publication
 MAX_HORIZON = 0.05  # s wall: the longest such batch (commands wait for the batch in flight)
 MAX_LAG = 0.25  # s wall the simulation may fall behind its schedule and catch up; beyond, the backlog is dropped
@@ -112,16 +112,8 @@ class SimNode(Node):
                          "pause": self.create_service(SetBool, "~/pause", self._on_pause),
                          "step": self.create_service(Trigger, "~/step", self._on_step)}
 
-        self.accepted = 0
-        self.rejected = 0
-        self._last_rejection = None  # (monotonic time, "topic field: why") of the last rejected command
-        self.clamped = 0
+        self.stats = Stats(self.get_logger().warning)  # counters and the last refusal (ros/stats.py)
         self.fault = ""
-        self.foxglove_rejected = 0  # client messages refused before the command path (size, channel, bytes)
-        self.pokes = 0
-        self.schedule_drops = 0  # times the simulation fell more than MAX_LAG behind and its backlog was dropped
-        self._last_warn: dict[str, float] = {}
-        self._suppressed: dict[str, int] = {}
         self._step_cost = None  # s per step (EMA)
         self._publish_cost = 0.0  # s per publication (EMA)
         self._build_cost = 0.0  # s building the last publication
@@ -275,7 +267,7 @@ class SimNode(Node):
         # a late tick (a publication, the executor, another process) is caught up over the next ticks;
         # only a lag of more than MAX_LAG wall seconds counts as "cannot keep up"
         if self.schedule.settle(end, st.step, slack_steps=max(1, int(self.schedule.rtf * MAX_LAG / w.dt))):
-            self.schedule_drops += 1  # /diagnostics schedule_drops: how often a backlog was dropped
+            self.stats.schedule_drops += 1  # /diagnostics schedule_drops: how often a backlog was dropped
         self.meter.add(end, st.time)
 
     def achieved_rtf(self) -> float:
@@ -374,20 +366,21 @@ class SimNode(Node):
         or from the world now."""
         state, pairs, contacts = self._readings() if readings is None else readings
         values = messages.world_values(self.model, state, pairs, contacts, self.world.integrator, self.world.dt)
-        extra = {"faulted": bool(self.fault), "commands_clamped": self.clamped, "commands_active": self.commands.active,
+        st = self.stats
+        extra = {"faulted": bool(self.fault), "commands_clamped": st.clamped, "commands_active": self.commands.active,
                  "step_time_ms": (self._step_cost or 0.0) * 1e3, "publish_time_ms": self._publish_cost * 1e3,
-                 "cloud_rate_hz": self._cloud_rate(now), "schedule_drops": self.schedule_drops,
+                 "cloud_rate_hz": self._cloud_rate(now), "schedule_drops": st.schedule_drops,
                  "slips": self.slips.count, "last_slip": self.slips.last.describe(self.model) if self.slips.last
                  else "", "slip_checked_share": self.slips.checked}
         if self.fox is not None:
             clients, behind = self.fox.clients()
-            extra.update(foxglove_rejected=self.foxglove_rejected, foxglove_dropped=self.fox.dropped(),
-                         foxglove_clients=clients, foxglove_clients_behind=behind, pokes=self.pokes)
+            extra.update(foxglove_rejected=st.foxglove_rejected, foxglove_dropped=self.fox.dropped(),
+                         foxglove_clients=clients, foxglove_clients_behind=behind, pokes=st.pokes)
         msg = messages.diagnostics(self.world, messages.time_msg(state.time), values=values,
                                    real_time_factor=self.achieved_rtf(),
-                                   target_real_time_factor=self.p["real_time_factor"], accepted=self.accepted,
-                                   rejected=self.rejected, paused=self.p["paused"] or bool(self.fault),
-                                   name=self.get_name(), extra=extra, **self._rejection_values())
+                                   target_real_time_factor=self.p["real_time_factor"], accepted=st.accepted,
+                                   rejected=st.rejected, paused=self.p["paused"] or bool(self.fault),
+                                   name=self.get_name(), extra=extra, **st.rejection_values())
         if self.fault:
             msg.status[0].level = msg.status[0].ERROR
             msg.status[0].message = self.fault
@@ -400,31 +393,13 @@ class SimNode(Node):
         self._publish_state(force=True)
         self._publish_diagnostics(time.monotonic())
 
-    # --- warnings ---------------------------------------------------------------------------------
-    def _warn(self, kind: str, text: str) -> None:
-        """A warning at most every WARN_PERIOD s per kind (topic and field), with the count held back."""
-        now = time.monotonic()
-        last = self._last_warn.get(kind)
-        if last is not None and now - last < WARN_PERIOD:
-            self._suppressed[kind] = self._suppressed.get(kind, 0) + 1
-            return
-        held = self._suppressed.pop(kind, 0)
-        self._last_warn[kind] = now
-        self.get_logger().warning(text + (f" (and {held} more like it)" if held else ""))
-
     # --- commands ---------------------------------------------------------------------------------
-    def _rejected(self, e: CommandError) -> None:
-        """Count a rejected command; its reason goes to the log and into /diagnostics (last_rejection)."""
-        self.rejected += 1
-        self._last_rejection = (time.monotonic(), str(e))
-        self._warn(f"{e.topic} {e.field}", f"rejected: {e}")
+    def _warn(self, kind: str, text: str) -> None:
+        self.stats.warn(kind, text)
 
-    def _rejection_values(self) -> dict:
-        """last_rejection and since_rejection for messages.diagnostics."""
-        if self._last_rejection is None:
-            return {}
-        at, text = self._last_rejection
-        return dict(last_rejection=text, since_rejection=time.monotonic() - at)
+    def _rejected(self, e: CommandError) -> None:
+        """A refused command: counted, its reason in the log and in /diagnostics (last_rejection)."""
+        self.stats.reject(str(e), f"{e.topic} {e.field}")
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         self._join()
@@ -451,9 +426,8 @@ class SimNode(Node):
         self._accept(clamped, self.sub_actuators.topic_name, "data")
 
     def _accept(self, clamped: bool, topic: str, field: str) -> None:
-        self.accepted += 1
+        self.stats.accept(clamped=clamped)
         if clamped:
-            self.clamped += 1
             self._warn(topic + "/clamp", f"{topic}: {field} clamped to max_force = {self.p['max_force']:g}")
         st = self.world.state
         self.commands.apply(st.x, st.time, self.world.control.force)
@@ -543,8 +517,8 @@ class SimNode(Node):
             return
         if rec.due():
             rec.record_state(real_time_factor=self.achieved_rtf(), target_real_time_factor=self.p["real_time_factor"],
-                             accepted=self.accepted, rejected=self.rejected, paused=self.p["paused"],
-                             name=self.get_name(), **self._rejection_values())
+                             accepted=self.stats.accepted, rejected=self.stats.rejected, paused=self.p["paused"],
+                             name=self.get_name(), **self.stats.rejection_values())
 
     def _close_recorder(self) -> None:
         rec, self.recorder = self.recorder, None
@@ -622,8 +596,7 @@ class SimNode(Node):
         return "" if result.successful else (result.reason or f"parameter {name}: refused")
 
     def _foxglove_reject(self, kind: str, text: str) -> None:
-        self.foxglove_rejected += 1
-        self._warn(f"foxglove {kind}", f"rejected: {text}")
+        self.stats.reject(text, f"foxglove {kind}", foxglove=True)
 
     def _on_clicked_point(self, msg: PointStamped) -> None:
         """A click in Foxglove's 3D panel (publish tool, point): the component of the atom nearest the point
@@ -631,13 +604,11 @@ class SimNode(Node):
         self._join()
         p = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
         if not np.all(np.isfinite(p)):
-            self.rejected += 1
-            self._warn(CLICKED_POINT, f"rejected: {CLICKED_POINT}: point is {p.tolist()}; every value must be finite")
+            self.stats.reject(f"{CLICKED_POINT}: point is {p.tolist()}; every value must be finite", CLICKED_POINT)
             return
         if msg.header.frame_id and msg.header.frame_id != self.p["frame_id"]:
-            self.rejected += 1
-            self._warn(CLICKED_POINT, f"rejected: {CLICKED_POINT}: header.frame_id {msg.header.frame_id!r}, "
-                                      f"expected {self.p['frame_id']!r} (no transforms here)")
+            self.stats.reject(f"{CLICKED_POINT}: header.frame_id {msg.header.frame_id!r}, expected "
+                              f"{self.p['frame_id']!r} (no transforms here)", CLICKED_POINT)
             return
         st = self.world.state
         d = st.x - p
@@ -647,8 +618,7 @@ class SimNode(Node):
         v = st.v.copy()
         v[comp.start:comp.stop] += POKE_SPEED * away
         self.world.set_state(st.x, v, st.time, st.step)
-        self.accepted += 1
-        self.pokes += 1
+        self.stats.accept(poke=True)
         self.get_logger().info(f"{CLICKED_POINT}: poked {comp.name} (atom {i}) by {POKE_SPEED:g} along "
                                f"[{away[0]:.3g}, {away[1]:.3g}, {away[2]:.3g}]")
 
