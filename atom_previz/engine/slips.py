@@ -3,8 +3,9 @@ each other. One set of criteria for the study's `slip` failure and for the warni
 
 Between two checks (positions x_prev, then x):
   bond       a bonded pair's separation turned by more than 90 degrees;
-  collision  a colliding pair (World.neighbor_pairs, moving-fixed pairs included, or a declared pair)
-             closer than 2 at either check whose separation turned by more than 90 degrees;
+  collision  a colliding pair (a declared pair, or one World.neighbor_pairs lists at either check,
+             moving-fixed pairs included) closer than 2 at either check whose separation turned by more
+             than 90 degrees;
   skipped    such a pair, in contact at neither check, whose straight path between them passes within
              one radius (a collision stepped over);
   plane      a moving atom in front of a plane at the last check and on or behind it now (a plane is
