@@ -40,7 +40,9 @@ study-quick: $(STAMP)
 
 # engine and LAMMPS (if installed: make bench-deps) on the same scenes, in one run
 bench: $(STAMP)
-	$(PY) -m atom_previz bench --chart docs/perf_scaling.png
+	$(PY) -m atom_previz bench --json --chart docs/perf_scaling.png > docs/bench.json.new
+	mv docs/bench.json.new docs/bench.json
+	$(PY) -m atom_previz.bench.table docs/bench.json README.md
 
 BENCH_STAMP := $(VENV)/.bench-installed
 # where the time goes (docs/performance.md); --startup also times sim's cold start (empties numba's cache)

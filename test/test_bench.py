@@ -32,3 +32,29 @@ def test_bench_chain_and_lammps_data(tmp_path):
     assert np.all(dense.bond_rest == 1.6)
     assert "bond_coeff      1 1.0 1.6\n" in lammps_input("chain.data", 10, 0.4, 1.6)
     assert "bond_coeff      1 1.0 2.0\n" in lammps_input("chain.data", 10, 0.4)
+
+
+def test_the_readmes_figures_table_is_the_one_docs_bench_json_gives():
+    """make bench writes docs/bench.json and the README's table from it: the two cannot drift apart."""
+    import json
+    from pathlib import Path
+
+    from atom_previz.bench.table import BEGIN, END, rewrite, table
+
+    root = Path(__file__).resolve().parent.parent
+    bench = json.loads((root / "docs" / "bench.json").read_text())
+    readme = (root / "README.md").read_text()
+    assert readme.split(BEGIN + "\n", 1)[1].split(END, 1)[0] == table(bench)
+    assert rewrite(readme, bench) == readme
+    assert "| Section 4.6 (140 atoms, 4000 steps) | " in table(bench) and bench["machine"]["date"] in table(bench)
+
+
+def test_the_figures_table_of_a_run_without_the_peer():
+    from atom_previz.bench.table import table
+
+    rate = {"atom_steps_per_s": 4e7}
+    text = table({"machine": {"cpus": 2, "date": "2026-12-21"}, "peer": None,
+                  "paper_4_6": {"atoms": 140, "steps": 4000, "ms": 14.0},
+                  "chain": {"atoms": 32768, "ours_1": rate, "ours_1_by_skin": {"0.4": rate}}})
+    assert "| 32,768-atom bonded chain, 1 core | 40.0 M atom-steps/s (40.0 M at skin 0.4) | – |" in text
+    assert "the peer" in text and "2026-12-21" in text

@@ -205,8 +205,11 @@ def main(args) -> int:
         return fail(f"--reps must be >= 1, got {args.reps}")
     reps = 1 if args.quick else args.reps
     peer = (not args.no_peer) and lmp.available()
+    import datetime
+
     result = {"machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
-                          "python": platform.python_version(), "note": "shared machine: best of reps"},
+                          "python": platform.python_version(), "note": "shared machine: best of reps",
+                          "date": datetime.datetime.now(datetime.timezone.utc).date().isoformat()},
               "peer": "LAMMPS" if peer else None}
     if not peer and not args.no_peer:
         _log(args, "LAMMPS not installed (make bench-deps): engine figures only")
