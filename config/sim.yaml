@@ -16,6 +16,7 @@
     command_timeout: 0.5    # simulation seconds a force command holds; 0 = until replaced
     max_force: 100.0        # force and torque magnitudes are clamped to this; 0 = no clamp
     paused: false           # start paused / pause (also the ~/pause service)
+    strict: false           # a pass-through (or a deep overlap at the start) faults the node, as a blow-up does
     record: ""              # bag directory to record into (rosbag2, MCAP); "" = no recording (read-only)
     record_rate: 30.0       # Hz of simulation time at which states are recorded (read-only)
     threads: 0              # numba threads a batch of steps may use; 0 = numba's default, every core (read-only)

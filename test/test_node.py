@@ -636,3 +636,36 @@ def test_a_refused_poke_is_the_last_rejection_in_diagnostics(tmp_path, monkeypat
         assert node.stats.pokes == 1 and node.stats.rejected == 2
     finally:
         close_in_process_sim(node)
+
+
+def test_strict_faults_the_node_on_a_pass_through_and_reset_recovers(tmp_path, monkeypatch):
+    """`strict`: an atom thrown through a floor stops the simulation as a blow-up does (faulted, ERROR in
+    /diagnostics naming it); ~/reset recovers."""
+    import time
+
+    path = tmp_path / "slip.yaml"
+    path.write_text("planes: [{name: floor, point: [0, 0, 0], normal: [0, 0, 1]}]\n"
+                    "atoms: {positions: [[0, 0, 0.5], [20, 0, 5]], velocities: [[0, 0, -300], [0, 0, 0]]}\n")
+    node = in_process_sim(path, 166, strict=True, record=str(tmp_path / "bag"))
+    sent = []
+    monkeypatch.setattr(node.pub_diag, "publish", sent.append)
+    try:
+        end = time.monotonic() + 30
+        while time.monotonic() < end and not node.fault:
+            node._tick()
+            time.sleep(node._tick_period)
+        assert node.fault.startswith("step 1 (t=0.01): atom 0 (atoms #0) went through plane floor (strict)")
+        node._publish_diagnostics(time.monotonic())
+        st = sent[-1].status[0]
+        assert st.level == st.ERROR and "went through plane floor" in st.message
+        step = node.world.state.step
+        node._tick()
+        assert node.world.state.step == step  # stopped at the last good state
+        from atom_previz.record.replay import replay_bag
+
+        rep = replay_bag(tmp_path / "bag")  # the bag the fault finished verifies: every state, no blow-up owed
+        assert rep.exact and not rep.fault and "stopped on a pass-through (strict)" in rep.notes[-1], rep
+        node._on_reset(Trigger.Request(), Trigger.Response())
+        assert not node.fault
+    finally:
+        close_in_process_sim(node)

@@ -162,6 +162,9 @@ def replay_bag(bag_path) -> ReplayReport:
     timeout, max_force, note = command_rules(info)
     commands, states = bag_commands_and_states(bag_path, world.dt)
     rep = ReplayReport(commands=len(commands), recorded_fault=info.get("fault", ""))
+    if info.get("fault_kind") == "strict":  # the node stopped on a pass-through: no blow-up to replay
+        rep.notes.append(f"the node stopped on a pass-through (strict): {rep.recorded_fault}")
+        rep.recorded_fault = ""
     rep.torque_commands = sum(c.has_torque for c in commands)
     if note:
         rep.notes.append(note)

@@ -136,7 +136,6 @@ class SimNode(Node):
         # 0.1 s to start with), so a small scene has every step checked and a big one's real time is not spent
         self.slips = SlipWatch(self.world, share=0.01, allowance=0.1, per_second=0.01)
         self._slips_reported = 0
-        self._report_slips()  # deep overlaps and atoms behind a plane at the start
         self.recorder = None
         self._recording_faulted = False  # a fault finished the bag; ~/reset starts the next episode's
         self._episode = 0
@@ -151,6 +150,7 @@ class SimNode(Node):
             f"{self.world.integrator} dt {self.world.dt:g}, {self.threads} thread(s); "
             f"real_time_factor {self.p['real_time_factor']:g}, "
             f"publish_rate {self.p['publish_rate']:g} Hz{' (paused)' if self.p['paused'] else ''}")
+        self._report_slips()  # deep overlaps and atoms behind a plane at the start (strict: faulted at once)
 
     # --- schedule -------------------------------------------------------------------------------
     def _anchor(self, now: float) -> None:
@@ -252,12 +252,16 @@ class SimNode(Node):
         self.commands.apply(st.x, st.time, self.world.control.force)
 
     def _report_slips(self) -> None:
-        """A warning (throttled) when atoms passed through a plane or each other since the last report."""
+        """A warning (throttled) when atoms passed through a plane or each other since the last report; with
+        `strict`, the node faults on it as on a blow-up."""
         w = self.slips
         if w.count > self._slips_reported:
             self._slips_reported = w.count
             self._warn("slips", f"{self.model.source}: {w.last.describe(self.model)} ({w.count} in all; "
                                 "/diagnostics slips, last_slip)")
+            if self.p["strict"] and not self.fault:
+                self._on_fault(SimulationError(f"{w.last.describe(self.model)} (strict)", w.last.step,
+                                               list(w.last.atoms)), kind="strict")
 
     def _settle(self) -> None:
         w = self.world
@@ -281,14 +285,15 @@ class SimNode(Node):
         rate = self.cloud_meter.value()
         return rate if math.isfinite(rate) else 0.0
 
-    def _on_fault(self, e: SimulationError) -> None:
+    def _on_fault(self, e: SimulationError, kind: str = "blowup") -> None:
         """Faulted: stopped at the last good state (still published), reason in /diagnostics, any
-        recording finished with the fault in its metadata; ~/reset recovers."""
+        recording finished with the fault (and its kind: blowup, or strict for a pass-through) in its
+        metadata; ~/reset recovers."""
         self.fault = str(e)
         self.get_logger().error(f"{e}; the simulation is stopped at the last good state; call ~/reset")
         self._publish_all()
         if self.recorder is not None:
-            self.recorder.add_info({"fault": self.fault, "fault_step": getattr(e, "step", ""),
+            self.recorder.add_info({"fault": self.fault, "fault_kind": kind, "fault_step": getattr(e, "step", ""),
                                     "fault_sim_time": repr(float(self.world.state.time))})
             self._close_recorder()
             self._recording_faulted = True

@@ -109,6 +109,8 @@ PARAMETERS = (
           lo=0.0),
     Param("max_force", float, 100.0, "force/torque magnitudes are clamped to this; 0 = no clamp", True, lo=0.0),
     Param("paused", bool, False, "simulation paused (also the ~/pause service)", True),
+    Param("strict", bool, False, "an atom passing through a plane or another atom, or colliding atoms starting "
+          "closer than 1, stops the simulation as a blow-up does (~/reset recovers)", True),
     Param("record", str, "", "bag directory to record into (rosbag2, MCAP); empty = no recording", False),
     Param("record_rate", float, 30.0, "Hz of simulation time at which states are recorded", False,
           lo=0.0, lo_open=True, hi=MAX_RATE),
