@@ -25,8 +25,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "test"))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-PARTS = ("_join", "_build_state", "_send", "_publish_clock", "_readings", "_publish_diagnostics", "_launch",
-         "_settle")
+PARTS = (("stepper", "join"), ("outbox", "state_frame"), ("outbox", "send"), ("outbox", "clock"),
+         ("node", "publish_diagnostics"), ("stepper", "plan"), ("stepper", "settle"))
 
 
 def main() -> int:
@@ -52,6 +52,8 @@ def main() -> int:
     port = 0 if a.no_foxglove else free_port()
     node = N.make_node({"scene": str(path), "publish_rate": 30.0, "real_time_factor": a.rtf, "foxglove_port": port})
     spent, calls = collections.defaultdict(float), collections.Counter()
+    with node.stepper.world() as world:  # read between batches below
+        pass
 
     def timed(obj, name, key):
         f = getattr(obj, name)
@@ -65,33 +67,27 @@ def main() -> int:
                 calls[key] += 1
         setattr(obj, name, g)
 
-    for name in PARTS:
-        if hasattr(node, name):  # (an older node lacks some: run this script from another checkout)
-            timed(node, name, name)
-    if node.fox is not None:
-        timed(node.fox, "serve", "fox.serve")
+    parts = {"node": node, "stepper": node.stepper, "outbox": node.outbox}
+    for owner, name in PARTS:
+        timed(parts[owner], name, f"{owner}.{name}")
+    if node.foxglove is not None:
+        timed(node.foxglove, "serve", "foxglove.serve")
     batches, gaps, last = [], [], []
-    settle = node._settle
+    on_batch = node.stepper.on_batch
 
-    def settled():  # once per tick that joined a batch
+    def batch(w):  # once per tick that joined a batch
         now = time.monotonic()
         if last:
             gaps.append(now - last[0])
         last[:] = [now]
-        return settle()
-    node._settle = settled
-    run_batch = node._run_batch
-
-    def batch(k):
-        elapsed = run_batch(k)
-        batches.append((k, elapsed))
-        return elapsed
-    node._run_batch = batch
+        batches.append(node.stepper.last_batch)
+        return on_batch(w)
+    node.stepper.on_batch = batch
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     fox = None
     try:
-        if node.fox is not None:
+        if node.foxglove is not None:
             fox = FoxgloveCounter(port)
             end = time.monotonic() + 30
             while "/atom_previz/cloud" not in fox.topics and time.monotonic() < end:
@@ -101,23 +97,25 @@ def main() -> int:
         end = time.monotonic() + 3  # warm: the list sized, the client subscribed
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.1)
+        node.stepper.join()
         spent.clear()
         calls.clear()
         batches.clear()
         gaps.clear()
-        s0, c0 = node.world.state.step, (fox.cloud_count() if fox else 0)
-        drops0 = getattr(node, "schedule_drops", 0)
+        s0, c0 = world.state.step, (fox.cloud_count() if fox else 0)
+        drops0 = node.stepper.drops
         w0, cpu0 = time.monotonic(), time.process_time()
         while time.monotonic() < w0 + a.seconds:
             ex.spin_once(timeout_sec=0.1)
         wall, cpu = time.monotonic() - w0, time.process_time() - cpu0
         frames = ((fox.cloud_count() if fox else 0) - c0) / wall
-        steps = node.world.state.step - s0
-        threads = getattr(node, "threads", "default")  # (an older node has no threads parameter)
+        with node.stepper.world():
+            steps = world.state.step - s0
+        threads = node.threads
         print(f"{node.model.n_atoms} atoms, {threads} stepping thread(s), {wall:.1f} s: real-time factor "
-              f"{steps * node.world.dt / wall:.3f} (target {a.rtf:g}), {steps / wall:.1f} steps/s, process CPU "
+              f"{steps * world.dt / wall:.3f} (target {a.rtf:g}), {steps / wall:.1f} steps/s, process CPU "
               f"{cpu / wall:.2f} cores" + (f", Foxglove client received {frames:.1f} clouds/s" if fox else "")
-              + f"; backlog dropped {getattr(node, 'schedule_drops', 0) - drops0} time(s)")
+              + f"; backlog dropped {node.stepper.drops - drops0} time(s)")
         sizes = collections.Counter(k for k, _ in batches)
         busy = sum(e for _, e in batches)
         print(f"batches: {dict(sorted(sizes.items()))} (steps: count); {busy / max(1, sum(sizes.elements())) * 1e3:.2f}"

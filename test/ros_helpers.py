@@ -151,7 +151,7 @@ TWO_STRINGS_SCENE = textwrap.dedent("""\
 
 
 def in_process_sim(scene_path, domain_offset: int, **params):
-    """A SimNode in this process with its own context (tests that drive its _tick themselves); no Foxglove
+    """A SimNode in this process with its own context (tests that drive its tick themselves); no Foxglove
     server unless foxglove_port is given. close_in_process_sim ends it."""
     import rclpy
 
@@ -169,3 +169,9 @@ def close_in_process_sim(n) -> None:
 
     n.destroy_node()
     rclpy.try_shutdown(context=n.ctx)
+
+
+def world_of(n):
+    """The in-process node's World once no batch is in flight (the stepper's guarded entry): for reading."""
+    with n.stepper.world() as w:
+        return w

@@ -140,7 +140,9 @@ def live(tmp_path_factory):
         yield client
     finally:
         client.close()
-        client.exit = stop(proc)
+        code, out, err = stop(proc)
+    # after the module's tests, in whatever order they ran: SIGTERM stops the shared node cleanly
+    assert code == 0 and "Traceback" not in err, err[-2000:]
 
 
 def test_channels_and_schemas_are_advertised(live):
@@ -291,11 +293,6 @@ def test_the_shipped_layout_is_the_scripts_and_names_the_node():
         assert name in flat, name
     setup = (ROOT / "setup.py").read_text()
     assert 'glob("config/foxglove/*.json")' in setup
-
-
-def test_zz_the_node_stopped_cleanly(live):
-    code, out, err = stop(live.sim)
-    assert code == 0 and "Traceback" not in err, err[-2000:]
 
 
 def test_play_serves_a_bag_to_foxglove(tmp_path):

@@ -182,17 +182,31 @@ def test_a_client_that_stops_reading_is_counted_and_does_not_stall_the_simulatio
     assert a.sim.poll() is None and _stamp(_fresh(a)) > t1
 
 
-def test_zz_sigterm_stops_cleanly_with_a_client_that_stopped_reading(crowd):
+def test_sigterm_stops_cleanly_with_a_client_that_stopped_reading(tmp_path):
     """foxglove-sdk's stop() waits for every connection to close: forever for a client that does not read
-    (it hung here until the client was killed). The node cuts those connections after STOP_TIMEOUT."""
-    c = _client(crowd.mods, crowd.port, (f"{NS}/cloud", f"{NS}/markers"))
-    crowd.clients.append(c)
-    c.cloud()
-    c.send(op="pause")
-    crowd.diagnostics(lambda v: int(v["foxglove_clients_behind"]) >= 1)
-    time.sleep(2.0)  # well stalled: its socket is full, nothing more (a close) can reach it
-    t = time.monotonic()
-    code, out, err = stop(crowd.sim, timeout=30)
-    took = time.monotonic() - t
-    assert code == 0 and "Traceback" not in err, (code, took, err[-2000:])
-    assert "did not stop" not in err
+    (it hung here until the client was killed). The node cuts those connections after STOP_TIMEOUT. Its own
+    node, so no other test depends on when it runs."""
+    mods = _modules()
+    path = tmp_path / "two_blocks.yaml"
+    path.write_text(SCENE)
+    proc, port = start_foxglove_sim(path, domain_id(170))
+    clients = []
+    try:
+        watcher = _client(mods, port)
+        clients.append(watcher)
+        c = _client(mods, port, (f"{NS}/cloud", f"{NS}/markers"))
+        clients.append(c)
+        c.cloud()
+        c.send(op="pause")
+        watcher.diagnostics(lambda v: int(v["foxglove_clients_behind"]) >= 1)
+        time.sleep(2.0)  # well stalled: its socket is full, nothing more (a close) can reach it
+        t = time.monotonic()
+        code, out, err = stop(proc, timeout=30)
+        took = time.monotonic() - t
+        assert code == 0 and "Traceback" not in err, (code, took, err[-2000:])
+        assert "did not stop" not in err
+    finally:
+        for client in clients:
+            client.close()
+        if proc.poll() is None:
+            stop(proc)

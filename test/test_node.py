@@ -22,7 +22,7 @@ from atom_previz.engine import load_scene  # noqa: E402
 from atom_previz.ros.messages import cloud_array, to_seconds  # noqa: E402
 
 from ros_helpers import (TWO_STRINGS_SCENE, Client, close_in_process_sim, domain_id, in_process_sim,  # noqa: E402
-                         output, start_sim, stop)
+                         output, start_sim, stop, world_of)
 
 SCENE = TWO_STRINGS_SCENE
 
@@ -269,22 +269,22 @@ def test_diagnostics_return_to_ok_after_the_quiet_window(tmp_path, monkeypatch):
 
     node = in_process_node(tmp_path, 160)
     sent = []
-    monkeypatch.setattr(node.pub_diag, "publish", sent.append)
+    monkeypatch.setattr(node.pubs["diagnostics"], "publish", sent.append)
     monkeypatch.setattr(messages, "REJECTION_QUIET", 0.5)
     try:
-        node._publish_diagnostics(time.monotonic())
+        node.publish_diagnostics()
         assert sent[-1].status[0].level == sent[-1].status[0].OK and diag_values(sent[-1])["last_rejection"] == ""
         m = WrenchStamped()
         m.header.frame_id = "no_such_part"
-        node._on_wrench(m)
-        node._publish_diagnostics(time.monotonic())
+        node.inputs.on_wrench(m)
+        node.publish_diagnostics()
         st = sent[-1].status[0]
         v = diag_values(sent[-1])
         assert st.level == st.WARN and "header.frame_id 'no_such_part' is not a component" in st.message
         assert v["last_rejection"].startswith("/atom_previz/wrench: header.frame_id 'no_such_part'")
         assert v["commands_rejected"] == "1" and float(v["last_rejection_age_s"]) < 0.5
         time.sleep(0.6)
-        node._publish_diagnostics(time.monotonic())
+        node.publish_diagnostics()
         st = sent[-1].status[0]
         v = diag_values(sent[-1])
         assert st.level == st.OK and st.message == "running"  # quiet for the window: OK again
@@ -299,11 +299,11 @@ def test_long_steps_run_in_batches_to_the_next_publication_built_from_snapshots(
     next publication, the ticks in between do not wait for it, and every cloud is the state of its stamp."""
     import time
 
-    from atom_previz.ros import node as node_module
+    from atom_previz.ros import stepper as stepper_module
 
     node = in_process_node(tmp_path, 161, publish_rate=20.0)
     try:
-        world, states, batches, joins = node.world, {}, [], []
+        world, states, batches, joins, pending = world_of(node), {}, [], [], [False]
         step = world.step
 
         def slow_step(k):
@@ -313,21 +313,32 @@ def test_long_steps_run_in_batches_to_the_next_publication_built_from_snapshots(
             return out
 
         monkeypatch.setattr(world, "step", slow_step)
-        run_batch, join = node._run_batch, node._join
-        monkeypatch.setattr(node, "_run_batch", lambda k: (batches.append(k), run_batch(k))[1])
-        monkeypatch.setattr(node, "_join", lambda: (joins.append(node._batch is not None), join())[1])
+        start, join = node.stepper.start, node.stepper.join
+
+        def counted_start(k):  # the batches started, and which joins found one to wait for
+            batches.append(k)
+            pending[0] = True
+            start(k)
+
+        def counted_join():
+            joins.append(pending[0])
+            pending[0] = False
+            join()
+
+        monkeypatch.setattr(node.stepper, "start", counted_start)
+        monkeypatch.setattr(node.stepper, "join", counted_join)
         clouds = []
-        monkeypatch.setattr(node.pub_cloud, "get_subscription_count", lambda: 1)
-        monkeypatch.setattr(node.pub_cloud, "publish", clouds.append)
+        monkeypatch.setattr(node.pubs["cloud"], "get_subscription_count", lambda: 1)
+        monkeypatch.setattr(node.pubs["cloud"], "publish", clouds.append)
         states[world.state.step] = world.state.x.copy()
         ticks = 0
         end = time.monotonic() + 1.5
         while time.monotonic() < end:
-            node._tick()
+            node.tick()
             ticks += 1
-            time.sleep(node._tick_period)
+            time.sleep(node.tick_period)
         join()
-        assert node._step_cost > node_module.LONG_STEP * node._tick_period
+        assert node.stepper.step_cost > stepper_module.LONG_STEP * node.tick_period
         later = batches[len(batches) // 2:]  # once the step cost is known
         assert max(later) >= 3 and sum(later) / len(later) > 1.5, batches
         assert sum(joins) < 0.8 * ticks  # ticks while a batch runs and nothing is due return at once
@@ -349,12 +360,12 @@ def test_threads_parameter_sets_the_steppers_threads(tmp_path):
     node = in_process_node(tmp_path, 162, threads=0)
     try:
         assert node.threads == numba.config.NUMBA_NUM_THREADS
-        assert node._stepper.submit(numba.get_num_threads).result() == node.threads
+        assert node.stepper.stepping_threads() == node.threads
     finally:
         close_in_process_sim(node)
     node = in_process_node(tmp_path, 163, threads=1)
     try:
-        assert node.threads == 1 and node._stepper.submit(numba.get_num_threads).result() == 1
+        assert node.threads == 1 and node.stepper.stepping_threads() == 1
     finally:
         close_in_process_sim(node)
 
@@ -591,15 +602,14 @@ def test_diagnostics_count_slips_and_name_the_last(tmp_path, monkeypatch, capfd)
                     "[0, 0, 0], [0, 0, 0]]}\n")
     node = in_process_sim(path, 164)
     sent = []
-    monkeypatch.setattr(node.pub_diag, "publish", sent.append)
+    monkeypatch.setattr(node.pubs["diagnostics"], "publish", sent.append)
     try:
         end = time.monotonic() + 30
-        while time.monotonic() < end and node.slips.count < 2:
-            node._tick()
-            time.sleep(node._tick_period)
-        node._join()
-        node._report_slips()
-        node._publish_diagnostics(time.monotonic())
+        while time.monotonic() < end and node.stepper.slips.count < 2:
+            node.tick()
+            time.sleep(node.tick_period)
+        node.stepper.join()  # the last batch's slips reported
+        node.publish_diagnostics()
         v = diag_values(sent[-1])
         assert int(v["slips"]) == 2 and float(v["slip_checked_share"]) == 1.0, v
         assert v["last_slip"].startswith("step 1 (t=0.01): atom 0 (atoms #0) went through plane floor"), v
@@ -612,27 +622,26 @@ def test_diagnostics_count_slips_and_name_the_last(tmp_path, monkeypatch, capfd)
 def test_a_refused_poke_is_the_last_rejection_in_diagnostics(tmp_path, monkeypatch):
     """A click with a non-finite point (or another frame) is refused like a command: counted, and named in
     /diagnostics' last_rejection."""
-    import time
 
     from geometry_msgs.msg import PointStamped
 
     node = in_process_node(tmp_path, 165)
     sent = []
-    monkeypatch.setattr(node.pub_diag, "publish", sent.append)
+    monkeypatch.setattr(node.pubs["diagnostics"], "publish", sent.append)
     try:
         bad = PointStamped()
         bad.point.x = float("nan")
-        node.handlers["clicked_point"](bad)
-        node._publish_diagnostics(time.monotonic())
+        node.inputs.handlers["clicked_point"](bad)
+        node.publish_diagnostics()
         v = diag_values(sent[-1])
         assert v["commands_rejected"] == "1"
         assert v["last_rejection"] == "/clicked_point: point is [nan, 0.0, 0.0]; every value must be finite", v
         other = PointStamped()
         other.header.frame_id = "map"
-        node.handlers["clicked_point"](other)
-        node._publish_diagnostics(time.monotonic())
+        node.inputs.handlers["clicked_point"](other)
+        node.publish_diagnostics()
         assert diag_values(sent[-1])["last_rejection"].startswith("/clicked_point: header.frame_id 'map', expected")
-        node.handlers["clicked_point"](PointStamped())  # a good click pokes the nearest component
+        node.inputs.handlers["clicked_point"](PointStamped())  # a good click pokes the nearest component
         assert node.stats.pokes == 1 and node.stats.rejected == 2
     finally:
         close_in_process_sim(node)
@@ -648,24 +657,24 @@ def test_strict_faults_the_node_on_a_pass_through_and_reset_recovers(tmp_path, m
                     "atoms: {positions: [[0, 0, 0.5], [20, 0, 5]], velocities: [[0, 0, -300], [0, 0, 0]]}\n")
     node = in_process_sim(path, 166, strict=True, record=str(tmp_path / "bag"))
     sent = []
-    monkeypatch.setattr(node.pub_diag, "publish", sent.append)
+    monkeypatch.setattr(node.pubs["diagnostics"], "publish", sent.append)
     try:
         end = time.monotonic() + 30
         while time.monotonic() < end and not node.fault:
-            node._tick()
-            time.sleep(node._tick_period)
+            node.tick()
+            time.sleep(node.tick_period)
         assert node.fault.startswith("step 1 (t=0.01): atom 0 (atoms #0) went through plane floor (strict)")
-        node._publish_diagnostics(time.monotonic())
+        node.publish_diagnostics()
         st = sent[-1].status[0]
         assert st.level == st.ERROR and "went through plane floor" in st.message
-        step = node.world.state.step
-        node._tick()
-        assert node.world.state.step == step  # stopped at the last good state
+        step = world_of(node).state.step
+        node.tick()
+        assert world_of(node).state.step == step  # stopped at the last good state
         from atom_previz.record.replay import replay_bag
 
         rep = replay_bag(tmp_path / "bag")  # the bag the fault finished verifies: every state, no blow-up owed
         assert rep.exact and not rep.fault and "stopped on a pass-through (strict)" in rep.notes[-1], rep
-        node._on_reset(Trigger.Request(), Trigger.Response())
+        node.call("reset", Trigger.Request())
         assert not node.fault
     finally:
         close_in_process_sim(node)

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from atom_previz.engine import World, load_scene_text
 from atom_previz.control.commands import CommandError, Commands
 
-from ros_helpers import ROOT, TWO_STRINGS_SCENE, close_in_process_sim, in_process_sim
+from ros_helpers import ROOT, TWO_STRINGS_SCENE, close_in_process_sim, in_process_sim, world_of
 
 SCENE = TWO_STRINGS_SCENE
 NAMES = ["a", "b", "a/tip", "a/whole", "tip", "whole"]
@@ -98,7 +98,9 @@ def actuators_msg(data):
 def diag(node) -> dict:
     from atom_previz.ros import messages
 
-    msg = messages.diagnostics(node.world, node._stamp(), accepted=node.stats.accepted, rejected=node.stats.rejected)
+    w = world_of(node)
+    msg = messages.diagnostics(w, messages.time_msg(w.state.time), accepted=node.stats.accepted,
+                               rejected=node.stats.rejected)
     return {kv.key: kv.value for kv in msg.status[0].values}
 
 
@@ -112,36 +114,39 @@ def test_fuzzed_payloads_into_the_node_handlers_keep_it_running_and_counted(node
         try:
             if cmd[0] == "wrench":
                 ref.set_wrench(cmd[1], cmd[2], cmd[3], 0.0)
-                node._on_wrench(wrench_msg(*cmd[1:]))
+                node.inputs.on_wrench(wrench_msg(*cmd[1:]))
             else:
                 ref.set_actuators(cmd[1], 0.0)
-                node._on_actuators(actuators_msg(cmd[1]))
+                node.inputs.on_actuators(actuators_msg(cmd[1]))
         except CommandError:
             bad += 1
-            (node._on_wrench(wrench_msg(*cmd[1:])) if cmd[0] == "wrench" else node._on_actuators(actuators_msg(cmd[1])))
-        node._tick()
+            if cmd[0] == "wrench":
+                node.inputs.on_wrench(wrench_msg(*cmd[1:]))
+            else:
+                node.inputs.on_actuators(actuators_msg(cmd[1]))
+        node.tick()
     assert node.stats.rejected - r0 == bad and node.stats.accepted - a0 == len(cmds) - bad
     assert not node.fault
-    st_ = node.world.state
-    assert np.isfinite(st_.x).all() and np.isfinite(st_.v).all() and np.isfinite(node.world.control.force).all()
+    w = world_of(node)
+    assert np.isfinite(w.state.x).all() and np.isfinite(w.state.v).all() and np.isfinite(w.control.force).all()
     d = diag(node)
     assert int(d["commands_rejected"]) == node.stats.rejected
 
 
 def test_the_node_kept_stepping_through_the_fuzz(node):
-    s0 = node.world.state.step
+    s0 = world_of(node).state.step
     end = time.monotonic() + 0.3
     while time.monotonic() < end:
-        node._tick()
+        node.tick()
         time.sleep(0.005)
-    assert node.world.state.step > s0 and not node.fault
+    assert world_of(node).state.step > s0 and not node.fault
 
 
 # --- the faulted state ------------------------------------------------------------------------------
 def run_for(n, seconds):
     end = time.monotonic() + seconds
     while time.monotonic() < end:
-        n._tick()
+        n.tick()
         time.sleep(0.002)
 
 
@@ -155,40 +160,40 @@ def test_a_blow_up_faults_finishes_the_recording_and_reset_recovers(node, tmp_pa
     bag_dir = tmp_path / "bag"
     n = in_process_sim(node.scene_path, 151, record=str(bag_dir), max_force=0.0, real_time_factor=4.0)
     published = []
-    orig = n.pub_cloud.publish
-    n.pub_cloud.publish = lambda m: (published.append(m), orig(m))
+    orig = n.pubs["cloud"].publish
+    n.pubs["cloud"].publish = lambda m: (published.append(m), orig(m))
     try:
         run_for(n, 0.3)
-        n._on_wrench(wrench_msg("b", (3e9, 0.0, 0.0), (0.0, 0.0, 0.0)))
+        n.inputs.on_wrench(wrench_msg("b", (3e9, 0.0, 0.0), (0.0, 0.0, 0.0)))
         run_for(n, 0.5)
         assert n.fault and "blew up" in n.fault
-        step = n.world.state.step
-        assert np.isfinite(n.world.state.x).all()
-        n._publish_state(force=True)  # the faulted node keeps publishing the last good state
+        step = world_of(n).state.step
+        assert np.isfinite(world_of(n).state.x).all()
+        n.publish_state(force=True)  # the faulted node keeps publishing the last good state
         a = cloud_array(published[-1])
         assert np.isfinite(np.stack([a["x"], a["vx"]])).all()
         run_for(n, 0.2)
-        assert n.world.state.step == step  # stopped
+        assert world_of(n).state.step == step  # stopped
         msgs = []
-        n.pub_diag.publish = msgs.append
-        n._publish_diagnostics(time.monotonic())
+        n.pubs["diagnostics"].publish = msgs.append
+        n.publish_diagnostics()
         status = msgs[-1].status[0]
         values = {kv.key: kv.value for kv in status.values}
         assert status.level == status.ERROR and "blew up" in status.message
         assert values["faulted"] == "true" and values["paused"] == "true" and values["real_time_factor"] == "0"
         # the bag is finished (no recover needed), ends at the last good state, names the fault
-        assert n.recorder is None
+        assert not n.recording.active
         bag = Bag(bag_dir)
         assert "blew up" in bag.info["fault"] and int(bag.info["fault_step"]) == step + 1
         assert "blew up" in bag.metadata["custom_data"]["fault"]
         rep = replay_bag(bag_dir)  # and replays to the same state and the same blow-up
         assert rep.exact and rep.fault and rep.last_step == step, rep
         # ~/reset recovers: running again, a new bag for the new episode
-        r = n._on_reset(Trigger.Request(), Trigger.Response())
+        r = n.call("reset", Trigger.Request())
         assert r.success and not n.fault
         run_for(n, 0.3)
-        assert n.world.state.step > 0 and n.recorder is not None
-        assert n.recorder.recorder.directory.name == "bag.reset1"
+        assert world_of(n).state.step > 0 and n.recording.active
+        assert n.recording.bag.recorder.directory.name == "bag.reset1"
     finally:
         close_in_process_sim(n)
     assert "fault" not in Bag(tmp_path / "bag.reset1").info
@@ -207,11 +212,11 @@ def test_replaying_a_bags_commands_reproduces_every_recorded_state(node, tmp_pat
         while time.monotonic() < end:
             r = rng.random()
             if r < 0.15:
-                n._on_wrench(wrench_msg(rng.choice(NAMES[:4] + ["nope"]),
+                n.inputs.on_wrench(wrench_msg(rng.choice(NAMES[:4] + ["nope"]),
                                         tuple(rng.uniform(-300, 300) for _ in range(3)), (0.0, 0.0, 0.0)))
             elif r < 0.3:
-                n._on_actuators(actuators_msg([rng.uniform(-50, 50) for _ in range(rng.choice([6, 6, 6, 5]))]))
-            n._tick()
+                n.inputs.on_actuators(actuators_msg([rng.uniform(-50, 50) for _ in range(rng.choice([6, 6, 6, 5]))]))
+            n.tick()
             time.sleep(rng.choice([0.0, 0.001, 0.004]))
     finally:
         close_in_process_sim(n)
@@ -445,7 +450,7 @@ def test_a_scene_that_blows_up_by_itself_faults_at_startup_with_its_bag_finished
     n = in_process_sim(path, 156, record=str(tmp_path / "bag"))
     try:
         run_for(n, 2.0)
-        assert "blew up at step 4" in n.fault and n.world.state.step == 3 and n.recorder is None
+        assert "blew up at step 4" in n.fault and world_of(n).state.step == 3 and not n.recording.active
     finally:
         close_in_process_sim(n)
     assert "blew up at step 4" in Bag(tmp_path / "bag").info["fault"]

@@ -42,7 +42,7 @@ def test_falling_behind_drops_the_backlog():
 def test_a_late_tick_is_caught_up_not_dropped():
     """The node's slack (MAX_LAG of wall time): one tick 60 ms late (a big publication) costs no
     simulated time when the simulation is fast enough to catch up (here 3 steps per 10 ms tick)."""
-    from atom_previz.ros.node import MAX_LAG
+    from atom_previz.ros.stepper import MAX_LAG
 
     dt = 0.01
     s = Schedule(dt=dt, real_time_factor=1.0, now=0.0)

@@ -154,3 +154,93 @@ class WorldRecorder:
 
     def close(self) -> dict | None:
         return self.recorder.close()
+
+
+class Recording:
+    """The sim node's bag: parameter `record` (a folder; "" records nothing, and every call is a no-op), one
+    bag per episode (after each ~/reset, `record`.reset<n>). A fault finishes the bag with the fault in its
+    metadata; the next ~/reset starts the next episode's. An I/O error is reported once, and the simulation
+    goes on without recording."""
+
+    def __init__(self, world, directory: str, *, rate: float, namespace: str, frame_id: str, bonds: bool,
+                 info: dict, values, log_info, log_error):
+        self.world, self.directory, self.rate = world, directory, rate
+        self.values = values  # () -> the /diagnostics keywords a recorded state carries
+        self.namespace, self.frame_id, self.bonds, self.info = namespace, frame_id, bonds, info
+        self.log_info, self.log_error = log_info, log_error
+        self.bag: WorldRecorder | None = None  # the episode's bag while it records
+        self.episode = 0
+        self._finished = False  # a fault finished the episode's bag
+        self.open()
+
+    @property
+    def active(self) -> bool:
+        return self.bag is not None
+
+    def open(self) -> None:
+        """Start recording this episode (the world is at its start or where the episode begins)."""
+        if not self.directory:
+            return
+        directory = self.directory + (f".reset{self.episode}" if self.episode else "")
+        rec = WorldRecorder(self.world, directory, rate=self.rate, namespace=self.namespace, frame_id=self.frame_id,
+                            bonds=self.bonds, on_error=lambda text: self.log_error(f"recording: {text}"),
+                            info=self.info)
+        if rec.ok:
+            self.bag = rec
+            self.log_info(f"recording into {directory} at {self.rate:g} Hz of simulation time")
+            self.state()
+
+    def steps_until_due(self) -> float:
+        """Steps to the next recorded state (a batch stops there); inf when not recording."""
+        return self.bag.steps_until_due() if self.bag is not None else math.inf
+
+    def state(self) -> None:
+        """Record the world's state when a record tick is due."""
+        rec = self.bag
+        if rec is None:
+            return
+        if not rec.ok:  # an I/O error was reported; the simulation goes on without recording
+            self.bag = None
+            return
+        if rec.due():
+            rec.record_state(**self.values())
+
+    def command(self, key: str, msg) -> None:
+        """A command received (accepted or not), at the current simulation time."""
+        if self.bag is not None:
+            self.bag.record_command(key, msg)
+
+    def note(self, extra: dict) -> None:
+        """Keys for the bag's `atom_previz` metadata (e.g. command_rules_changed_at)."""
+        if self.bag is not None:
+            self.bag.add_info(extra)
+
+    def fault(self, extra: dict) -> None:
+        """A fault: the bag is finished with `extra` (the fault, its kind, step and time) in its metadata."""
+        if self.bag is not None:
+            self.bag.add_info(extra)
+            self.close()
+            self._finished = True
+
+    def reset(self, restart) -> None:
+        """~/reset: `restart()` takes the world back to the scene's start; time restarts, so a new bag (the next
+        episode) when one was recording or a fault finished it."""
+        new = self.bag is not None or self._finished
+        if new:
+            self.close()
+            self._finished = False
+            self.episode += 1
+        restart()
+        if new:
+            self.open()
+
+    def close(self) -> None:
+        """Finish the bag (its last state recorded); a line says how many messages it holds."""
+        rec, self.bag = self.bag, None
+        if rec is None:
+            return
+        if rec.ok and rec.last_step != self.world.state.step:
+            rec.record_state()
+        meta = rec.close()
+        if meta is not None:
+            self.log_info(f"bag {rec.recorder.directory} closed: {meta['message_count']} messages")
