@@ -12,7 +12,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from atom_previz.control import MLP, PushTask  # noqa: E402
-from atom_previz.engine.scene import packaged_file  # noqa: E402
+from atom_previz.engine.resources import packaged_file  # noqa: E402
 
 
 def main():

@@ -67,13 +67,14 @@ def _component_bonds(c: dict, start: int) -> set:
 
 def _plain(path) -> dict:
     """The scene's YAML; a scene with parts written out as plain components (leaf names, positions)."""
-    from atom_previz.engine import parts, scene
+    from atom_previz.engine import parts
+    from atom_previz.engine.sizes import MAX_ATOMS
+    from atom_previz.engine.validate import Context
 
     data = yaml.safe_load(open(path))
     if not parts.uses_parts(data):
         return data
-    return parts.expand(scene._Ctx(str(path)), data, load_part=scene._read_part, context=scene._Ctx,
-                        generate=scene._generate, max_atoms=scene.MAX_ATOMS).data
+    return parts.expand(Context(str(path)), data, max_atoms=MAX_ATOMS).data
 
 
 def brute_pairs(path) -> list:

@@ -159,7 +159,7 @@ def rpy_4x4(r, p, y, t):
 
 
 def test_packaged_pebble_mesh_loads(tmp_path):
-    from atom_previz.engine.scene import packaged_file
+    from atom_previz.engine.resources import packaged_file
 
     pebble = packaged_file("meshes/pebble.stl")
     assert pebble is not None

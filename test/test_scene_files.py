@@ -11,7 +11,7 @@ from test_scene_loader import FIELDS, assert_same_model
 
 from atom_previz.engine import SceneError, World, load_scene
 from atom_previz.engine import scene as scene_mod
-from atom_previz.engine.scene import packaged_scenes
+from atom_previz.engine.resources import packaged_scenes
 from atom_previz.engine.scene_files import save_scene
 
 ROOT = Path(__file__).resolve().parent.parent

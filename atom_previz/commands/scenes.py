@@ -7,7 +7,7 @@ def add_arguments(p) -> None:
 
 
 def main(args) -> int:
-    from atom_previz.engine.scene import SceneError, load_scene, packaged_scenes
+    from atom_previz.engine import SceneError, load_scene, packaged_scenes
 
     for name, path in packaged_scenes().items():
         try:

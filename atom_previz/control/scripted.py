@@ -35,7 +35,7 @@ class ScriptError(ValueError):
 
 def resolve_script(spec: str) -> Path:
     """A script file path, or a packaged controller's name (config/controllers/NAME.yaml)."""
-    from atom_previz.engine.scene import packaged_file
+    from atom_previz.engine.resources import packaged_file
 
     p = Path(spec)
     if p.is_file():

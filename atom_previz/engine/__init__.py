@@ -5,8 +5,10 @@ scripts, the tests' conftest, the study's workers)."""
 
 
 from .model import BOND_LAWS, INTEGRATORS, Actuator, Component, Model
-from .scene import SceneError, build_model, load_scene, load_scene_text, packaged_scenes, resolve_scene
+from .resources import packaged_scenes, resolve_scene
+from .scene import build_model, load_scene, load_scene_text
 from .state import Control, State
+from .validate import SceneError
 from .world import SimulationError, World
 
 __all__ = ["BOND_LAWS", "INTEGRATORS", "Actuator", "Component", "Model", "SceneError", "build_model",

@@ -149,3 +149,14 @@ class Model:
             mask.setflags(write=False)
             self._cache["collidable"] = mask
         return self._cache["collidable"]
+
+
+def csr_rows(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
+    """Sort (row, col) entries into CSR rows sorted by col; values follow their entry."""
+    order = np.lexsort((cols, rows))
+    rows = rows[order]
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(start, rows + 1, 1)
+    np.cumsum(start, out=start)
+    return (start, np.ascontiguousarray(cols[order], dtype=np.int64),
+            *(np.ascontiguousarray(val[order]) for val in values))

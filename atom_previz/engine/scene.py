@@ -10,22 +10,19 @@ Every user mistake raises SceneError with one line: "FILE: key.path: what".
 """
 from __future__ import annotations
 
-import itertools
-import math
 import os
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from . import neighbors, scene_files, scene_yaml, sizes
+from . import geometry, neighbors, scene_files, sizes, validate
 from .parts import expand as expand_parts
+from .resources import parse_scene_text, resolve_scene
+from .sizes import MAX_ATOMS, MAX_BONDS, MAX_COORD
+from .validate import Context, SceneError
 from .model import (BOND_LAWS, INTEGRATORS, RULE_ALL, RULE_EXCEPT_BONDED, RULE_NONE, Actuator,
-                    Component, Model)
+                    Component, Model, csr_rows)
 
-MAX_ATOMS = 20_000_000
-MAX_BONDS = 50_000_000
-MAX_COORD = 1e9  # |coordinate| limit at load: keeps cell grids and distances far from overflow
 COINCIDENT = 1e-9  # atoms closer than this that bond or collide are refused (Eq. 3/4 divide by |d|^2)
 
 COMMON_KEYS = {"name", "description", "tau", "dt", "integrator", "steps", "bond_law", "gravity",
@@ -36,71 +33,6 @@ COMPONENTS_KEYS = COMMON_KEYS | {"components", "collide", "links"}
 COMPONENT_KEYS = {"name", "string", "block", "positions", "velocity", "atom_velocities", "damping",
                   "bonds", "self_collision", "actuators"}
 
-
-class SceneError(ValueError):
-    """A user error in a scene: the message is one line naming file and key."""
-
-
-# --------------------------------------------------------------------------- YAML
-def _yaml_error(source: str, e: Exception) -> SceneError:
-    mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
-    where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
-    problem = getattr(e, "problem", None) or str(e)
-    return SceneError(f"{source}: not valid YAML{where}: {' '.join(str(problem).split())}")
-
-
-# --------------------------------------------------------------------------- lookup
-def config_dirs() -> list[Path]:
-    """The package's config/ folders: the source tree's, then installed share/ ones."""
-    import sys
-
-    here = Path(__file__).resolve().parent.parent  # .../atom_previz
-    dirs = [here.parent / "config"]
-    # ament_python install: <prefix>/lib/pythonX.Y/site-packages/atom_previz
-    dirs += [parent / "share" / "atom_previz" / "config" for parent in here.parents]
-    dirs += [Path(prefix) / "share" / "atom_previz" / "config"
-             for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if prefix]
-    dirs.append(Path(sys.prefix) / "share" / "atom_previz" / "config")
-    out = []
-    for d in dirs:
-        if d not in out and d.is_dir():
-            out.append(d)
-    return out
-
-
-def scene_dirs() -> list[Path]:
-    """Where packaged scenes live: config/scenes of config_dirs()."""
-    return [d / "scenes" for d in config_dirs() if (d / "scenes").is_dir()]
-
-
-def packaged_file(relative: str) -> Path | None:
-    """A packaged config file (e.g. 'controllers/pusher_mlp.json'), or None."""
-    for d in config_dirs():
-        if (d / relative).is_file():
-            return d / relative
-    return None
-
-
-def packaged_scenes() -> dict[str, Path]:
-    """Packaged scene name -> file, from the first directory that has it."""
-    found: dict[str, Path] = {}
-    for d in scene_dirs():
-        for f in sorted(d.glob("*.yaml")):
-            found.setdefault(f.stem, f)
-    return found
-
-
-def resolve_scene(spec: str) -> Path:
-    """A path to a scene file, or a packaged scene's name."""
-    p = Path(spec)
-    if p.is_file():
-        return p
-    scenes = packaged_scenes()
-    name = p.stem if p.suffix in (".yaml", ".yml") and not p.parent.parts else spec
-    if name in scenes:
-        return scenes[name]
-    known = ", ".join(sorted(scenes)) or "none found"
-    raise SceneError(f"{spec}: no such scene file or packaged scene (packaged: {known})")
 
 
 def load_scene(spec: str | os.PathLike) -> Model:
@@ -113,199 +45,49 @@ def load_scene(spec: str | os.PathLike) -> Model:
     return load_scene_text(text, str(path), base=path.parent)
 
 
-def parse_scene_text(text: str, source: str = "<scene>", c: bool = True, rows: bool = True):
-    """Scene YAML -> plain data (scene_yaml.parse); c / rows pick its fast layers (same result)."""
-    try:
-        return scene_yaml.parse(text, c=c, rows=rows)
-    except yaml.YAMLError as e:
-        raise _yaml_error(source, e) from None
-    except RecursionError:
-        raise SceneError(f"{source}: not valid YAML: nested too deeply") from None
-
-
 def load_scene_text(text: str, source: str = "<scene>", base: str | os.PathLike | None = None) -> Model:
     """A scene from its YAML text; `{file: ...}` arrays resolve relative to base (default: the working folder),
     parts (`use:`) and meshes relative to base too (default: source's folder)."""
     return build_model(parse_scene_text(text, source), source, base=base)
 
 
-# --------------------------------------------------------------------------- validation
-class _Ctx:
-    """Where in the scene a value comes from, for one-line errors."""
-
-    def __init__(self, source: str, path: str = ""):
-        self.source = source
-        self.path = path
-
-    def at(self, key) -> "_Ctx":
-        if isinstance(key, int):
-            return _Ctx(self.source, f"{self.path}[{key}]")
-        return _Ctx(self.source, f"{self.path}.{key}" if self.path else str(key))
-
-    def error(self, msg: str) -> SceneError:
-        where = self.path or "(top level)"
-        return SceneError(f"{self.source}: {where}: {msg}")
-
-
-def _kind(v) -> str:
-    if v is None:
-        return "nothing"
-    if isinstance(v, bool):
-        return "a boolean"
-    if isinstance(v, (int, float)):
-        return "a number"
-    if isinstance(v, str):
-        return "a string"
-    if isinstance(v, list):
-        return "a list"
-    if isinstance(v, dict):
-        return "a mapping"
-    return type(v).__name__
-
-
-def _mapping(ctx: _Ctx, v, allowed: set[str]) -> dict:
-    if not isinstance(v, dict):
-        raise ctx.error(f"must be a mapping, got {_kind(v)}")
-    for k in v:
-        if not isinstance(k, str):
-            raise ctx.error(f"keys must be strings, got {k!r}")
-        if k not in allowed:
-            raise ctx.at(k).error(f"unknown key (allowed here: {', '.join(sorted(allowed))})")
-    return v
-
-
-def _number(ctx: _Ctx, v, lo=None, hi=None, lo_open=False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ctx.error(f"must be a number, got {_kind(v)}")
-    try:
-        f = float(v)
-    except OverflowError:  # an integer beyond float range
-        raise ctx.error(f"must be finite, got {v!r}") from None
-    if not math.isfinite(f):
-        raise ctx.error(f"must be finite, got {v!r}")
-    if lo is not None and (f < lo or (lo_open and f == lo)):
-        raise ctx.error(f"must be {'>' if lo_open else '>='} {lo:g}, got {v!r}")
-    if hi is not None and f > hi:
-        raise ctx.error(f"must be <= {hi:g}, got {v!r}")
-    return f
-
-
-def _integer(ctx: _Ctx, v, lo=None, hi=None) -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        if isinstance(v, float) and v.is_integer() and math.isfinite(v):
-            v = int(v)
-        else:
-            raise ctx.error(f"must be an integer, got {_kind(v) if not isinstance(v, float) else repr(v)}")
-    if lo is not None and v < lo:
-        raise ctx.error(f"must be >= {lo}, got {v}")
-    if hi is not None and v > hi:
-        raise ctx.error(f"must be <= {hi}, got {v}")
-    return int(v)
-
-
-def _choice(ctx: _Ctx, v, choices) -> str:
-    if not isinstance(v, str) or v not in choices:
-        raise ctx.error(f"must be one of {', '.join(choices)}, got {v!r}")
-    return v
-
-
-def _string(ctx: _Ctx, v) -> str:
-    if not isinstance(v, str):
-        raise ctx.error(f"must be a string, got {_kind(v)}")
-    return v
-
-
-def _vec3(ctx: _Ctx, v) -> np.ndarray:
-    if not isinstance(v, list) or len(v) != 3:
-        got = _kind(v) if not isinstance(v, list) else f"{len(v)} items"
-        raise ctx.error(f"must be a list of 3 numbers [x, y, z], got {got}")
-    return np.array([_number(ctx.at(i), c) for i, c in enumerate(v)])
-
-
-def _vec3_list(ctx: _Ctx, v, n=None) -> np.ndarray:
-    if not isinstance(v, list):
-        raise ctx.error(f"must be a list of [x, y, z] triples, got {_kind(v)}")
-    if n is not None and len(v) != n:
-        raise ctx.error(f"must have one entry per atom ({n}), got {len(v)}")
-    if len(v) > MAX_ATOMS:
-        raise ctx.error(f"too many entries ({len(v)}; at most {MAX_ATOMS})")
-    try:  # numpy reads numbers (and, as it always has here, numeric strings such as YAML 1.1's 1e5)
-        arr = np.array(v, dtype=np.float64)
-        if arr.shape == (len(v), 3) and np.isfinite(arr).all() and \
-                bool not in set(map(type, itertools.chain.from_iterable(v))):
-            return arr.reshape(len(v), 3)
-    except (TypeError, ValueError, OverflowError):
-        pass
-    for i, row in enumerate(v):  # slow path only to name the bad entry
-        _vec3(ctx.at(i), row)
-    return np.array(v, dtype=np.float64).reshape(len(v), 3)
-
-
-def _number_rows(v: list, width: int) -> np.ndarray | None:
-    """A list of `width`-number lists (int or float, no bool or string) as a float64 (len, width) array, or None."""
-    if not (set(map(type, v)) <= {list} and set(map(len, v)) <= {width}
-            and set(map(type, itertools.chain.from_iterable(v))) <= {int, float}):
-        return None
-    try:
-        return np.array(v, dtype=np.float64).reshape(len(v), width)
-    except OverflowError:  # an integer beyond float range: the entry-by-entry path names it
-        return None
-
-
-def _index(ctx: _Ctx, v, n: int, allow_negative=False) -> int:
-    i = _integer(ctx, v)
-    if allow_negative and -n <= i < 0:
-        return i + n
-    if not 0 <= i < n:
-        raise ctx.error(f"atom index {i} out of range (0..{n - 1})")
-    return i
-
-
-def _index_list(ctx: _Ctx, v, n: int, allow_negative=False) -> np.ndarray:
-    if v == "all":
-        return np.arange(n, dtype=np.int64)
-    if not isinstance(v, list) or not v:
-        raise ctx.error(f"must be a non-empty list of atom indices or 'all', got {_kind(v)}")
-    if set(map(type, v)) == {int} and (-n if allow_negative else 0) <= min(v) and max(v) < n:
-        idx = np.array(v, dtype=np.int64)
-        return idx + n * (idx < 0)
-    return np.array([_index(ctx.at(i), a, n, allow_negative) for i, a in enumerate(v)], dtype=np.int64)
 
 
 # --------------------------------------------------------------------------- building
+
+
 def build_model(data, source: str = "<scene>", base: str | os.PathLike | None = None) -> Model:
     """Validate a parsed scene (dict) and build its Model; `{file: ...}` arrays are read from base."""
-    top = _Ctx(source)
+    top = validate.Context(source)
     if not isinstance(data, dict):
-        raise top.error(f"a scene must be a mapping of keys, got {_kind(data)}")
+        raise top.error(f"a scene must be a mapping of keys, got {validate.kind(data)}")
     if "components" in data and "atoms" in data:
         raise top.error("use either 'atoms' (explicit form) or 'components', not both")
-    expansion = expand_parts(top, data, load_part=_read_part, context=_Ctx, generate=_generate, max_atoms=MAX_ATOMS,
-                             base=base)
+    expansion = expand_parts(top, data, max_atoms=MAX_ATOMS, base=base)
     data = expansion.data  # use / pose / shape / mesh / fixed / planes written out as plain components
     if "components" in data:
-        _mapping(top, data, COMPONENTS_KEYS)
+        validate.mapping(top, data, COMPONENTS_KEYS)
         parts = _components_form(top, data, expansion.where, base)
     elif "atoms" in data:
-        _mapping(top, data, EXPLICIT_KEYS)
+        validate.mapping(top, data, EXPLICIT_KEYS)
         parts = _explicit_form(top, data, base)
     else:
         raise top.error("a scene needs 'atoms' (explicit form) or 'components'")
 
-    tau = _number(top.at("tau"), data.get("tau", 0.01), lo=0.0, lo_open=True)
-    dt = _number(top.at("dt"), data.get("dt", tau), lo=0.0, lo_open=True)
-    integrator = _choice(top.at("integrator"), data.get("integrator", "symplectic_euler"), INTEGRATORS)
-    steps = _integer(top.at("steps"), data.get("steps", 1000), lo=0, hi=10**12)
-    gravity = _vec3(top.at("gravity"), data.get("gravity", [0.0, 0.0, 0.0]))
-    max_speed = _number(top.at("max_speed"), data.get("max_speed", 1.0e3), lo=0.0, lo_open=True)
+    tau = validate.number(top.at("tau"), data.get("tau", 0.01), lo=0.0, lo_open=True)
+    dt = validate.number(top.at("dt"), data.get("dt", tau), lo=0.0, lo_open=True)
+    integrator = validate.choice(top.at("integrator"), data.get("integrator", "symplectic_euler"), INTEGRATORS)
+    steps = validate.integer(top.at("steps"), data.get("steps", 1000), lo=0, hi=10**12)
+    gravity = validate.vec3(top.at("gravity"), data.get("gravity", [0.0, 0.0, 0.0]))
+    max_speed = validate.number(top.at("max_speed"), data.get("max_speed", 1.0e3), lo=0.0, lo_open=True)
     skin_auto = data.get("skin") == "auto"  # each list build picks the skin (neighbors.auto_skin)
     if isinstance(data.get("skin"), str) and not skin_auto:
         raise top.at("skin").error(f"must be a number or auto, got {data['skin']!r}")
-    skin = 0.4 if skin_auto else _number(top.at("skin"), data.get("skin", 0.4), lo=0.0, lo_open=True, hi=100.0)
-    name = _string(top.at("name"), data.get("name", Path(source).stem))
-    start_step = _integer(top.at("step"), data.get("step", 0), lo=0, hi=10**15)
-    start_time = _number(top.at("time"), data.get("time", 0.0))
-    description = _string(top.at("description"), data.get("description", ""))
+    skin = 0.4 if skin_auto else validate.number(top.at("skin"), data.get("skin", 0.4), lo=0.0, lo_open=True, hi=100.0)
+    name = validate.string(top.at("name"), data.get("name", Path(source).stem))
+    start_step = validate.integer(top.at("step"), data.get("step", 0), lo=0, hi=10**15)
+    start_time = validate.number(top.at("time"), data.get("time", 0.0))
+    description = validate.string(top.at("description"), data.get("description", ""))
 
     x0 = parts["x0"]
     far = np.flatnonzero(np.abs(x0).max(axis=1) > MAX_COORD)
@@ -331,13 +113,9 @@ def build_model(data, source: str = "<scene>", base: str | os.PathLike | None = 
     for arr in (model.bonds, model.bond_law, model.group, model.group_index, model.rule, model.self_gap,
                 model.pairs, model.gravity, model.fixed, model.plane_point, model.plane_normal):
         arr.setflags(write=False)
-    _check_singularities(model, top, parts.get("bond_ctx", top.at("bonds")))
+    _check_singularities(model, parts.get("bond_ctx", top.at("bonds")),
+                         top.at("components" if "components" in data else "collisions"))
     return model
-
-
-def _read_part(path: Path):
-    """A part file's parsed YAML (parts.expand reads `use:` files through this)."""
-    return parse_scene_text(path.read_text(), str(path))
 
 
 def _fixed_atoms(fixed, components) -> np.ndarray | None:
@@ -347,11 +125,11 @@ def _fixed_atoms(fixed, components) -> np.ndarray | None:
     return np.repeat(np.array(fixed, dtype=bool), [c.count for c in components])
 
 
-def _bond_law_code(ctx: _Ctx, v) -> int:
-    return BOND_LAWS.index(_choice(ctx, v, BOND_LAWS))
+def _bond_law_code(ctx: Context, v) -> int:
+    return BOND_LAWS.index(validate.choice(ctx, v, BOND_LAWS))
 
 
-def _explicit_form(top: _Ctx, data: dict, base) -> dict:
+def _explicit_form(top: Context, data: dict, base) -> dict:
     actx = top.at("atoms")
     atoms = data["atoms"]
     file_damping = None
@@ -360,33 +138,33 @@ def _explicit_form(top: _Ctx, data: dict, base) -> dict:
             "positions": (scene_files.FLOAT, (3,), True), "velocities": (scene_files.FLOAT, (3,), False),
             "damping": (scene_files.FLOAT, (), False), "forces": (scene_files.FLOAT, (3,), False)}, MAX_ATOMS)
         fctx = actx.at("file")
-        x0 = _finite_rows(fctx, fname, "positions", arrays["positions"])
+        x0 = validate.finite_rows(fctx, fname, "positions", arrays["positions"])
         pctx = fctx
         n = x0.shape[0]
         if n == 0:
             raise fctx.error(f"{fname}: positions has no rows: a scene needs at least one atom")
-        v0 = _finite_rows(fctx, fname, "velocities", arrays["velocities"]) if "velocities" in arrays \
+        v0 = validate.finite_rows(fctx, fname, "velocities", arrays["velocities"]) if "velocities" in arrays \
             else np.zeros((n, 3))
-        force0 = _finite_rows(fctx, fname, "forces", arrays["forces"]) if "forces" in arrays else None
+        force0 = validate.finite_rows(fctx, fname, "forces", arrays["forces"]) if "forces" in arrays else None
         if "damping" in arrays:
             if "damping" in data:
                 raise top.at("damping").error(f"given twice: here and as an array in {fname}")
-            file_damping = _finite_rows(fctx, fname, "damping", arrays["damping"])
-            bad = scene_files.first_bad_row((file_damping >= 0) & (file_damping <= 1))
+            file_damping = validate.finite_rows(fctx, fname, "damping", arrays["damping"])
+            bad = validate.first_bad_row((file_damping >= 0) & (file_damping <= 1))
             if bad >= 0:
                 raise fctx.error(f"{fname}: damping[{bad}]: must be in [0, 1], got {file_damping[bad]!r}")
     else:
-        atoms = _mapping(actx, atoms, {"positions", "velocities", "forces", "file"})
+        atoms = validate.mapping(actx, atoms, {"positions", "velocities", "forces", "file"})
         if "positions" not in atoms:
             raise actx.at("positions").error("required: a list of [x, y, z] (or atoms: {file: NAME.npz})")
         pctx = actx.at("positions")
-        x0 = _vec3_list(pctx, atoms["positions"])
+        x0 = validate.vec3_list(pctx, atoms["positions"])
         n = x0.shape[0]
         if n == 0:
             raise actx.at("positions").error("a scene needs at least one atom")
-        v0 = _vec3_list(actx.at("velocities"), atoms["velocities"], n) if "velocities" in atoms \
+        v0 = validate.vec3_list(actx.at("velocities"), atoms["velocities"], n) if "velocities" in atoms \
             else np.zeros((n, 3))
-        force0 = _vec3_list(actx.at("forces"), atoms["forces"], n) if "forces" in atoms else None
+        force0 = validate.vec3_list(actx.at("forces"), atoms["forces"], n) if "forces" in atoms else None
 
     law = _bond_law_code(top.at("bond_law"), data.get("bond_law", "nonlinear"))
     bctx = top.at("bonds")
@@ -412,45 +190,45 @@ def _explicit_form(top: _Ctx, data: dict, base) -> dict:
     elif isinstance(coll, dict):
         components, group, group_index, rule, self_gap, pairs = _file_collisions(cctx, coll, base, n)
     else:
-        raise cctx.error(f"must be 'all' or a list of [i, k] pairs (or {{file: NAME.npz}}), got {_kind(coll)}")
+        raise cctx.error(f"must be 'all' or a list of [i, k] pairs (or {{file: NAME.npz}}), got {validate.kind(coll)}")
 
     actuators = []
     if "actuators" in data:
         uctx = top.at("actuators")
         acts = data["actuators"]
         if not isinstance(acts, dict):
-            raise uctx.error(f"must be a mapping of name: [atom indices], got {_kind(acts)}")
+            raise uctx.error(f"must be a mapping of name: [atom indices], got {validate.kind(acts)}")
         for name, idx in acts.items():
             if not isinstance(name, str) or not name:
                 raise uctx.error(f"actuator names must be non-empty strings, got {name!r}")
             home = None
             if isinstance(idx, dict):  # {atoms: [...], home: [x, y, z]}: a saved run keeps its controller's origin
-                _mapping(uctx.at(name), idx, {"atoms", "home"})
+                validate.mapping(uctx.at(name), idx, {"atoms", "home"})
                 if "atoms" not in idx:
                     raise uctx.at(name).at("atoms").error("required: a list of atom indices")
-                home = _vec3(uctx.at(name).at("home"), idx["home"]) if "home" in idx else None
+                home = validate.vec3(uctx.at(name).at("home"), idx["home"]) if "home" in idx else None
                 idx = idx["atoms"]
-                actuators.append(Actuator(name, _index_list(uctx.at(name).at("atoms"), idx, n), home))
+                actuators.append(Actuator(name, validate.index_list(uctx.at(name).at("atoms"), idx, n), home))
             else:
-                actuators.append(Actuator(name, _index_list(uctx.at(name), idx, n)))
+                actuators.append(Actuator(name, validate.index_list(uctx.at(name), idx, n)))
     fixed = None
     if "fixed" in data:
         fixed = np.zeros(n, dtype=bool)
         if not isinstance(data["fixed"], list):
-            raise top.at("fixed").error(f"must be a list of atom indices, got {_kind(data['fixed'])}")
-        fixed[_index_list(top.at("fixed"), data["fixed"], n)] = True
+            raise top.at("fixed").error(f"must be a list of atom indices, got {validate.kind(data['fixed'])}")
+        fixed[validate.index_list(top.at("fixed"), data["fixed"], n)] = True
     return dict(x0=x0, v0=v0, bonds=bonds, bond_rest=rest, bond_law=laws, damping=damping, group=group,
                 group_index=group_index, rule=rule, self_gap=self_gap, pairs=pairs, components=components,
                 actuators=actuators, bond_ctx=bctx, atoms_ctx=pctx, fixed=fixed, force0=force0)
 
 
-def _bond_list(bctx: _Ctx, raw, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _bond_list(bctx: Context, raw, n: int) -> tuple[np.ndarray, np.ndarray]:
     """bonds: [[i, k, r], ...] -> (B, 2) int64 indices, (B,) rest lengths; checked as arrays, named entry by entry."""
     if not isinstance(raw, list):
-        raise bctx.error(f"must be a list of [i, k, r] or {{file: NAME.npz}}, got {_kind(raw)}")
+        raise bctx.error(f"must be a list of [i, k, r] or {{file: NAME.npz}}, got {validate.kind(raw)}")
     if len(raw) > MAX_BONDS:
         raise bctx.error(f"too many bonds ({len(raw)}; at most {MAX_BONDS})")
-    a = _number_rows(raw, 3)
+    a = validate.number_rows(raw, 3)
     if a is not None:
         ik, r = a[:, :2], a[:, 2]
         if (np.isfinite(a).all() and (ik == np.floor(ik)).all() and (ik >= 0).all() and (ik < n).all()
@@ -462,18 +240,18 @@ def _bond_list(bctx: _Ctx, raw, n: int) -> tuple[np.ndarray, np.ndarray]:
         ectx = bctx.at(b)
         if not isinstance(entry, list) or len(entry) != 3:
             raise ectx.error("must be [i, k, r]: two atom indices and a rest length")
-        i = _index(ectx.at(0), entry[0], n)
-        k = _index(ectx.at(1), entry[1], n)
+        i = validate.index(ectx.at(0), entry[0], n)
+        k = validate.index(ectx.at(1), entry[1], n)
         if i == k:
             raise ectx.error(f"an atom cannot bond to itself (atom {i})")
         bonds[b] = i, k
-        rest[b] = _number(ectx.at(2), entry[2], lo=0.0)
+        rest[b] = validate.number(ectx.at(2), entry[2], lo=0.0)
     return bonds, rest
 
 
-def _pair_list(cctx: _Ctx, coll: list, n: int) -> np.ndarray:
+def _pair_list(cctx: Context, coll: list, n: int) -> np.ndarray:
     """collisions: [[i, k], ...] -> (P, 2) int64; checked as an array, named entry by entry."""
-    a = _number_rows(coll, 2)
+    a = validate.number_rows(coll, 2)
     if a is not None and np.isfinite(a).all() and (a == np.floor(a)).all() and (a >= 0).all() and (a < n).all() \
             and (a[:, 0] != a[:, 1]).all():
         return a.astype(np.int64)
@@ -482,53 +260,39 @@ def _pair_list(cctx: _Ctx, coll: list, n: int) -> np.ndarray:
         ectx = cctx.at(p)
         if not isinstance(entry, list) or len(entry) != 2:
             raise ectx.error("must be [i, k]: two atom indices")
-        i = _index(ectx.at(0), entry[0], n)
-        k = _index(ectx.at(1), entry[1], n)
+        i = validate.index(ectx.at(0), entry[0], n)
+        k = validate.index(ectx.at(1), entry[1], n)
         if i == k:
             raise ectx.error(f"an atom cannot collide with itself (atom {i})")
         pairs[p] = i, k
     return pairs
 
 
-def _finite_rows(fctx: _Ctx, fname: str, key: str, a: np.ndarray) -> np.ndarray:
-    bad = scene_files.first_bad_row(np.isfinite(a))
-    if bad >= 0:
-        raise fctx.error(f"{fname}: {key}[{bad}]: must be finite, got {a[bad].tolist()}")
-    return a
-
-
-def _indices_in_range(fctx: _Ctx, fname: str, key: str, a: np.ndarray, n: int) -> np.ndarray:
-    bad = scene_files.first_bad_row((a >= 0) & (a < n))
-    if bad >= 0:
-        raise fctx.error(f"{fname}: {key}[{bad}]: atom index {a[bad].tolist()} out of range (0..{n - 1})")
-    return a.astype(np.int64)
-
-
-def _file_bonds(bctx: _Ctx, spec, base, n: int, law: int):
+def _file_bonds(bctx: Context, spec, base, n: int, law: int):
     """bonds: {file: NAME.npz} with arrays i, k (integers), rest and optional law (0 nonlinear, 1 linear)."""
     arrays, fname = scene_files.read_arrays(bctx, spec, base, {
         "i": (scene_files.INT, (), True), "k": (scene_files.INT, (), True), "rest": (scene_files.FLOAT, (), True),
         "law": (scene_files.INT, (), False)}, MAX_BONDS)
     fctx = bctx.at("file")
-    i = _indices_in_range(fctx, fname, "i", arrays["i"], n)
-    k = _indices_in_range(fctx, fname, "k", arrays["k"], n)
-    bad = scene_files.first_bad_row(i != k)
+    i = validate.indices_in_range(fctx, fname, "i", arrays["i"], n)
+    k = validate.indices_in_range(fctx, fname, "k", arrays["k"], n)
+    bad = validate.first_bad_row(i != k)
     if bad >= 0:
         raise fctx.error(f"{fname}: bond {bad}: an atom cannot bond to itself (atom {int(i[bad])})")
-    rest = _finite_rows(fctx, fname, "rest", arrays["rest"])
-    bad = scene_files.first_bad_row(rest >= 0)
+    rest = validate.finite_rows(fctx, fname, "rest", arrays["rest"])
+    bad = validate.first_bad_row(rest >= 0)
     if bad >= 0:
         raise fctx.error(f"{fname}: rest[{bad}]: must be >= 0, got {rest[bad]!r}")
     laws = np.full(i.shape[0], law, dtype=np.int8)
     if "law" in arrays:
-        bad = scene_files.first_bad_row((arrays["law"] >= 0) & (arrays["law"] < len(BOND_LAWS)))
+        bad = validate.first_bad_row((arrays["law"] >= 0) & (arrays["law"] < len(BOND_LAWS)))
         if bad >= 0:
             raise fctx.error(f"{fname}: law[{bad}]: must be 0 (nonlinear) or 1 (linear), got {arrays['law'][bad]}")
         laws = arrays["law"].astype(np.int8)
     return np.stack([i, k], axis=1), rest, laws, fctx
 
 
-def _file_collisions(cctx: _Ctx, spec, base, n: int):
+def _file_collisions(cctx: Context, spec, base, n: int):
     """collisions: {file: NAME.npz}: components (names, stop), their rule matrix, self_gap, declared pairs."""
     arrays, fname = scene_files.read_arrays(cctx, spec, base, {
         "names": (scene_files.TEXT, (), True), "stop": (scene_files.INT, (), True),
@@ -547,8 +311,8 @@ def _file_collisions(cctx: _Ctx, spec, base, n: int):
         raise fctx.error(f"{fname}: rule must be symmetric with codes 0 (none), 1 (all), 2 (except bonded)")
     if not (gap >= 1).all():
         raise fctx.error(f"{fname}: self_gap must be >= 1, got {gap.tolist()[:8]}")
-    pairs = _indices_in_range(fctx, fname, "pairs", arrays.get("pairs", np.zeros((0, 2), dtype=np.int64)), n)
-    bad = scene_files.first_bad_row(pairs[:, 0] != pairs[:, 1])
+    pairs = validate.indices_in_range(fctx, fname, "pairs", arrays.get("pairs", np.zeros((0, 2), dtype=np.int64)), n)
+    bad = validate.first_bad_row(pairs[:, 0] != pairs[:, 1])
     if bad >= 0:
         raise fctx.error(f"{fname}: pairs[{bad}]: an atom cannot collide with itself (atom {int(pairs[bad, 0])})")
     start = np.concatenate([[0], stop[:-1]]).astype(np.int64)
@@ -559,69 +323,21 @@ def _file_collisions(cctx: _Ctx, spec, base, n: int):
     return components, group, group_index, rule.astype(np.int8), gap.astype(np.int64), pairs
 
 
-def _damping(ctx: _Ctx, v, n: int) -> np.ndarray:
+def _damping(ctx: Context, v, n: int) -> np.ndarray:
     if isinstance(v, list):
         if len(v) != n:
             raise ctx.error(f"must be one number or one per atom ({n}), got {len(v)}")
-        a = _number_rows([v], n)
+        a = validate.number_rows([v], n)
         if a is not None and np.isfinite(a).all() and (a >= 0).all() and (a <= 1).all():
             return a[0].copy()
-        return np.array([_number(ctx.at(i), m, lo=0.0, hi=1.0) for i, m in enumerate(v)])
-    return np.full(n, _number(ctx, v, lo=0.0, hi=1.0))
+        return np.array([validate.number(ctx.at(i), m, lo=0.0, hi=1.0) for i, m in enumerate(v)])
+    return np.full(n, validate.number(ctx, v, lo=0.0, hi=1.0))
 
 
 # --- components form ---------------------------------------------------------
-def _generate(ctx: _Ctx, comp: dict, base=None) -> np.ndarray:
-    kinds = [k for k in ("string", "block", "positions") if k in comp]
-    if len(kinds) != 1:
-        raise ctx.error("needs exactly one of 'string', 'block' or 'positions'"
-                        + (f" (has {', '.join(kinds)})" if kinds else ""))
-    kind = kinds[0]
-    g = ctx.at(kind)
-    if kind == "positions" and isinstance(comp[kind], dict):
-        arrays, fname = scene_files.read_arrays(g, comp[kind], base, {"positions": (scene_files.FLOAT, (3,), True)},
-                                                MAX_ATOMS)
-        x = _finite_rows(g.at("file"), fname, "positions", arrays["positions"])
-        if x.shape[0] == 0:
-            raise g.at("file").error(f"{fname}: positions has no rows: a component needs at least one atom")
-        return x
-    if kind == "positions":
-        if isinstance(comp[kind], np.ndarray):  # placed by parts.expand: validated, finite, (n, 3)
-            return comp[kind]
-        x = _vec3_list(g, comp[kind])
-        if x.shape[0] == 0:
-            raise g.error("needs at least one atom")
-        return x
-    spec = comp[kind]
-    if kind == "string":
-        _mapping(g, spec, {"count", "start", "step"})
-        for key in ("count", "start", "step"):
-            if key not in spec:
-                raise g.at(key).error("required")
-        count = _integer(g.at("count"), spec["count"], lo=1, hi=MAX_ATOMS)
-        start = _vec3(g.at("start"), spec["start"])
-        step = _vec3(g.at("step"), spec["step"])
-        return start + np.arange(count)[:, None] * step
-    _mapping(g, spec, {"counts", "start", "spacing"})
-    for key in ("counts", "start", "spacing"):
-        if key not in spec:
-            raise g.at(key).error("required")
-    counts = spec["counts"]
-    if not isinstance(counts, list) or len(counts) != 3:
-        raise g.at("counts").error("must be [nx, ny, nz]")
-    nx, ny, nz = (_integer(g.at("counts").at(i), c, lo=1, hi=MAX_ATOMS) for i, c in enumerate(counts))
-    if nx * ny * nz > MAX_ATOMS:
-        raise g.at("counts").error(f"{nx * ny * nz} atoms is too many (at most {MAX_ATOMS})")
-    start = _vec3(g.at("start"), spec["start"])
-    sp = spec["spacing"]
-    spacing = np.full(3, _number(g.at("spacing"), sp, lo=0.0, lo_open=True)) if not isinstance(sp, list) \
-        else _vec3(g.at("spacing"), sp)
-    k, j, i = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
-    idx = np.stack([i.ravel(), j.ravel(), k.ravel()], axis=1)  # x fastest, then y, then z
-    return start + idx * spacing
 
 
-def _too_many_bonds(ctx: _Ctx, count: int, room: int, exact: bool, within: float | None = None) -> SceneError:
+def _too_many_bonds(ctx: Context, count: int, room: int, exact: bool, within: float | None = None) -> SceneError:
     """The refusal of a bond rule over the scene's room: the count, its memory, what would fit."""
     budget = sizes.memory_budget()
     limit = (f"at most {room} fit: the bond limit {MAX_BONDS}" if room < budget // sizes.BYTES_PER_BOND
@@ -635,7 +351,7 @@ def _too_many_bonds(ctx: _Ctx, count: int, room: int, exact: bool, within: float
                      f"other bonds; {hint}")
 
 
-def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, ordered: bool, default_law: int, room: int = MAX_BONDS):
+def _component_bonds(ctx: Context, spec, x: np.ndarray, ordered: bool, default_law: int, room: int = MAX_BONDS):
     """Bond rules of one component -> (pairs (B, 2) local indices, rest (B,), law (B,)); more than room bonds
     are refused before they are listed."""
     n = x.shape[0]
@@ -645,8 +361,9 @@ def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, ordered: bool, default_law:
     if spec == "rigid":
         spec = {"rigid": True}
     if not isinstance(spec, dict):
-        raise ctx.error(f"must be 'none', 'rigid' or a mapping with one of nearest, rigid, within; got {_kind(spec)}")
-    _mapping(ctx, spec, {"nearest", "rigid", "within", "rest", "law"})
+        raise ctx.error("must be 'none', 'rigid' or a mapping with one of nearest, rigid, within; "
+                        f"got {validate.kind(spec)}")
+    validate.mapping(ctx, spec, {"nearest", "rigid", "within", "rest", "law"})
     rules = [k for k in ("nearest", "rigid", "within") if k in spec]
     if len(rules) != 1:
         raise ctx.error("needs exactly one of nearest (k neighbours along the string), rigid (all pairs) "
@@ -656,7 +373,7 @@ def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, ordered: bool, default_law:
         if not ordered:
             raise ctx.at("nearest").error("only a 'string' or 'positions' has an order along it; "
                                           "use 'within' for a block")
-        k = _integer(ctx.at("nearest"), spec["nearest"], lo=1, hi=max(1, n - 1))
+        k = validate.integer(ctx.at("nearest"), spec["nearest"], lo=1, hi=max(1, n - 1))
         pairs = np.concatenate([np.stack([np.arange(n - j), np.arange(j, n)], axis=1) for j in range(1, k + 1)
                                 if j < n] or [none[0]])
     elif rule == "rigid":
@@ -667,21 +384,21 @@ def _component_bonds(ctx: _Ctx, spec, x: np.ndarray, ordered: bool, default_law:
         i, k = np.triu_indices(n, 1)
         pairs = np.stack([i, k], axis=1).astype(np.int64)
     else:
-        d = _number(ctx.at("within"), spec["within"], lo=0.0, lo_open=True)
+        d = validate.number(ctx.at("within"), spec["within"], lo=0.0, lo_open=True)
         try:
             pairs = neighbors.pairs_within(x, d, max_pairs=room)
         except neighbors.TooManyPairs as e:
             raise _too_many_bonds(ctx.at("within"), e.count, room, e.exact, within=d) from None
     pairs = pairs.astype(np.int64).reshape(-1, 2)
     if "rest" in spec:
-        rest = np.full(pairs.shape[0], _number(ctx.at("rest"), spec["rest"], lo=0.0))
+        rest = np.full(pairs.shape[0], validate.number(ctx.at("rest"), spec["rest"], lo=0.0))
     else:
         rest = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)
     law = _bond_law_code(ctx.at("law"), spec["law"]) if "law" in spec else default_law
     return pairs, rest, np.full(pairs.shape[0], law, dtype=np.int8)
 
 
-def _self_collision(ctx: _Ctx, spec) -> tuple[int, int]:
+def _self_collision(ctx: Context, spec) -> tuple[int, int]:
     """-> (rule code, min index gap) within one component."""
     if spec is None or spec == "none":
         return RULE_NONE, 1
@@ -690,22 +407,22 @@ def _self_collision(ctx: _Ctx, spec) -> tuple[int, int]:
     if spec == "except_bonded":
         return RULE_EXCEPT_BONDED, 1
     if isinstance(spec, dict):
-        _mapping(ctx, spec, {"min_gap", "except_bonded"})
+        validate.mapping(ctx, spec, {"min_gap", "except_bonded"})
         if "min_gap" not in spec:
             raise ctx.at("min_gap").error("required: pairs collide only when their index gap is at least this")
-        gap = _integer(ctx.at("min_gap"), spec["min_gap"], lo=1)
+        gap = validate.integer(ctx.at("min_gap"), spec["min_gap"], lo=1)
         eb = spec.get("except_bonded", False)
         if not isinstance(eb, bool):
-            raise ctx.at("except_bonded").error(f"must be true or false, got {_kind(eb)}")
+            raise ctx.at("except_bonded").error(f"must be true or false, got {validate.kind(eb)}")
         return (RULE_EXCEPT_BONDED if eb else RULE_ALL), gap
     raise ctx.error(f"must be none, all, except_bonded or {{min_gap: g}}, got {spec!r}")
 
 
-def _components_form(top: _Ctx, data: dict, where=None, base=None) -> dict:
+def _components_form(top: Context, data: dict, where=None, base=None) -> dict:
     cctx = top.at("components")
     comps = data["components"]
     if not isinstance(comps, list) or not comps:
-        raise cctx.error(f"must be a non-empty list of components, got {_kind(comps)}")
+        raise cctx.error(f"must be a non-empty list of components, got {validate.kind(comps)}")
     default_law = _bond_law_code(top.at("bond_law"), data.get("bond_law", "nonlinear"))
     xs, vs, damp, groups, gidx, bonds, rests, laws = [], [], [], [], [], [], [], []
     components, actuators, names = [], [], {}
@@ -717,27 +434,27 @@ def _components_form(top: _Ctx, data: dict, where=None, base=None) -> dict:
     offset = 0
     for c, comp in enumerate(comps):
         ctx = cctx.at(c)
-        _mapping(ctx, comp, COMPONENT_KEYS)
+        validate.mapping(ctx, comp, COMPONENT_KEYS)
         if "name" not in comp:
             raise ctx.at("name").error("required: every component has a name")
-        name = _string(ctx.at("name"), comp["name"])
+        name = validate.string(ctx.at("name"), comp["name"])
         if not name or name in names:
             raise ctx.at("name").error(f"component names must be non-empty and unique, got {name!r}")
         names[name] = c
-        ctx = _Ctx(*where[c]) if where else _Ctx(top.source, f"components[{c}]({name})")
-        x = _generate(ctx, comp, base)
+        ctx = validate.Context(*where[c]) if where else validate.Context(top.source, f"components[{c}]({name})")
+        x = geometry.plain_atoms(ctx, comp, base)
         n = x.shape[0]
         if offset + n > MAX_ATOMS:
             raise ctx.error(f"the scene has more than {MAX_ATOMS} atoms")
-        v = np.tile(_vec3(ctx.at("velocity"), comp.get("velocity", [0.0, 0.0, 0.0])), (n, 1))
+        v = np.tile(validate.vec3(ctx.at("velocity"), comp.get("velocity", [0.0, 0.0, 0.0])), (n, 1))
         if "atom_velocities" in comp:
             avctx = ctx.at("atom_velocities")
             av = comp["atom_velocities"]
             if not isinstance(av, dict):
-                raise avctx.error(f"must be a mapping of atom index: [vx, vy, vz], got {_kind(av)}")
+                raise avctx.error(f"must be a mapping of atom index: [vx, vy, vz], got {validate.kind(av)}")
             for a, vel in av.items():
-                v[_index(avctx, a, n, allow_negative=True)] = _vec3(avctx.at(str(a)), vel)
-        damp.append(np.full(n, _number(ctx.at("damping"), comp.get("damping", 0.0), lo=0.0, hi=1.0)))
+                v[validate.index(avctx, a, n, allow_negative=True)] = validate.vec3(avctx.at(str(a)), vel)
+        damp.append(np.full(n, validate.number(ctx.at("damping"), comp.get("damping", 0.0), lo=0.0, hi=1.0)))
         pairs, rest, law = _component_bonds(ctx.at("bonds"), comp.get("bonds"), x, "block" not in comp, default_law,
                                             room - sum(b.shape[0] for b in bonds))
         bonds.append(pairs + offset)
@@ -748,12 +465,12 @@ def _components_form(top: _Ctx, data: dict, where=None, base=None) -> dict:
             uctx = ctx.at("actuators")
             acts = comp["actuators"]
             if not isinstance(acts, dict):
-                raise uctx.error(f"must be a mapping of name: [atom indices] or 'all', got {_kind(acts)}")
+                raise uctx.error(f"must be a mapping of name: [atom indices] or 'all', got {validate.kind(acts)}")
             for aname, idx in acts.items():
                 if not isinstance(aname, str) or not aname:
                     raise uctx.error(f"actuator names must be non-empty strings, got {aname!r}")
                 actuators.append(Actuator(f"{name}/{aname}",
-                                          _index_list(uctx.at(aname), idx, n, allow_negative=True) + offset))
+                                          validate.index_list(uctx.at(aname), idx, n, allow_negative=True) + offset))
         xs.append(x)
         vs.append(v)
         groups.append(np.full(n, c, dtype=np.int32))
@@ -786,13 +503,14 @@ def _components_form(top: _Ctx, data: dict, where=None, base=None) -> dict:
                 raise ectx.error("use the component's self_collision for collisions within one component")
             rule[a, b] = rule[b, a] = RULE_EXCEPT_BONDED
     else:
-        raise colctx.error(f"must be 'all', 'none' or a list of [componentA, componentB], got {_kind(coll)}")
+        raise colctx.error(f"must be 'all', 'none' or a list of [componentA, componentB], got {validate.kind(coll)}")
 
     if "links" in data:
         lctx = top.at("links")
         links = data["links"]
         if not isinstance(links, list):
-            raise lctx.error(f"must be a list of [componentA, i, componentB, k] or [.., rest], got {_kind(links)}")
+            raise lctx.error("must be a list of [componentA, i, componentB, k] or [.., rest], "
+                             f"got {validate.kind(links)}")
         xall = np.concatenate(xs)
         lb, lr = [], []
         for p, entry in enumerate(links):
@@ -802,12 +520,12 @@ def _components_form(top: _Ctx, data: dict, where=None, base=None) -> dict:
             a = _component_index(ectx.at(0), entry[0], names)
             b = _component_index(ectx.at(2), entry[2], names)
             ca, cb = components[a], components[b]
-            i = ca.start + _index(ectx.at(1), entry[1], ca.count, allow_negative=True)
-            k = cb.start + _index(ectx.at(3), entry[3], cb.count, allow_negative=True)
+            i = ca.start + validate.index(ectx.at(1), entry[1], ca.count, allow_negative=True)
+            k = cb.start + validate.index(ectx.at(3), entry[3], cb.count, allow_negative=True)
             if i == k:
                 raise ectx.error("an atom cannot bond to itself")
             lb.append((i, k))
-            lr.append(_number(ectx.at(4), entry[4], lo=0.0) if len(entry) == 5
+            lr.append(validate.number(ectx.at(4), entry[4], lo=0.0) if len(entry) == 5
                       else float(np.linalg.norm(xall[k] - xall[i])))
         bonds.append(np.array(lb, dtype=np.int64).reshape(-1, 2))
         rests.append(np.array(lr, dtype=np.float64))
@@ -820,14 +538,16 @@ def _components_form(top: _Ctx, data: dict, where=None, base=None) -> dict:
                 actuators=actuators, bond_ctx=cctx)
 
 
-def _component_index(ctx: _Ctx, v, names: dict) -> int:
+def _component_index(ctx: Context, v, names: dict) -> int:
     if not isinstance(v, str) or v not in names:
         raise ctx.error(f"no component named {v!r} (components: {', '.join(names)})")
     return names[v]
 
 
 # --------------------------------------------------------------------------- singularities
-def _check_singularities(model: Model, top: _Ctx, bond_ctx: _Ctx) -> None:
+
+
+def _check_singularities(model: Model, bond_ctx: Context, collide_ctx: Context) -> None:
     """Eq. 3 and 4 divide by |d|^2: refuse coincident atoms that bond or may collide."""
     x = model.x0
     if model.n_bonds:
@@ -838,15 +558,14 @@ def _check_singularities(model: Model, top: _Ctx, bond_ctx: _Ctx) -> None:
             raise bond_ctx.error(f"atoms {i} ({model.atom_name(i)}) and {k} ({model.atom_name(k)}) are bonded but "
                                  f"start at the same position "
                                  f"{x[i].tolist()} (Eq. 3 divides by their distance squared)")
-    from .world import _csr
 
     # allowed pairs closer than COINCIDENT, found on the cell grid alone (no neighbour list: a
     # 10^6-atom scene must not pay a World's memory to load)
     n = model.n_atoms
     b, p = model.bonds, model.pairs
-    bond_start, bond_other = _csr(n, np.concatenate([b[:, 0], b[:, 1]]).astype(np.int64),
+    bond_start, bond_other = csr_rows(n, np.concatenate([b[:, 0], b[:, 1]]).astype(np.int64),
                                   np.concatenate([b[:, 1], b[:, 0]]).astype(np.int64))
-    pair_start, pair_other = _csr(n, np.concatenate([p[:, 0], p[:, 1]]).astype(np.int64),
+    pair_start, pair_other = csr_rows(n, np.concatenate([p[:, 0], p[:, 1]]).astype(np.int64),
                                   np.concatenate([p[:, 1], p[:, 0]]).astype(np.int64))
     members = np.flatnonzero(model.collidable).astype(np.int64)
     i, k = neighbors.first_close_pair(np.ascontiguousarray(x), members, COINCIDENT, model.group, model.group_index,
@@ -855,7 +574,7 @@ def _check_singularities(model: Model, top: _Ctx, bond_ctx: _Ctx) -> None:
                                       np.zeros(members.shape[0], dtype=np.int32), np.zeros(7))
     if i >= 0:
         i, k = int(i), int(k)
-        raise top.at("collisions" if "atoms" == model.components[0].name else "components").error(
+        raise collide_ctx.error(
             f"atoms {i} ({model.atom_name(i)}) and {k} ({model.atom_name(k)}) may collide but start at the same "
             f"position {x[i].tolist()} "
             "(Eq. 4 divides by their distance squared)")

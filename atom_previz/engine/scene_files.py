@@ -93,12 +93,6 @@ def _convert(a: np.ndarray, kind: str) -> np.ndarray:
     return a  # integers keep their dtype: range checks see the stored values (no wrap-around on a cast)
 
 
-def first_bad_row(ok: np.ndarray) -> int:
-    """The first row (axis 0) where ok is False anywhere, or -1."""
-    bad = ~ok.all(axis=tuple(range(1, ok.ndim)))
-    return int(np.argmax(bad)) if bad.any() else -1
-
-
 # --------------------------------------------------------------------------- writing
 def _scalar(v):
     return float(v) if isinstance(v, (float, np.floating)) else v

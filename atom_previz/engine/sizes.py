@@ -14,6 +14,10 @@ BYTES_PER_BOND = 160
 MEMORY_ENV = "ATOM_PREVIZ_MEMORY"  # the budget: bytes, with K/M/G/T, or a share of RAM such as 40%
 DEFAULT_SHARE = 0.25
 
+MAX_ATOMS = 20_000_000  # atoms a scene may hold
+MAX_BONDS = 50_000_000  # bonds a scene may hold
+MAX_COORD = 1e9  # |coordinate| limit at load: keeps cell grids and distances far from overflow
+
 
 class BudgetError(ValueError):
     """ATOM_PREVIZ_MEMORY does not say an amount of memory."""

@@ -19,7 +19,7 @@ from .data import (BondPairs, Bonds, CellGrid, CollisionRules, FixedAtoms, Paral
 from .forces import count_contacts, count_fixed_contacts
 from .jit import with_globals
 from .laws import list_cutoff
-from .model import Model
+from .model import Model, csr_rows
 from .neighbors import (FIXED_BINNED, FIXED_NEED, FIXED_PAIRS, FIXED_SIZE, META_BUILDS, META_EVALS, META_FCACHE,
                         META_NEED, META_PAIRS, META_SIZE, META_VALID)
 from .state import Control, State
@@ -258,17 +258,6 @@ run_inplace = njit(cache=True, nogil=True)(_run_inplace)  # compiled per System 
 RUN_STEPS = {m.name: with_globals(_run_steps, m.name, take_step=m.kernel) for m in integrators.METHODS.values()}
 
 
-def _csr(n: int, rows: np.ndarray, cols: np.ndarray, *values: np.ndarray):
-    """Sort (row, col) entries into CSR rows sorted by col; values follow their entry."""
-    order = np.lexsort((cols, rows))
-    rows = rows[order]
-    start = np.zeros(n + 1, dtype=np.int64)
-    np.add.at(start, rows + 1, 1)
-    np.cumsum(start, out=start)
-    return (start, np.ascontiguousarray(cols[order], dtype=np.int64),
-            *(np.ascontiguousarray(val[order]) for val in values))
-
-
 # Scenes with at least this many atoms step in parallel when numba has more than one thread: below it a
 # prange region's launch and the threads' wake-up cost more than they share out (measured in
 # docs/performance.md). Results are bit-identical either way.
@@ -397,18 +386,18 @@ class World:
         cols = np.concatenate([b[:, 1], b[:, 0]]).astype(np.int64)
         rest = np.concatenate([b_rest, b_rest]).astype(np.float64)
         law = np.concatenate([b_law, b_law]).astype(np.int8)
-        self._bond_start, self._bond_other, self._bond_rest, self._bond_law = _csr(n, rows, cols, rest, law)
+        self._bond_start, self._bond_other, self._bond_rest, self._bond_law = csr_rows(n, rows, cols, rest, law)
         up = (rows < cols) & (cols < nm)  # each bond once, as (i, k) with i < k, sorted (the serial step's Newton half)
-        bup_start, self._bup_other, self._bup_rest, self._bup_law = _csr(n, rows[up], cols[up], rest[up], law[up])
+        bup_start, self._bup_other, self._bup_rest, self._bup_law = csr_rows(n, rows[up], cols[up], rest[up], law[up])
         self._bup_i = np.repeat(np.arange(n, dtype=np.int64), np.diff(bup_start))
         self._bond_gap = int((self._bup_other - self._bup_i).max()) if self._bup_i.size else 0
         up = (rows < cols) & (cols >= nm)  # the bonds from a moving atom to a fixed one, once, sorted
-        a_start, a_other, a_rest, a_law = _csr(n, rows[up], cols[up], rest[up], law[up])
+        a_start, a_other, a_rest, a_law = csr_rows(n, rows[up], cols[up], rest[up], law[up])
         self._anchors = BondPairs(np.repeat(np.arange(n, dtype=np.int64), np.diff(a_start)), a_other, a_rest, a_law, 0)
         del up, bup_start, a_start, b, b_rest, b_law
         del rows, cols, rest, law
         p = model.pairs
-        self._pair_start, self._pair_other = _csr(
+        self._pair_start, self._pair_other = csr_rows(
             n, np.concatenate([p[:, 0], p[:, 1]]).astype(np.int64), np.concatenate([p[:, 1], p[:, 0]]).astype(np.int64))
         moving = ~model.fixed
         self._members = np.flatnonzero(model.collidable & moving).astype(np.int32)  # int32: 4 B per atom less at 10^6

@@ -32,7 +32,7 @@ class StartupError(RuntimeError):
 
 
 def default_weights() -> str:
-    from atom_previz.engine.scene import packaged_file
+    from atom_previz.engine.resources import packaged_file
 
     p = packaged_file("controllers/pusher_mlp.json")
     return str(p) if p else "config/controllers/pusher_mlp.json"

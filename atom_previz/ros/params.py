@@ -143,7 +143,7 @@ def validate(name: str, value):
 
 def find_sim_yaml() -> Path | None:
     """config/sim.yaml in the source tree, else share/atom_previz/config/sim.yaml of an install."""
-    from atom_previz.engine.scene import packaged_file
+    from atom_previz.engine.resources import packaged_file
 
     return packaged_file("sim.yaml")
 

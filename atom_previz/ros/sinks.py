@@ -73,7 +73,7 @@ def foxglove_sink(node, handlers: dict, services: dict):
     (srv type name, srv class, rclpy service, callback). Parameters are read and set as `ros2 param` does."""
     from rclpy.parameter import Parameter
 
-    from atom_previz.engine.scene import packaged_file
+    from atom_previz.engine.resources import packaged_file
     from atom_previz.ros import foxglove, qos
     from atom_previz.ros.params import BY_NAME
     from atom_previz.topics import PUB, SUB, TOPICS
