@@ -135,7 +135,7 @@ def small_or_grid_world(model, small: bool) -> World:
         w = World(model)
     finally:
         neighbors.SMALL_MEMBERS = limit
-    assert (w._allow.size > 0) == small
+    assert (w.system.small is not None) == small
     return w
 
 
@@ -144,6 +144,6 @@ def list_build(model, x, small: bool):
     w = small_or_grid_world(model, small)
     w.set_state(x, np.zeros_like(x))
     pairs = w.neighbor_pairs()  # builds the list for x (growing the rows if needed)
-    return pairs, w._x_ref[:, 3].copy(), w
+    return pairs, w.system.verlet.x_ref[:, 3].copy(), w
 
 

@@ -187,7 +187,7 @@ def test_no_fixed_fixed_pair_is_ever_listed_and_fixed_fixed_bonds_are_dropped():
     model = anchored_scene()
     assert (model.fixed[model.bonds[:, 0]] & model.fixed[model.bonds[:, 1]]).any()  # the floor's own bonds
     w = World(model)
-    assert w._system.bond_pairs.i.size + w._anchors.i.size == int(
+    assert w.system.bond_pairs.i.size + w.system.fixed.bonds.i.size == int(
         (~(model.fixed[model.bonds[:, 0]] & model.fixed[model.bonds[:, 1]])).sum())
     for _ in range(20):
         w.step(10)
@@ -198,7 +198,7 @@ def test_no_fixed_fixed_pair_is_ever_listed_and_fixed_fixed_bonds_are_dropped():
     big.step(30)
     p = big.neighbor_pairs()
     assert len(p) and not (big.model.fixed[p[:, 0]] & big.model.fixed[p[:, 1]]).any()
-    assert big._members.size == (~big.model.fixed).sum()  # the grid build bins the moving atoms only
+    assert big.system.rules.members.size == (~big.model.fixed).sum()  # the grid build bins the moving atoms only
 
 
 def test_set_state_moves_fixed_atoms_and_keeps_them_there():

@@ -115,8 +115,8 @@ def test_impulses_match_brute_force_along_a_run(make):
     w = World(model)
     for _ in range(30):
         w.step(3)
-        w._ensure_neighbors()
-        sy = w._system
+        w.ensure_neighbors()
+        sy = w.system
         j = np.zeros_like(w.state.x)
         forces.impulses(w.state.x, sy.bonds, sy.verlet.nbr, sy.verlet.nbr_n, j)
         jp = np.zeros_like(j)
@@ -149,27 +149,27 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
     s, dt = 0.7, 0.01
     for _ in range(12):
         w.step(5)
-        w._ensure_neighbors()
-        sy = w._system
+        w.ensure_neighbors()
+        sy = w.system
         x, v = w.state.x, w.state.v
         assert sy.blocks is None and sy.verlet.meta[neighbors.META_PAIRS] == len(w.neighbor_pairs())
         j = np.zeros_like(x)
         forces.impulses(x, sy.bonds, sy.verlet.nbr, sy.verlet.nbr_n, j)
         # pushed atoms; and no push at all (ext all +0.0: the kick does not read it), gravity with a -0.0
         for e, g, push in ((ext, gravity, True), (np.zeros_like(ext), np.array([-0.0, -9.81, 0.0]), False)):
-            vr = v + s * (j - w._damping[:, None] * v) + dt * (g + e)  # numpy: each operation rounded once
+            vr = v + s * (j - w.damping[:, None] * v) + dt * (g + e)  # numpy: each operation rounded once
             xr = x + dt * (v if euler else vr)
             q = (vr * vr).sum(axis=1)
             qhi, qlo = np.quantile(q, 0.9), np.quantile(q, 0.5)  # thresholds some new speeds exceed
             counts = (0, (q > qhi).sum(), (q > qlo).sum())
-            args = (euler, v, w._damping, g, e, s, dt, 1e6)
+            args = (euler, v, w.damping, g, e, s, dt, 1e6)
             vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
             nh = forces.step_pairs(x, sy.bond_pairs, sy.verlet.pairs, sy.verlet.meta[neighbors.META_PAIRS], vh,
                                    *args, xh, push, qhi, qlo)
             n = len(x)
             vg, xg = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the parallel gather, then the kick
             forces.impulses_parallel(x, sy.bonds, sy.verlet.nbr, sy.verlet.nbr_n, vg)
-            ng = forces.kick_range(x, vg, v, w._damping, g, e, s, dt, 1e6, xg, euler, push, qhi, qlo, 0, n)
+            ng = forces.kick_range(x, vg, v, w.damping, g, e, s, dt, 1e6, xg, euler, push, qhi, qlo, 0, n)
             assert nh == ng == counts and forces.max_speed2(vh) == q.max()
             outs = [(vh, vr), (xh, xr), (vg, vr), (xg, xr)]
             # the parallel step: blocks of atoms, each adding the pairs from earlier blocks first; any number
@@ -179,12 +179,12 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
                 bounds = (np.arange(blocks + 1) * n) // blocks
                 vb, xb = np.full_like(x, np.nan), np.full_like(x, np.nan)
                 nb = kernel(x, sy.bond_pairs, sy.verlet.pairs, sy.verlet.meta[neighbors.META_PAIRS],
-                            sy.verlet.meta[neighbors.META_GAP], bounds, vb, True, v, w._damping, g, e, s, dt, 1e6, xb,
+                            sy.verlet.meta[neighbors.META_GAP], bounds, vb, True, v, w.damping, g, e, s, dt, 1e6, xb,
                             euler, push, qhi, qlo)
                 assert nb == counts
                 outs += [(vb, vr), (xb, xr)]
             for a, b in outs:
                 assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
         vh[0, 1] = np.nan
-        assert forces.kick_range(x, vh, v, w._damping, g, e, s, dt, 1e6, xh, euler, False, np.inf, np.inf, 0,
+        assert forces.kick_range(x, vh, v, w.damping, g, e, s, dt, 1e6, xh, euler, False, np.inf, np.inf, 0,
                                  len(x))[0] == 1

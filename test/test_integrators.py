@@ -58,12 +58,13 @@ def test_the_in_place_loop_steps_as_its_reference_kernel(make, name):
     x, v = ref.state.x, ref.state.v
     steps = 0
     while steps < 40:
-        done, status = RUN_STEPS[name](40 - steps, x, v, ref._xb, ref._vb, ref._system, ref._ws, ref._damping,
+        done, status = RUN_STEPS[name](40 - steps, x, v, ref._xb, ref._vb, ref.system, ref._ws, ref.damping,
                                        ref._gravity, ref.control.force, model.tau, model.dt, model.max_speed,
                                        ref._fault)
         steps += done
         if status != STATUS_OK:
             assert status == STATUS_GROW
             ref._grow_list()
-    assert integrators.METHODS[name].inplace is (name == "euler")
+    assert integrators.METHODS[name].loop == (integrators.LOOP_FUSED_EULER if name == "euler"
+                                              else integrators.LOOP_FUSED_SYMPLECTIC)
     assert np.array_equal(w.state.x, x) and np.array_equal(w.state.v, v)

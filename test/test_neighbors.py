@@ -22,17 +22,18 @@ def test_serial_loop_skips_margin_checks_only_while_no_atom_can_have_left_its_ma
     w.parallel = False
     for _ in range(20):
         w.step(7)
-        if w._meta[neighbors.META_VALID]:
-            d = w.state.x - w._x_ref[:, :3]
-            assert ((d * d).sum(axis=1) <= w._x_ref[:, 3])[model.collidable].all()
+        if w.system.verlet.meta[neighbors.META_VALID]:
+            d = w.state.x - w.system.verlet.x_ref[:, :3]
+            assert ((d * d).sum(axis=1) <= w.system.verlet.x_ref[:, 3])[model.collidable].all()
     x_skip = w.state.x.copy()
     # the loop's margin check (a vectorised count over all atoms) counts what moved() counts over the members
     rng = np.random.default_rng(5)
+    x_ref = w.system.verlet.x_ref
     for scale in (0.3, 1.0, 3.0):
-        x = w._x_ref[:, :3] + rng.normal(0.0, scale * np.sqrt(np.minimum(w._x_ref[:, 3], 1.0))[:, None] / 1.7,
-                                         size=w.state.x.shape)
-        count = neighbors.beyond(x, w._x_ref)
-        assert count == neighbors.moved(x, w._x_ref, w._members)[2]
+        x = x_ref[:, :3] + rng.normal(0.0, scale * np.sqrt(np.minimum(x_ref[:, 3], 1.0))[:, None] / 1.7,
+                                      size=w.state.x.shape)
+        count = neighbors.beyond(x, x_ref)
+        assert count == neighbors.moved(x, x_ref, w.system.rules.members)[2]
         assert 0 < count < len(x) or scale == 0.3
     w = World(model, integrator=integrator)
     w.parallel = False
@@ -48,9 +49,10 @@ def test_margin_check_never_counts_atoms_outside_every_rule():
     w.step(3)
     assert int(model.collidable.sum()) == 5
     x = w.state.x + 100.0  # every atom far from where the list was built
-    finite = np.isfinite(w._x_ref[:, 3])  # members with an allowed partner left out of the list
+    x_ref = w.system.verlet.x_ref
+    finite = np.isfinite(x_ref[:, 3])  # members with an allowed partner left out of the list
     assert 0 < finite.sum() and not finite[~model.collidable].any()
-    assert neighbors.beyond(x, w._x_ref) == neighbors.moved(x, w._x_ref, w._members)[2] == finite.sum()
+    assert neighbors.beyond(x, x_ref) == neighbors.moved(x, x_ref, w.system.rules.members)[2] == finite.sum()
 
 
 @pytest.mark.parametrize("parallel", [False, True])
@@ -68,7 +70,7 @@ def test_auto_skin_follows_the_speed_and_changes_no_result(parallel):
         skins = []
         for _ in range(60):
             w.step(10)
-            skins.append(w._grid[neighbors.GRID_CUTOFF] - 2.0)
+            skins.append(w.system.cells.grid[neighbors.GRID_CUTOFF] - 2.0)
         runs.append((w.state.x.copy(), w.state.v.copy(), skins, w))
     assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
     assert np.allclose(runs[0][2], model.skin, rtol=0, atol=1e-12)  # fixed: the scene's skin throughout
@@ -77,7 +79,7 @@ def test_auto_skin_follows_the_speed_and_changes_no_result(parallel):
     assert max(skins[:10]) >= 0.4 and skins[-1] < 0.25  # sigma 1 at the start; ~e^-6 of it at the end
     w = runs[1][3]
     w.reset()
-    assert w._grid[neighbors.GRID_CUTOFF] == 2.0 + model.skin
+    assert w.system.cells.grid[neighbors.GRID_CUTOFF] == 2.0 + model.skin
 
 
 @pytest.mark.parametrize("make", SCENES + [lambda: load_scene("paper_4_6_nonrigid_strings")],
@@ -127,7 +129,7 @@ def test_all_pairs_build_grows_rows_and_keeps_the_simulation_bit_for_bit():
         assert runs[0][2] > 1
     w = World(cluster)  # the cluster's rows outgrew the initial width of 8 through the all-pairs build
     w.step(1)
-    assert w._nbr.shape[1] > 8 and w._allow.size > 0
+    assert w.system.verlet.nbr.shape[1] > 8 and w.system.small is not None
 
 
 def test_only_small_scenes_build_over_all_pairs():
@@ -175,12 +177,12 @@ def _parallel_rows(w: World, x: np.ndarray, upper: bool = False):
     with the world's scene arrays."""
     from atom_previz.engine import forces
 
-    s = w._system
+    s = w.system
     n = x.shape[0]
-    width = 2 * w._nbr.shape[1] + 8
+    width = 2 * w.system.verlet.nbr.shape[1] + 8
     while True:
         nbr, nbr_n = np.zeros((n, width), dtype=np.int32), np.zeros(n, dtype=np.int32)
-        meta, x_ref, grid = np.zeros(neighbors.META_SIZE, dtype=np.int64), w._x_ref.copy(), w._grid.copy()
+        meta, x_ref, grid = np.zeros(neighbors.META_SIZE, dtype=np.int64), s.verlet.x_ref.copy(), s.cells.grid.copy()
         verlet = VerletList(s.verlet.skin, x_ref, nbr, nbr_n, s.verlet.pairs.copy(), meta)
         cells = CellGrid(s.cells.cell_start.copy(), s.cells.cell_atoms.copy(), grid)
         if neighbors.build_parallel(x, s.rules, s.bonds, grid[neighbors.GRID_CUTOFF], verlet, cells, upper):
@@ -203,7 +205,8 @@ def test_serial_grid_build_writes_the_upper_half_of_the_parallel_rows(make, monk
     v = World(model)
     v.set_state(x, np.zeros_like(x))
     sp = v.neighbor_pairs()
-    sr, sn, sm, sc, smeta = v._nbr.copy(), v._nbr_n.copy(), v._x_ref[:, 3].copy(), v.contacts(), v._meta.copy()
+    vl = v.system.verlet
+    sr, sn, sm, sc, smeta = vl.nbr.copy(), vl.nbr_n.copy(), vl.x_ref[:, 3].copy(), v.contacts(), vl.meta.copy()
     pr, pn, pm, pp, pc, pmeta = _parallel_rows(v, x)
     assert smeta[neighbors.META_HALF] == 1 and pmeta[neighbors.META_HALF] == 0
     for i in range(model.n_atoms):

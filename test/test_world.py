@@ -17,7 +17,7 @@ def test_trajectory_matches_brute_force(make, parallel, build):
     model = make()
     steps = 60
     w = World(model)
-    assert (w._allow.size > 0) == (build == "all-pairs")
+    assert (w.system.small is not None) == (build == "all-pairs")
     w.parallel = parallel
     w.step(steps)
     assert w.neighbor_builds > 1  # atoms crossed cells: the list was rebuilt during the run
@@ -40,8 +40,8 @@ def test_grid_scenes_step_the_same_serially_and_in_blocks(scene, integrator):
     w = World(model, integrator=integrator)
     w.parallel = True
     w.step(150)
-    assert w.neighbor_builds > 1 and w._system.blocks.bounds.shape[0] - 1 == numba.get_num_threads()
-    gap = w._meta[neighbors.META_GAP]
+    assert w.neighbor_builds > 1 and w.system.blocks.bounds.shape[0] - 1 == numba.get_num_threads()
+    gap = w.system.verlet.meta[neighbors.META_GAP]
     assert gap > (model.n_atoms // 2 if scene == "touching-blocks" else 0)
     assert np.array_equal(w.state.x, ref[0]) and np.array_equal(w.state.v, ref[1])
 
@@ -56,7 +56,7 @@ def test_switching_between_serial_and_parallel_mid_run_changes_nothing():
     for parallel in (False, True, False):
         w.parallel = parallel
         w.step(30)
-    assert w._pairs.shape[1] >= w._meta[neighbors.META_PAIRS] > 0
+    assert w.system.verlet.pairs.shape[1] >= w.system.verlet.meta[neighbors.META_PAIRS] > 0
     assert np.array_equal(w.state.x, ref.state.x) and np.array_equal(w.state.v, ref.state.v)
 
 

@@ -18,7 +18,7 @@ ones (numbered last) are never written, and World keeps their rows of every
 state buffer at their positions and zero velocity.
 
 World steps each integrator through world.RUN_STEPS[name] (one compiled loop
-per kernel), except those marked `inplace` in METHODS: euler and
+per kernel), except those whose `loop` in METHODS is fused: euler and
 symplectic_euler are stepped by world.run_inplace, a fused loop with the same
 arithmetic term for term (each pair once, then the kick); their functions here
 are the reference forms (tested bit for bit against it). Both loops write into
@@ -157,6 +157,11 @@ def rk4(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     return True
 
 
+# how World steps a method: its own run loop (world.RUN_STEPS), or the fused in-place loop (world.run_inplace)
+# with the kick of euler or of symplectic_euler (the kernels' arithmetic, each pair once, then the kick)
+LOOP_KERNEL, LOOP_FUSED_EULER, LOOP_FUSED_SYMPLECTIC = "kernel", "fused_euler", "fused_symplectic"
+
+
 @dataclass(frozen=True)
 class Method:
     """One integrator: what the model, the CLI, the study and the node know of it."""
@@ -166,12 +171,17 @@ class Method:
     order: int  # classical order of accuracy
     work: tuple  # the data.Work arrays its kernel uses
     kernel: object  # its step function (signature above)
-    inplace: bool | None = None  # not None: World steps it with run_inplace(euler=inplace), the kernel's arithmetic
+    loop: str = LOOP_KERNEL  # how World steps it (LOOP_*)
+
+    @property
+    def fused(self) -> bool:
+        """World steps it with the fused in-place loop (run_inplace), not its kernel's run loop."""
+        return self.loop != LOOP_KERNEL
 
 
 METHODS = {m.name: m for m in (
-    Method("euler", 1, 1, ("j",), euler, inplace=True),
-    Method("symplectic_euler", 1, 1, ("j",), symplectic_euler, inplace=False),
+    Method("euler", 1, 1, ("j",), euler, loop=LOOP_FUSED_EULER),
+    Method("symplectic_euler", 1, 1, ("j",), symplectic_euler, loop=LOOP_FUSED_SYMPLECTIC),
     Method("velocity_verlet", 1, 2, ("j_cached",), velocity_verlet),
     Method("rk4", 4, 4, ("j", "xs", "vs", "kx", "kv"), rk4),
 )}

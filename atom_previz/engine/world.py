@@ -430,7 +430,7 @@ class World:
         self._hit = np.zeros(m8, dtype=np.uint8)
         self._hidx = np.zeros(m8 + 8 if small else 0, dtype=np.int64)
         method = integrators.METHODS[model.integrator]
-        need = () if method.inplace is not None else method.work  # the in-place loop needs none of them
+        need = () if method.fused else method.work  # the in-place loop needs none of them
         self._ws = Work(*(np.zeros((n if w in need else 0, 3)) for w in Work._fields))
         self._xb = np.zeros((n, 3))  # the second state buffer (a blow-up keeps the last good state)
         self._vb = np.zeros((n, 3))
@@ -585,8 +585,8 @@ class World:
                 self._ws.xs[nm:] = x[nm:]
         left = int(n)
         while left > 0:
-            if method.inplace is not None:
-                done, status = run_inplace(left, method.inplace, x, v, self._xb, self._vb,
+            if method.fused:
+                done, status = run_inplace(left, method.loop == integrators.LOOP_FUSED_EULER, x, v, self._xb, self._vb,
                                            self._system, self._system.blocks, self._damping, self._gravity, force,
                                            self.model.tau, self.model.dt, self.model.max_speed, self._fault)
             else:
@@ -621,7 +621,7 @@ class World:
 
     def neighbor_pairs(self) -> np.ndarray:
         """The current Verlet list as (P, 2) pairs i < k in scene order, sorted (rebuilt if stale)."""
-        self._ensure_neighbors()
+        self.ensure_neighbors()
         pairs = neighbors.rows_to_pairs(self._nbr, self._nbr_n)
         nf = int(self._fmeta[FIXED_PAIRS])
         if nf:  # the moving-fixed pairs (i < k: fixed atoms are numbered last)
@@ -633,7 +633,20 @@ class World:
         pairs = np.sort(self._perm[pairs], axis=1)
         return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if pairs.size else pairs
 
-    def _ensure_neighbors(self) -> np.ndarray:
+    # --- inspection: what tests and tools read (the kernels own these arrays: read, never write) -------------
+    @property
+    def system(self) -> System:
+        """The kernels' named data as they stand (data.System; atoms in the kernels' order): the Verlet list
+        (system.verlet: build positions and allowances x_ref, rows nbr/nbr_n, pairs, meta), the grid
+        (system.cells), the collision rules (system.rules), the fixed atoms (system.fixed)."""
+        return self._system
+
+    @property
+    def damping(self) -> np.ndarray:
+        """Per-atom damping m in the kernels' order (the kick's Eq. 2 factor)."""
+        return self._damping
+
+    def ensure_neighbors(self) -> np.ndarray:
         """Keep the list valid for the current state; returns the positions in the kernels' order."""
         x = self._kernel_state()[0]
         while not forces.ensure_list(x, self._system):
@@ -657,7 +670,7 @@ class World:
 
     def contacts(self) -> int:
         """Colliding pairs now (|c_k - c_i| < 2 among allowed pairs)."""
-        x = self._ensure_neighbors()
+        x = self.ensure_neighbors()
         return int(count_contacts(x, self._nbr, self._nbr_n)) + int(
             count_fixed_contacts(x, self._fpairs, self._fmeta[FIXED_PAIRS]))
 
