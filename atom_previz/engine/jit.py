@@ -37,14 +37,16 @@ def serial_and_parallel(py_func, **options):
     return njit(cache=True, **options)(serial), njit(cache=True, parallel=True, **options)(clone)
 
 
-def with_globals(py_func, suffix: str, **bindings):
+def with_globals(py_func, suffix: str, *, options: dict | None = None, **bindings):
     """Compile a copy of py_func named py_func.__name__ + "_" + suffix, with some of its globals rebound
-    (e.g. the step kernel a run loop calls): one compiled loop per callee, no dispatch inside it. nogil: the
-    node steps on a thread of its own while it publishes.
+    (e.g. the step kernel a run loop calls, or a constant that picks a variant, which numba then prunes):
+    one compiled loop per callee, no dispatch inside it. options: the njit options (default nogil: the node
+    steps on a thread of its own while it publishes).
     Call this after every global the function uses is defined (the copy snapshots the module globals)."""
     g = dict(py_func.__globals__)
     g.update(bindings)
-    return njit(cache=True, nogil=True)(_copy(py_func, f"{py_func.__name__}_{suffix}", g))
+    return njit(cache=True, **({"nogil": True} if options is None else options))(
+        _copy(py_func, f"{py_func.__name__}_{suffix}", g))
 
 
 @contextmanager

@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit, prange
 
 from .data import Bonds, CellGrid, CollisionRules, VerletList
+from .jit import with_globals
 from .laws import COLLISION_DISTANCE, RULE_NONE, collision_allowed, list_cutoff, rule_verdict
 
 # meta array layout (int64): the list's bookkeeping, shared with the run loop
@@ -270,167 +271,14 @@ def cell_coord(v, lo, cs, dims):
     return c
 
 
-def _build_gather(x, rules, bonds, cutoff, verlet, cells, upper):
-    """Build the Verlet list of the member atoms, each atom from its whole neighbourhood (a gather: every pair
-    examined from both sides, each atom writing only its own row and margin, so it runs in parallel).
-
-    Each member's row: its allowed partners within the cutoff, ascending; upper=True keeps only the
-    partners k > i, the serial build's rows (what the steps read), with the same margins.
-    Returns False when the rows are too narrow (meta[META_NEED] tells the width needed).
-    The loop body is written out (no helper calls): numba's per-call array
-    bookkeeping would cost more than the distance test; the collision rules are laws.collision_allowed,
-    inlined.
-    """
-    members, group, group_index, rule, self_gap, pair_start, pair_other = rules
-    bond_start = bonds.start
-    bond_other = bonds.other
-    x_ref = verlet.x_ref
-    nbr = verlet.nbr
-    nbr_n = verlet.nbr_n
-    meta = verlet.meta
-    cell_start, cell_atoms, grid = cells
-    n = x.shape[0]
-    meta[META_VALID] = 0
-    meta[META_HALF] = 1 if upper else 0
-    for i in prange(n):
-        nbr_n[i] = 0
-    m = members.shape[0]
-    if m == 0:
-        meta[META_USED] = 0
-        meta[META_VALID] = 1
-        meta[META_BUILDS] += 1
-        return True
-    meta[META_NCELLS] = bin_members(x, members, cutoff, cell_start, cell_atoms, grid)
-    has_pairs = pair_start[n] > 0
-    plain = plain_rules(rule, self_gap, has_pairs)
-    cutoff2 = cutoff * cutoff
-    lo0 = grid[0]
-    lo1 = grid[1]
-    lo2 = grid[2]
-    cs = grid[3]
-    d0 = np.int64(grid[4])
-    d1 = np.int64(grid[5])
-    d2 = np.int64(grid[6])
-    width = nbr.shape[1]
-    for a in prange(m):
-        i = np.uint32(members[a])  # unsigned: no wrap-around code for negative indices
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        c0 = cell_coord(xi0, lo0, cs, d0)
-        c1 = cell_coord(xi1, lo1, cs, d1)
-        c2 = cell_coord(xi2, lo2, cs, d2)
-        gi = group[i]
-        gxi = group_index[i]
-        gap_i = self_gap[gi]
-        z_lo = max(c2 - 1, 0)
-        z_hi = min(c2 + 1, d2 - 1)
-        # atoms outside the 3x3x3 block of cells are at least this far (no cells beyond the grid)
-        face = np.inf
-        if c0 >= 2:
-            face = min(face, xi0 - (lo0 + (c0 - 1) * cs))
-        if c0 + 2 < d0:
-            face = min(face, lo0 + (c0 + 2) * cs - xi0)
-        if c1 >= 2:
-            face = min(face, xi1 - (lo1 + (c1 - 1) * cs))
-        if c1 + 2 < d1:
-            face = min(face, lo1 + (c1 + 2) * cs - xi1)
-        if c2 >= 2:
-            face = min(face, xi2 - (lo2 + (c2 - 1) * cs))
-        if c2 + 2 < d2:
-            face = min(face, lo2 + (c2 + 2) * cs - xi2)
-        face -= 1e-9 * cs  # cell rounding
-        near2 = face * face if face < np.inf else np.inf
-        cnt = 0
-        for q0 in range(max(c0 - 1, 0), min(c0 + 1, d0 - 1) + 1):
-            for q1 in range(max(c1 - 1, 0), min(c1 + 1, d1 - 1) + 1):
-                base = (q0 * d1 + q1) * d2  # the cells along z of one column are contiguous
-                for p in range(cell_start[base + z_lo], cell_start[base + z_hi + 1]):
-                    k = np.uint32(cell_atoms[p])
-                    if k == i:
-                        continue
-                    dx = x[k, 0] - xi0
-                    dy = x[k, 1] - xi1
-                    dz = x[k, 2] - xi2
-                    dd = dx * dx + dy * dy + dz * dz
-                    if plain:  # every candidate beyond the cutoff may set the margin: no branch
-                        near2 = min(near2, dd if dd > cutoff2 else np.inf)
-                        if dd > cutoff2:
-                            continue
-                    elif dd > cutoff2 and dd >= near2:
-                        continue
-                    gk = group[k]
-                    verdict = rule_verdict(rule[gi, gk], gi == gk, abs(group_index[k] - gxi), gap_i)
-                    if verdict == 2:  # except bonded: i's sorted bond row, searched in place (laws.collision_allowed)
-                        lo = bond_start[i]
-                        hi = bond_start[i + 1]
-                        while lo < hi:
-                            mid = (lo + hi) // 2
-                            if bond_other[mid] < k:
-                                lo = mid + 1
-                            elif bond_other[mid] > k:
-                                hi = mid
-                            else:
-                                verdict = 0
-                                break
-                    if verdict == 0 and has_pairs:  # a declared pair: i's sorted pair row, searched in place
-                        lo = pair_start[i]
-                        hi = pair_start[i + 1]
-                        while lo < hi:
-                            mid = (lo + hi) // 2
-                            if pair_other[mid] < k:
-                                lo = mid + 1
-                            elif pair_other[mid] > k:
-                                hi = mid
-                            else:
-                                verdict = 1
-                                break
-                    if verdict == 0:
-                        continue
-                    if dd > cutoff2:  # the nearest allowed partner left out sets the margin
-                        near2 = dd
-                        continue
-                    if upper and k < i:
-                        continue
-                    if cnt < width:  # insert into the sorted row
-                        q = cnt
-                        while q > 0 and nbr[i, q - 1] > k:
-                            nbr[i, q] = nbr[i, q - 1]
-                            q -= 1
-                        nbr[i, q] = k
-                    cnt += 1
-        nbr_n[i] = cnt  # > width: the build failed and the rows must grow
-        # margin: how much closer than at the build any unlisted partner may come before it touches;
-        # atom i may move half of it (its partner the other half). At least skin, as near2 >= cutoff^2.
-        x_ref[i, 3] = margin_allowance(near2)
-    most = 0
-    used = 0
-    for a in range(m):
-        cnt = nbr_n[members[a]]
-        if cnt > most:
-            most = cnt
-        used += cnt
-    if most > width:
-        meta[META_NEED] = most
-        return False
-    for i in prange(n):
-        x_ref[i, 0] = x[i, 0]
-        x_ref[i, 1] = x[i, 1]
-        x_ref[i, 2] = x[i, 2]
-    meta[META_USED] = used
-    meta[META_VALID] = 1
-    meta[META_BUILDS] += 1
-    return True
 
 
-# numpy's error model and unsigned atom indices (here and in build): cheaper builds (docs/performance.md)
-build_parallel = njit(cache=True, parallel=True, error_model="numpy")(_build_gather)
 
 
 @njit(cache=True)
 def commit_list(x, x_ref, meta, used, most, width):
-    """End of a serial build: False (meta[META_NEED] = most) when a row outgrew width, else record the
-    build positions in x_ref[:, :3] and mark the list valid."""
+    """End of a build: False (meta[META_NEED] = most) when a row outgrew width, else record the build
+    positions in x_ref[:, :3] and mark the list valid."""
     if most > width:
         meta[META_NEED] = most
         return False
@@ -452,123 +300,9 @@ def bin_fixed(x, fixed):
     fixed.meta[FIXED_BINNED] = 1
 
 
-@njit(cache=True, error_model="numpy")
-def build_fixed(x, rules, bonds, cutoff, verlet, fixed):
-    """The contact candidates between moving members and fixed ones (fixed.pairs), after a build of the
-    moving members' own list: each moving member looks up the static grid of the fixed members (bin_fixed;
-    never re-binned) in the 3x3x3 cells around it and lists the allowed fixed partners within the cutoff,
-    ascending. Its allowance x_ref[i, 3] becomes the smaller of the build's and the full gap to its nearest
-    fixed partner left out (a fixed partner does not move: the moving atom may close all of it).
-    Fixed-fixed pairs are never examined. False (the list marked invalid, fixed.meta[FIXED_NEED] the count)
-    when fixed.pairs has too few columns: the caller grows it. Cost: the moving members only. fixed None
-    (a scene without fixed atoms): nothing to do, and nothing of it compiled."""
-    if fixed is None:
-        return True
-    members, group, group_index, rule, self_gap, pair_start, pair_other = rules
-    bond_start = bonds.start
-    bond_other = bonds.other
-    x_ref = verlet.x_ref
-    fmeta = fixed.meta
-    pairs = fixed.pairs
-    cap = pairs.shape[1]
-    fmeta[FIXED_PAIRS] = 0
-    if fixed.members.shape[0] == 0 or members.shape[0] == 0:
-        return True
-    if fmeta[FIXED_BINNED] == 0:
-        bin_fixed(x, fixed)
-    cell_start, cell_atoms, grid = fixed.cells
-    has_pairs = pair_start[x.shape[0]] > 0
-    cutoff2 = cutoff * cutoff
-    lo0 = grid[0]
-    lo1 = grid[1]
-    lo2 = grid[2]
-    cs = grid[3]
-    d0 = np.int64(grid[4])
-    d1 = np.int64(grid[5])
-    d2 = np.int64(grid[6])
-    cnt = 0
-    for a in range(members.shape[0]):
-        i = members[a]
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        c0 = cell_coord(xi0, lo0, cs, d0)
-        c1 = cell_coord(xi1, lo1, cs, d1)
-        c2 = cell_coord(xi2, lo2, cs, d2)
-        face = _face_bound(xi0, lo0, cs, c0, d0, np.inf)  # fixed atoms outside the 3x3x3 block are farther
-        face = _face_bound(xi1, lo1, cs, c1, d1, face)
-        face = _face_bound(xi2, lo2, cs, c2, d2, face)
-        face -= 1e-9 * cs  # cell rounding
-        near2 = face * face if face < np.inf else np.inf
-        gi = group[i]
-        gxi = group_index[i]
-        gap_i = self_gap[gi]
-        row = cnt
-        z_lo = max(c2 - 1, 0)
-        z_hi = min(c2 + 1, d2 - 1)
-        for q0 in range(max(c0 - 1, 0), min(c0 + 1, d0 - 1) + 1):
-            for q1 in range(max(c1 - 1, 0), min(c1 + 1, d1 - 1) + 1):
-                base = (q0 * d1 + q1) * d2
-                for p in range(cell_start[base + z_lo], cell_start[base + z_hi + 1]):
-                    k = cell_atoms[p]
-                    dx = x[k, 0] - xi0
-                    dy = x[k, 1] - xi1
-                    dz = x[k, 2] - xi2
-                    dd = dx * dx + dy * dy + dz * dz
-                    if dd > cutoff2 and dd >= near2:
-                        continue
-                    gk = group[k]
-                    verdict = rule_verdict(rule[gi, gk], gi == gk, abs(group_index[k] - gxi), gap_i)
-                    if verdict == 2:  # except bonded: i's sorted bond row, searched in place (laws.collision_allowed)
-                        lo = bond_start[i]
-                        hi = bond_start[i + 1]
-                        while lo < hi:
-                            mid = (lo + hi) // 2
-                            if bond_other[mid] < k:
-                                lo = mid + 1
-                            elif bond_other[mid] > k:
-                                hi = mid
-                            else:
-                                verdict = 0
-                                break
-                    if verdict == 0 and has_pairs:  # a declared pair: i's sorted pair row, searched in place
-                        lo = pair_start[i]
-                        hi = pair_start[i + 1]
-                        while lo < hi:
-                            mid = (lo + hi) // 2
-                            if pair_other[mid] < k:
-                                lo = mid + 1
-                            elif pair_other[mid] > k:
-                                hi = mid
-                            else:
-                                verdict = 1
-                                break
-                    if verdict == 0:
-                        continue
-                    if dd > cutoff2:  # the nearest allowed fixed partner left out sets the margin
-                        near2 = dd
-                        continue
-                    if cnt < cap:  # insert into i's sorted run of pairs
-                        pairs[0, cnt] = i
-                        q = cnt
-                        while q > row and pairs[1, q - 1] > k:
-                            pairs[1, q] = pairs[1, q - 1]
-                            q -= 1
-                        pairs[1, q] = k
-                    cnt += 1
-        gap = np.sqrt(near2) - COLLISION_DISTANCE
-        allowance = gap * gap * (1.0 - 1e-12) if gap < np.inf else np.inf
-        x_ref[i, 3] = min(x_ref[i, 3], allowance)
-    fmeta[FIXED_PAIRS] = cnt
-    if cnt > cap:
-        fmeta[FIXED_NEED] = cnt
-        verlet.meta[META_VALID] = 0
-        return False
-    fmeta[FIXED_NEED] = 0
-    return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _face_bound(xi, lo, cs, c, dims, face):
     """Distance from xi to the far faces of the 3-cell block around cell c along one axis (inf at the grid's edge)."""
     if c >= 2:
@@ -577,20 +311,34 @@ def _face_bound(xi, lo, cs, c, dims, face):
         face = min(face, lo + (c + 2) * cs - xi)
     return face
 
+# --- the list builds: one cell walk, compiled three ways ------------------------------------------------
+# WALK picks what a compiled copy of _walk does (a global bound in each copy, so numba prunes the other
+# walks' code at compile time): one source for the cell walk, the distance test and the collision rule.
+WALK_GATHER = 0  # every member from its whole 3x3x3 neighbourhood, writing only its own row (parallel)
+WALK_HALF = 1  # every pair once, from the forward half of the neighbourhood, into the lower atom's row
+WALK_FIXED = 2  # every moving member against the fixed members' static grid, into FixedAtoms.pairs
+WALK = WALK_GATHER
 
-@njit(cache=True, error_model="numpy")
-def build(x, rules, bonds, cutoff, verlet, cells):
-    """The upper half of build_parallel()'s rows (partners k > i; same margins), serially with half the
-    distance tests: all the serial step needs (upper_pairs), and cheaper than writing both rows.
 
-    Each pair of atoms in neighbouring cells is examined once (the own cell for
-    k > i, and 13 of the 26 neighbour cells) and written into the lower atom's
-    row; rows stay sorted by insertion. Rows are sets of partners, so the result
-    does not depend on the order the pairs were found in: it is the upper half
-    of the gather build's (meta[META_HALF] = 1; rows_to_pairs and count_contacts
-    read either kind).
-    x_ref[:, 3] holds each atom's nearest left-out partner (squared) while building (any partner beyond
-    the cutoff in a scene of plain_rules).
+def _walk(x, rules, bonds, cutoff, verlet, cells, fixed, upper):
+    """The Verlet list of the member atoms over the cell grid `cells`; what it writes depends on WALK:
+
+    - WALK_GATHER: each member's row, from its whole neighbourhood (each atom writes only its own row and
+      margin, so it runs in parallel); upper=True keeps only the partners k > i, with the same margins.
+    - WALK_HALF: the upper half of the gather's rows (partners k > i; same margins), serially with half the
+      distance tests: each pair of atoms in neighbouring cells is examined once (the own cell for k > i, and
+      13 of the 26 neighbour cells) and written into the lower atom's row; rows are sets of partners kept
+      sorted by insertion, so the result is the gather's whatever the order the pairs were found in.
+      x_ref[:, 3] holds each atom's nearest left-out partner (squared) while building.
+    - WALK_FIXED: the contact candidates between moving members and the fixed ones (fixed.pairs, `cells` the
+      fixed members' static grid, never re-binned), each moving member's allowed fixed partners within the
+      cutoff, ascending; its allowance becomes the smaller of the build's and the full gap to its nearest
+      fixed partner left out (a fixed partner does not move: the moving atom may close all of it).
+
+    Each row holds the allowed partners (laws.rule_verdict, then the bond and declared-pair rows searched in
+    place: laws.collision_allowed written into the loop, as an inlined helper with array arguments costs the
+    build 13-20 % in reference counting) within the cutoff, ascending. Returns False when the rows (the
+    pairs) are too narrow: meta[META_NEED] (fixed.meta[FIXED_NEED]) tells what they need.
     """
     members, group, group_index, rule, self_gap, pair_start, pair_other = rules
     bond_start = bonds.start
@@ -601,19 +349,30 @@ def build(x, rules, bonds, cutoff, verlet, cells):
     meta = verlet.meta
     cell_start, cell_atoms, grid = cells
     n = x.shape[0]
-    meta[META_VALID] = 0
-    meta[META_HALF] = 1  # the upper half of the rows only
-    for i in range(n):
-        nbr_n[i] = 0
     m = members.shape[0]
-    if m == 0:
-        meta[META_USED] = 0
-        meta[META_VALID] = 1
-        meta[META_BUILDS] += 1
-        return True
-    meta[META_NCELLS] = bin_members(x, members, cutoff, cell_start, cell_atoms, grid)
     has_pairs = pair_start[n] > 0
-    plain = plain_rules(rule, self_gap, has_pairs)
+    if WALK == WALK_FIXED:
+        fmeta = fixed.meta
+        pairs = fixed.pairs
+        cap = pairs.shape[1]
+        fmeta[FIXED_PAIRS] = 0
+        if fixed.members.shape[0] == 0 or m == 0:
+            return True
+        if fmeta[FIXED_BINNED] == 0:
+            bin_fixed(x, fixed)
+        plain = False  # the fixed atoms' margins come from allowed partners only
+    else:
+        meta[META_VALID] = 0
+        meta[META_HALF] = 1 if upper else 0
+        for i in prange(n):
+            nbr_n[i] = 0
+        if m == 0:
+            meta[META_USED] = 0
+            meta[META_VALID] = 1
+            meta[META_BUILDS] += 1
+            return True
+        meta[META_NCELLS] = bin_members(x, members, cutoff, cell_start, cell_atoms, grid)
+        plain = plain_rules(rule, self_gap, has_pairs)
     cutoff2 = cutoff * cutoff
     lo0 = grid[0]
     lo1 = grid[1]
@@ -625,14 +384,16 @@ def build(x, rules, bonds, cutoff, verlet, cells):
     width = nbr.shape[1]
     xf = x.reshape(-1)  # flat views: a constant stride (see forces.pair_sums)
     rf = x_ref.reshape(-1)
-    for a in range(m):
-        i = members[a]
-        face = _face_bound(x[i, 0], lo0, cs, cell_coord(x[i, 0], lo0, cs, d0), d0, np.inf)
-        face = _face_bound(x[i, 1], lo1, cs, cell_coord(x[i, 1], lo1, cs, d1), d1, face)
-        face = _face_bound(x[i, 2], lo2, cs, cell_coord(x[i, 2], lo2, cs, d2), d2, face)
-        face -= 1e-9 * cs  # cell rounding
-        x_ref[i, 3] = face * face if face < np.inf else np.inf
-    for a in range(m):
+    if WALK == WALK_HALF:  # each member's bound from its cell block's faces, lowered in place by later atoms
+        for a in range(m):
+            i = members[a]
+            face = _face_bound(x[i, 0], lo0, cs, cell_coord(x[i, 0], lo0, cs, d0), d0, np.inf)
+            face = _face_bound(x[i, 1], lo1, cs, cell_coord(x[i, 1], lo1, cs, d1), d1, face)
+            face = _face_bound(x[i, 2], lo2, cs, cell_coord(x[i, 2], lo2, cs, d2), d2, face)
+            face -= 1e-9 * cs  # cell rounding
+            x_ref[i, 3] = face * face if face < np.inf else np.inf
+    cnt = 0  # WALK_FIXED: the pairs so far
+    for a in prange(m):
         i = np.uint32(members[a])  # unsigned: no wrap-around code for negative indices
         xi0 = x[i, 0]
         xi1 = x[i, 1]
@@ -643,43 +404,58 @@ def build(x, rules, bonds, cutoff, verlet, cells):
         gi = group[i]
         gxi = group_index[i]
         gap_i = self_gap[gi]
-        near_i = x_ref[i, 3]  # i's margin so far, kept in a register through i's own candidates
-        own = (c0 * d1 + c1) * d2 + c2
-        own_end = cell_start[own + 1]
-        # forward half of the 27 cells as 5 column ranges: (c0, c1, c2..c2+1), (c0, c1+1, *), (c0+1, c1+q, *)
-        for col in range(5):
-            if col == 0:
-                q0 = c0
-                q1 = c1
-                z_lo = c2
-                z_hi = min(c2 + 1, d2 - 1)
+        if WALK == WALK_HALF:
+            near2 = x_ref[i, 3]  # i's margin so far, kept in a register through i's own candidates
+        else:
+            face = _face_bound(xi0, lo0, cs, c0, d0, np.inf)  # atoms outside the 3x3x3 block are farther
+            face = _face_bound(xi1, lo1, cs, c1, d1, face)
+            face = _face_bound(xi2, lo2, cs, c2, d2, face)
+            face -= 1e-9 * cs  # cell rounding
+            near2 = face * face if face < np.inf else np.inf
+        own_end = cell_start[(c0 * d1 + c1) * d2 + c2 + 1]
+        row = cnt
+        found = 0
+        # the 3x3x3 block as 9 columns along z (contiguous cells); its forward half as 5 ranges:
+        # (c0, c1, c2..c2+1), (c0, c1+1, *), (c0+1, c1+q, *)
+        for col in range(5 if WALK == WALK_HALF else 9):
+            z_lo = max(c2 - 1, 0)
+            z_hi = min(c2 + 1, d2 - 1)
+            if WALK == WALK_HALF:
+                if col == 0:
+                    q0 = c0
+                    q1 = c1
+                    z_lo = c2
+                else:
+                    q0 = c0 if col == 1 else c0 + 1
+                    q1 = c1 + 1 if col == 1 else c1 + col - 3
             else:
-                q0 = c0 if col == 1 else c0 + 1
-                q1 = c1 + 1 if col == 1 else c1 + col - 3
-                z_lo = max(c2 - 1, 0)
-                z_hi = min(c2 + 1, d2 - 1)
-            if q0 >= d0 or q1 < 0 or q1 >= d1:
+                q0 = c0 - 1 + col // 3
+                q1 = c1 - 1 + col % 3
+            if q0 < 0 or q0 >= d0 or q1 < 0 or q1 >= d1:
                 continue
             base = (q0 * d1 + q1) * d2
             for p in range(cell_start[base + z_lo], cell_start[base + z_hi + 1]):
                 k = np.uint32(cell_atoms[p])
-                if col == 0 and p < own_end and k <= i:
+                if WALK == WALK_GATHER and k == i:
+                    continue
+                if WALK == WALK_HALF and col == 0 and p < own_end and k <= i:
                     continue  # the own cell: each pair once
                 dx = xf[3 * k] - xi0
                 dy = xf[3 * k + 1] - xi1
                 dz = xf[3 * k + 2] - xi2
                 dd = dx * dx + dy * dy + dz * dz
-                if plain:  # both margins, without a branch (see plain_rules)
+                if plain:  # every candidate beyond the cutoff may set the margins: no branch (plain_rules)
                     far = dd if dd > cutoff2 else np.inf
-                    near_i = min(near_i, far)
-                    rf[4 * k + 3] = min(rf[4 * k + 3], far)
+                    near2 = min(near2, far)
+                    if WALK == WALK_HALF:
+                        rf[4 * k + 3] = min(rf[4 * k + 3], far)
                     if dd > cutoff2:
                         continue
-                elif dd > cutoff2 and dd >= near_i and dd >= rf[4 * k + 3]:
+                elif dd > cutoff2 and dd >= near2 and (WALK != WALK_HALF or dd >= rf[4 * k + 3]):
                     continue
                 gk = group[k]
                 verdict = rule_verdict(rule[gi, gk], gi == gk, abs(group_index[k] - gxi), gap_i)
-                if verdict == 2:  # except bonded: i's sorted bond row, searched in place (laws.collision_allowed)
+                if verdict == 2:  # except bonded: i's sorted bond row, searched in place
                     lo = bond_start[i]
                     hi = bond_start[i + 1]
                     while lo < hi:
@@ -706,30 +482,104 @@ def build(x, rules, bonds, cutoff, verlet, cells):
                 if verdict == 0:
                     continue
                 if dd > cutoff2:  # the nearest allowed partners left out set the margins
-                    near_i = min(near_i, dd)
-                    rf[4 * k + 3] = min(rf[4 * k + 3], dd)
+                    if WALK == WALK_HALF:
+                        near2 = min(near2, dd)
+                        rf[4 * k + 3] = min(rf[4 * k + 3], dd)
+                    else:
+                        near2 = dd
                     continue
-                lo = min(i, k)  # the pair goes into the lower atom's row only (the upper half of the rows)
-                hi = max(i, k)
-                cnt = nbr_n[lo]
-                if cnt < width:  # insert, keeping the row sorted
-                    q = cnt
-                    while q > 0 and nbr[lo, q - 1] > hi:
-                        nbr[lo, q] = nbr[lo, q - 1]
-                        q -= 1
-                    nbr[lo, q] = hi
-                nbr_n[lo] = cnt + 1
-        x_ref[i, 3] = near_i  # later atoms that find i in their forward cells lower it in place
+                if WALK == WALK_FIXED:
+                    if cnt < cap:  # insert into i's sorted run of pairs
+                        pairs[0, cnt] = i
+                        q = cnt
+                        while q > row and pairs[1, q - 1] > k:
+                            pairs[1, q] = pairs[1, q - 1]
+                            q -= 1
+                        pairs[1, q] = k
+                    cnt += 1
+                elif WALK == WALK_HALF:
+                    low = min(i, k)  # the pair goes into the lower atom's row only (the upper half of the rows)
+                    high = max(i, k)
+                    filled = nbr_n[low]
+                    if filled < width:  # insert, keeping the row sorted
+                        q = filled
+                        while q > 0 and nbr[low, q - 1] > high:
+                            nbr[low, q] = nbr[low, q - 1]
+                            q -= 1
+                        nbr[low, q] = high
+                    nbr_n[low] = filled + 1
+                else:
+                    if upper and k < i:
+                        continue
+                    if found < width:  # insert into the sorted row
+                        q = found
+                        while q > 0 and nbr[i, q - 1] > k:
+                            nbr[i, q] = nbr[i, q - 1]
+                            q -= 1
+                        nbr[i, q] = k
+                    found += 1
+        if WALK == WALK_FIXED:
+            gap = np.sqrt(near2) - COLLISION_DISTANCE
+            allowance = gap * gap * (1.0 - 1e-12) if gap < np.inf else np.inf
+            x_ref[i, 3] = min(x_ref[i, 3], allowance)
+        elif WALK == WALK_HALF:
+            x_ref[i, 3] = near2  # later atoms that find i in their forward cells lower it in place
+        else:
+            nbr_n[i] = found  # > width: the build failed and the rows must grow
+            # margin: how much closer than at the build any unlisted partner may come before it touches;
+            # atom i may move half of it (its partner the other half). At least skin, as near2 >= cutoff^2.
+            x_ref[i, 3] = margin_allowance(near2)
+    if WALK == WALK_FIXED:
+        fmeta[FIXED_PAIRS] = cnt
+        if cnt > cap:
+            fmeta[FIXED_NEED] = cnt
+            meta[META_VALID] = 0
+            return False
+        fmeta[FIXED_NEED] = 0
+        return True
     most = 0
     used = 0
     for a in range(m):
         i = members[a]
-        cnt = nbr_n[i]
-        if cnt > most:
-            most = cnt
-        used += cnt
-        x_ref[i, 3] = margin_allowance(x_ref[i, 3])
+        c = nbr_n[i]
+        if c > most:
+            most = c
+        used += c
+        if WALK == WALK_HALF:
+            x_ref[i, 3] = margin_allowance(x_ref[i, 3])
     return commit_list(x, x_ref, meta, used, most, width)
+
+
+# numpy's error model and unsigned atom indices: cheaper builds (docs/performance.md); the serial copies see
+# prange as range (numba's serial prange loops run slower)
+_walk_gather = with_globals(_walk, "gather", options={"parallel": True, "error_model": "numpy"}, WALK=WALK_GATHER)
+_walk_half = with_globals(_walk, "half", options={"error_model": "numpy"}, WALK=WALK_HALF, prange=range)
+_walk_fixed = with_globals(_walk, "fixed", options={"error_model": "numpy"}, WALK=WALK_FIXED, prange=range)
+
+
+@njit(cache=True)
+def build_parallel(x, rules, bonds, cutoff, verlet, cells, upper):
+    """The gather build (WALK_GATHER), in parallel: full rows, or their upper half (upper)."""
+    return _walk_gather(x, rules, bonds, cutoff, verlet, cells, None, upper)
+
+
+@njit(cache=True)
+def build(x, rules, bonds, cutoff, verlet, cells):
+    """The serial build (WALK_HALF): the upper half of the gather's rows, half the distance tests."""
+    return _walk_half(x, rules, bonds, cutoff, verlet, cells, None, True)
+
+
+@njit(cache=True)
+def build_fixed(x, rules, bonds, cutoff, verlet, fixed):
+    """The moving-fixed contact candidates (WALK_FIXED), after a build of the moving members' own list: O(moving
+    atoms), fixed-fixed pairs never examined. False (the list marked invalid, fixed.meta[FIXED_NEED] the count)
+    when fixed.pairs has too few columns: the caller grows it. fixed None (a scene without fixed atoms):
+    nothing to do, and nothing of it compiled."""
+    if fixed is None:
+        return True
+    return _walk_fixed(x, rules, bonds, cutoff, verlet, fixed.cells, fixed, False)
+
+
 
 
 # --- small scenes: all pairs, vectorised ---------------------------------------
