@@ -65,7 +65,8 @@ valid and sums the impulses. What a scene does not use is None, so numba compile
 (forces._pair_impulses): small for the grid build, blocks when serial, fixed and planes (both) without
 fixed atoms and planes."""
 
-Work = namedtuple("Work", "j j_cached xs vs kx kv")
-Work.__doc__ = """The integrators' (n, 3) work arrays (written); those an integrator does not use are (0, 3)
-(integrators.METHODS[name].work names the ones it uses). j: impulses; j_cached: impulses kept from
-the end of the previous step; xs, vs, kx, kv: Runge-Kutta stage point and accumulated slopes."""
+Work = namedtuple("Work", "j j_cached xs vs kx kv cached")
+Work.__doc__ = """The integrators' own state (written): the (n, 3) work arrays, (0, 3) for those an integrator does
+not use (integrators.METHODS[name].work names the ones it uses). j: impulses; j_cached: impulses kept
+from the end of the previous step; xs, vs, kx, kv: Runge-Kutta stage point and accumulated slopes;
+cached (int64[1]): 1 while j_cached holds the impulses at the current positions (velocity_verlet)."""

@@ -33,7 +33,6 @@ from numba import njit
 
 from . import forces
 from .laws import damping_impulse
-from .neighbors import META_FCACHE
 
 
 @njit(cache=True)
@@ -48,7 +47,7 @@ def euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
         for d in range(3):
             x1[i, d] = x[i, d] + dt * v[i, d]
             v1[i, d] = v[i, d] + s * (j[i, d] + damping_impulse(m, v[i, d])) + dt * (gravity[d] + ext[i, d])
-    system.verlet.meta[META_FCACHE] = 0
+    ws.cached[0] = 0
     return True
 
 
@@ -65,7 +64,7 @@ def symplectic_euler(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
             vn = v[i, d] + s * (j[i, d] + damping_impulse(m, v[i, d])) + dt * (gravity[d] + ext[i, d])
             v1[i, d] = vn
             x1[i, d] = x[i, d] + dt * vn
-    system.verlet.meta[META_FCACHE] = 0
+    ws.cached[0] = 0
     return True
 
 
@@ -75,11 +74,11 @@ def velocity_verlet(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
     half kick, so the scheme stays second order and exactly symplectic when m = 0.
     Reuses the impulses of the previous step's end (one evaluation per step)."""
     jc = ws.j_cached
-    meta = system.verlet.meta
-    if meta[META_FCACHE] == 0:
+    cached = ws.cached
+    if cached[0] == 0:
         if not forces.evaluate(x, system, jc):
             return False
-        meta[META_FCACHE] = 1
+        cached[0] = 1
     h = 0.5 * dt / tau
     hd = 0.5 * dt
     n = forces.n_moving(system.fixed, x.shape[0])
@@ -89,14 +88,14 @@ def velocity_verlet(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
             vh = v[i, d] + h * (jc[i, d] + damping_impulse(m, v[i, d])) + hd * (gravity[d] + ext[i, d])
             v1[i, d] = vh
             x1[i, d] = x[i, d] + dt * vh
-    meta[META_FCACHE] = 0
+    cached[0] = 0
     if not forces.evaluate(x1, system, jc):
         return False
     for i in range(n):
         den = 1.0 + h * damping[i]  # the second half kick's damping (Eq. 2), solved for the new velocity
         for d in range(3):
             v1[i, d] = (v1[i, d] + h * jc[i, d] + hd * (gravity[d] + ext[i, d])) / den
-    meta[META_FCACHE] = 1
+    cached[0] = 1
     return True
 
 
@@ -153,7 +152,7 @@ def rk4(x, v, x1, v1, system, ws, damping, gravity, ext, tau, dt):
         for d in range(3):
             x1[i, d] = x[i, d] + sixth * kx[i, d]
             v1[i, d] = v[i, d] + sixth * kv[i, d]
-    system.verlet.meta[META_FCACHE] = 0
+    ws.cached[0] = 0
     return True
 
 

@@ -96,16 +96,20 @@ def csr_contains(start, other, i, k):
     return False
 
 
+# rule_verdict's answers: what the groups' rule says of a pair before the bond and declared-pair rows
+NEVER, COLLIDES, UNLESS_BONDED = 0, 1, 2
+
+
 @njit(cache=True, inline="always")
 def rule_verdict(r, same_group, gap, gap_i):
-    """The groups' collision rule for a pair, from scalars: 0 never, 1 collides, 2 collides unless bonded.
+    """The groups' collision rule for a pair, from scalars: NEVER, COLLIDES, or UNLESS_BONDED.
 
     r is rule[g_i, g_k]; within one group (same_group) only pairs whose indices are gap >= gap_i apart (the
     group's self gap). Scalars only: the list builds call it per candidate, where array arguments of an
     inlined helper cost reference counting in the loop (docs/performance.md)."""
     if r == RULE_NONE or (same_group and gap < gap_i):
-        return 0
-    return 2 if r == RULE_EXCEPT_BONDED else 1
+        return NEVER
+    return UNLESS_BONDED if r == RULE_EXCEPT_BONDED else COLLIDES
 
 
 @njit(cache=True, inline="always")
@@ -113,7 +117,7 @@ def collision_allowed(verdict, i, k, bond_start, bond_other, pair_start, pair_ot
     """The scene's collision rules for atoms i != k (symmetric in i, k), given rule_verdict's verdict for the
     pair: its groups' rule lets it collide (for except-bonded rules, when no bond joins it), or the scene
     declares the pair. The hot list builds search the two sorted rows in place, in this order."""
-    if verdict == 1 or (verdict == 2 and not csr_contains(bond_start, bond_other, i, k)):
+    if verdict == COLLIDES or (verdict == UNLESS_BONDED and not csr_contains(bond_start, bond_other, i, k)):
         return True
     return has_pairs and csr_contains(pair_start, pair_other, i, k)
 

@@ -23,21 +23,21 @@ from numba import njit, prange
 
 from .data import Bonds, CellGrid, CollisionRules, VerletList
 from .jit import with_globals
-from .laws import COLLISION_DISTANCE, RULE_NONE, collision_allowed, list_cutoff, rule_verdict
+from .laws import (COLLIDES, COLLISION_DISTANCE, NEVER, RULE_NONE, UNLESS_BONDED, collision_allowed, list_cutoff,
+                   rule_verdict)
 
 # meta array layout (int64): the list's bookkeeping, shared with the run loop
 META_VALID = 0  # 1 when the list is valid for the current positions (no member moved > skin/2)
 META_BUILDS = 1  # how many times the list was built
 META_USED = 2  # entries used in the list (sum of row lengths)
 META_NEED = 3  # row width a failed build needed (capacity overflow)
-META_FCACHE = 4  # 1 when the integrator's cached impulses match the current positions
-META_EVALS = 5  # force evaluations done (for cost accounting)
-META_NCELLS = 6  # cells in the grid of the last build
-META_PAIRS = 7  # pairs (i < k) in the upper half of the rows (upper_pairs, after every build)
-META_BUILT_AT = 8  # META_EVALS at the last build (auto_skin)
-META_HALF = 9  # 1: the rows hold only their upper half, partners k > i (the grid builds); 0: full rows
-META_GAP = 10  # the largest k - i of the pairs upper_pairs wrote (how far back a block's incoming pairs start)
-META_SIZE = 11
+META_EVALS = 4  # force evaluations done: the list's clock (auto_skin's steps since a build; cost accounting)
+META_NCELLS = 5  # cells in the grid of the last build
+META_PAIRS = 6  # pairs (i < k) in the upper half of the rows (upper_pairs, after every build)
+META_BUILT_AT = 7  # META_EVALS at the last build (auto_skin)
+META_HALF = 8  # 1: the rows hold only their upper half, partners k > i (the grid builds); 0: full rows
+META_GAP = 9  # the largest k - i of the pairs upper_pairs wrote (how far back a block's incoming pairs start)
+META_SIZE = 10
 
 # FixedAtoms.meta layout (int64): the moving-fixed contact list's bookkeeping (build_fixed)
 FIXED_PAIRS = 0  # contact candidates (i moving, k fixed) in FixedAtoms.pairs
@@ -45,7 +45,10 @@ FIXED_NEED = 1  # > 0: the pairs' capacity a failed build needed (the caller gro
 FIXED_BINNED = 2  # 1 when FixedAtoms.cells bins the fixed atoms' current positions (bin_fixed)
 FIXED_SIZE = 3
 
-# grid array layout (float64): lo0 lo1 lo2, cell size, dims0 dims1 dims2 (bin_members), then
+# grid array layout (float64): the geometry of the last binning (bin_members), then the build's settings
+GRID_LO = 0  # grid[GRID_LO:GRID_LO + 3]: the lower corner of the cells
+GRID_CELL = 3  # the side of a cell
+GRID_DIMS = 4  # grid[GRID_DIMS:GRID_DIMS + 3]: the cells along x, y, z
 GRID_CUTOFF = 7  # the cutoff (2 + skin) the next build lists pairs within
 GRID_AUTO = 8  # > 0: `skin: auto`, the cutoff is chosen at each build (auto_skin)
 GRID_SIZE = 9
@@ -188,7 +191,7 @@ def needs_rebuild(x, x_ref, members, meta):
 def bin_members(x, members, cutoff, cell_start, cell_atoms, grid):
     """Counting sort of the members into cubic cells of side >= cutoff.
 
-    grid (float64[7]) receives lo0, lo1, lo2, cell size, dims0, dims1, dims2.
+    grid receives the lower corner, the cell size and the cells per axis (GRID_LO, GRID_CELL, GRID_DIMS).
     Returns the number of cells used (<= len(cell_start) - 1).
     """
     m = members.shape[0]
@@ -228,13 +231,13 @@ def bin_members(x, members, cutoff, cell_start, cell_atoms, grid):
         d1 = np.int64(1)
         d2 = np.int64(1)
     ncells = d0 * d1 * d2
-    grid[0] = lo0
-    grid[1] = lo1
-    grid[2] = lo2
-    grid[3] = cs
-    grid[4] = d0
-    grid[5] = d1
-    grid[6] = d2
+    grid[GRID_LO] = lo0
+    grid[GRID_LO + 1] = lo1
+    grid[GRID_LO + 2] = lo2
+    grid[GRID_CELL] = cs
+    grid[GRID_DIMS] = d0
+    grid[GRID_DIMS + 1] = d1
+    grid[GRID_DIMS + 2] = d2
     for c in range(ncells + 1):
         cell_start[c] = 0
     for a in range(m):
@@ -374,13 +377,13 @@ def _walk(x, rules, bonds, cutoff, verlet, cells, fixed, upper):
         meta[META_NCELLS] = bin_members(x, members, cutoff, cell_start, cell_atoms, grid)
         plain = plain_rules(rule, self_gap, has_pairs)
     cutoff2 = cutoff * cutoff
-    lo0 = grid[0]
-    lo1 = grid[1]
-    lo2 = grid[2]
-    cs = grid[3]
-    d0 = np.int64(grid[4])
-    d1 = np.int64(grid[5])
-    d2 = np.int64(grid[6])
+    lo0 = grid[GRID_LO]
+    lo1 = grid[GRID_LO + 1]
+    lo2 = grid[GRID_LO + 2]
+    cs = grid[GRID_CELL]
+    d0 = np.int64(grid[GRID_DIMS])
+    d1 = np.int64(grid[GRID_DIMS + 1])
+    d2 = np.int64(grid[GRID_DIMS + 2])
     width = nbr.shape[1]
     xf = x.reshape(-1)  # flat views: a constant stride (see forces.pair_sums)
     rf = x_ref.reshape(-1)
@@ -455,7 +458,7 @@ def _walk(x, rules, bonds, cutoff, verlet, cells, fixed, upper):
                     continue
                 gk = group[k]
                 verdict = rule_verdict(rule[gi, gk], gi == gk, abs(group_index[k] - gxi), gap_i)
-                if verdict == 2:  # except bonded: i's sorted bond row, searched in place
+                if verdict == UNLESS_BONDED:  # i's sorted bond row, searched in place
                     lo = bond_start[i]
                     hi = bond_start[i + 1]
                     while lo < hi:
@@ -465,9 +468,9 @@ def _walk(x, rules, bonds, cutoff, verlet, cells, fixed, upper):
                         elif bond_other[mid] > k:
                             hi = mid
                         else:
-                            verdict = 0
+                            verdict = NEVER
                             break
-                if verdict == 0 and has_pairs:  # a declared pair: i's sorted pair row, searched in place
+                if verdict == NEVER and has_pairs:  # a declared pair: i's sorted pair row, searched in place
                     lo = pair_start[i]
                     hi = pair_start[i + 1]
                     while lo < hi:
@@ -477,9 +480,9 @@ def _walk(x, rules, bonds, cutoff, verlet, cells, fixed, upper):
                         elif pair_other[mid] > k:
                             hi = mid
                         else:
-                            verdict = 1
+                            verdict = COLLIDES
                             break
-                if verdict == 0:
+                if verdict == NEVER:
                     continue
                 if dd > cutoff2:  # the nearest allowed partners left out set the margins
                     if WALK == WALK_HALF:
@@ -738,10 +741,10 @@ def first_close_pair(x, members, radius, group, group_index, rule, self_gap, bon
     if m == 0:
         return -1, -1
     bin_members(x, members, radius, cell_start, cell_atoms, grid)
-    lo0, lo1, lo2, cs = grid[0], grid[1], grid[2], grid[3]
-    d0 = np.int64(grid[4])
-    d1 = np.int64(grid[5])
-    d2 = np.int64(grid[6])
+    lo0, lo1, lo2, cs = grid[GRID_LO], grid[GRID_LO + 1], grid[GRID_LO + 2], grid[GRID_CELL]
+    d0 = np.int64(grid[GRID_DIMS])
+    d1 = np.int64(grid[GRID_DIMS + 1])
+    d2 = np.int64(grid[GRID_DIMS + 2])
     r2 = radius * radius
     for a in range(m):
         i = members[a]
@@ -807,7 +810,7 @@ def pairs_within(x: np.ndarray, cutoff: float, max_pairs: int | None = None) -> 
     empty = np.zeros(0, dtype=np.int64)
     cell_start = np.zeros(cell_capacity(n) + 1, dtype=np.int64)
     cell_atoms = np.zeros(n, dtype=np.int32)
-    grid = np.zeros(7)
+    grid = np.zeros(GRID_SIZE)
     rules = CollisionRules(members, group, members, rule, np.ones(1, dtype=np.int64), zero_csr, empty)
     bonds = Bonds(zero_csr, empty, np.zeros(0), np.zeros(0, dtype=np.int8))
     cells = CellGrid(cell_start, cell_atoms, grid)

@@ -571,7 +571,7 @@ def _check_singularities(model: Model, bond_ctx: Context, collide_ctx: Context) 
     i, k = neighbors.first_close_pair(np.ascontiguousarray(x), members, COINCIDENT, model.group, model.group_index,
                                       model.rule, model.self_gap, bond_start, bond_other, pair_start, pair_other,
                                       np.zeros(neighbors.cell_capacity(members.shape[0]) + 1, dtype=np.int32),
-                                      np.zeros(members.shape[0], dtype=np.int32), np.zeros(7))
+                                      np.zeros(members.shape[0], dtype=np.int32), np.zeros(neighbors.GRID_SIZE))
     if i >= 0:
         i, k = int(i), int(k)
         raise collide_ctx.error(

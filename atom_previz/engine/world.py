@@ -20,13 +20,19 @@ from .forces import count_contacts, count_fixed_contacts
 from .jit import with_globals
 from .laws import list_cutoff
 from .model import Model, csr_rows
-from .neighbors import (FIXED_BINNED, FIXED_NEED, FIXED_PAIRS, FIXED_SIZE, META_BUILDS, META_EVALS, META_FCACHE,
+from .neighbors import (FIXED_BINNED, FIXED_NEED, FIXED_PAIRS, FIXED_SIZE, META_BUILDS, META_EVALS,
                         META_NEED, META_PAIRS, META_SIZE, META_VALID)
 from .state import Control, State
 
 STATUS_OK = 0
 STATUS_GROW = 1  # neighbour list needs more capacity; the step was not taken
 STATUS_FAULT = 2  # non-finite value or runaway velocity; the step was not taken
+
+# fault array layout (int64): what the run loops report of a blow-up
+FAULT_DONE = 0  # steps taken before it
+FAULT_ATOMS = 1  # fault[FAULT_ATOMS:FAULT_ATOMS + 3]: up to three of the atoms that failed the check
+FAULT_COUNT = 4  # how many atoms failed it
+FAULT_SIZE = 5
 
 
 class SimulationError(RuntimeError):
@@ -51,9 +57,9 @@ def _bad_atoms(x1, v1, vmax2, fault, n):
                 ok = False
         if not ok:
             if nbad < 3:
-                fault[1 + nbad] = i
+                fault[FAULT_ATOMS + nbad] = i
             nbad += 1
-    fault[4] = nbad
+    fault[FAULT_COUNT] = nbad
     return nbad
 
 
@@ -76,7 +82,7 @@ def _run_steps(n_steps, x, v, xb, vb, system, ws, damping, gravity, ext, tau, dt
             status = STATUS_GROW
             break
         if _bad_atoms(xo, vo, vmax2, fault, forces.n_moving(system.fixed, xo.shape[0])) > 0:
-            fault[0] = done
+            fault[FAULT_DONE] = done
             status = STATUS_FAULT
             break
         tmpx = xa
@@ -90,7 +96,7 @@ def _run_steps(n_steps, x, v, xb, vb, system, ws, damping, gravity, ext, tau, dt
         x[:, :] = xa
         v[:, :] = va
     if status == STATUS_FAULT:
-        system.verlet.meta[META_FCACHE] = 0
+        ws.cached[0] = 0
     return done, status
 
 
@@ -195,7 +201,6 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, blocks, damping, gravity,
     if done % 2 == 1:
         x[:, :] = xa
         v[:, :] = va
-    meta[META_FCACHE] = 0
     return done, status
 
 
@@ -221,10 +226,10 @@ def _state_sane(x, v, vmax2, fault):
         ok = sp <= vmax2 and abs(x[i, 0]) < 1e300 and abs(x[i, 1]) < 1e300 and abs(x[i, 2]) < 1e300
         if not ok:
             if nbad < 3:
-                fault[1 + nbad] = i
+                fault[FAULT_ATOMS + nbad] = i
             nbad += 1
-    fault[4] = nbad
-    fault[0] = 0
+    fault[FAULT_COUNT] = nbad
+    fault[FAULT_DONE] = 0
     return nbad == 0
 
 
@@ -247,10 +252,10 @@ def _record_fault(euler, x, v, J, dt, vmax2, fault, done):
         t = n0 * n0 + n1 * n1 + n2 * n2 + ((y0 - y0) + (y1 - y1) + (y2 - y2))
         if not t <= vmax2:
             if nbad < 3:
-                fault[1 + nbad] = i
+                fault[FAULT_ATOMS + nbad] = i
             nbad += 1
-    fault[4] = nbad
-    fault[0] = done
+    fault[FAULT_COUNT] = nbad
+    fault[FAULT_DONE] = done
 
 
 run_inplace = njit(cache=True, nogil=True)(_run_inplace)  # compiled per System type: only the kernels it needs
@@ -431,10 +436,11 @@ class World:
         self._hidx = np.zeros(m8 + 8 if small else 0, dtype=np.int64)
         method = integrators.METHODS[model.integrator]
         need = () if method.fused else method.work  # the in-place loop needs none of them
-        self._ws = Work(*(np.zeros((n if w in need else 0, 3)) for w in Work._fields))
+        self._ws = Work(*(np.zeros((n if w in need else 0, 3)) for w in Work._fields if w != "cached"),
+                        cached=np.zeros(1, dtype=np.int64))
         self._xb = np.zeros((n, 3))  # the second state buffer (a blow-up keeps the last good state)
         self._vb = np.zeros((n, 3))
-        self._fault = np.zeros(5, dtype=np.int64)
+        self._fault = np.zeros(FAULT_SIZE, dtype=np.int64)
         # the fixed members' grid, binned once, of cells no smaller than any cutoff a build may use
         fcut = max(float(model.skin), neighbors.AUTO_SKIN_MAX) if model.skin_auto else float(model.skin)
         fgrid = np.zeros(neighbors.GRID_SIZE)
@@ -517,7 +523,7 @@ class World:
             self._fpairs = np.zeros((2, fneed + fneed // 16 + 64), dtype=np.int32)
             self._fmeta[FIXED_NEED] = 0
             self._meta[META_VALID] = 0
-            self._meta[META_FCACHE] = 0
+            self._ws.cached[0] = 0
             self._pack(self._parallel)
             return
         pairs = int(self._meta[META_PAIRS])
@@ -534,7 +540,7 @@ class World:
         self._nbr = self._system = None  # free the old rows first (peak memory of big scenes)
         self._nbr = np.zeros((self._m.n_atoms, width), dtype=np.int32)
         self._meta[META_VALID] = 0
-        self._meta[META_FCACHE] = 0
+        self._ws.cached[0] = 0
         self._pack(par)
 
     # --- state -------------------------------------------------------------
@@ -559,7 +565,7 @@ class World:
         # time = step * dt + offset: exactly step * dt when the state is at step * dt (0 + x == x)
         self._time_offset = float(time) - int(step) * self.model.dt
         self._meta[META_VALID] = 0
-        self._meta[META_FCACHE] = 0
+        self._ws.cached[0] = 0
         self._fmeta[FIXED_BINNED] = 0  # the fixed atoms may have been moved: bin them again
         self.state.v[self.model.fixed] = 0.0
         if self.model.skin_auto:  # a new state: the next build starts from the scene's skin again
@@ -600,8 +606,8 @@ class World:
                 self._grow_list()
             elif status == STATUS_FAULT:
                 self._publish_state()
-                nbad = int(self._fault[4])
-                atoms = self._scene_atoms(self._fault[1:1 + min(3, nbad)])
+                nbad = int(self._fault[FAULT_COUNT])
+                atoms = self._scene_atoms(self._fault[FAULT_ATOMS:FAULT_ATOMS + min(3, nbad)])
                 raise SimulationError(
                     f"simulation blew up at step {st.step + 1} (t={(st.step + 1) * self.model.dt:.6g}): "
                     f"{nbad} atom(s) non-finite or faster than max_speed={self.model.max_speed:g}, "
@@ -661,7 +667,7 @@ class World:
         out = np.zeros_like(x)
         while not forces.evaluate(x, self._system, out):
             self._grow_list()
-        self._meta[META_FCACHE] = 0
+        self._ws.cached[0] = 0
         if self._perm is not None:
             scene = np.empty_like(out)
             scene[self._perm] = out
