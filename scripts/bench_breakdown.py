@@ -42,7 +42,7 @@ import numba  # noqa: E402
 from numba import njit  # noqa: E402
 
 from atom_previz.engine import World, forces, load_scene, neighbors  # noqa: E402
-from atom_previz.engine.data import BondPairs  # noqa: E402
+from atom_previz.engine.data import BondPairs, Kick  # noqa: E402
 from atom_previz.engine.world import PARALLEL_MIN_ATOMS  # noqa: E402
 
 
@@ -63,8 +63,8 @@ def _kicks(n, x, s, bonds, n_pairs, vo, v, damping, gravity, ext, xo, check):
     """n serial steps at x as the run takes them (no control forces), with the margin pass when check."""
     t = 0
     for _ in range(n):
-        a, b, _ = forces.step_pairs(x, bonds, s.verlet.pairs, n_pairs, vo, False, v, damping, gravity, ext, 0.02,
-                                    0.01, 1e10, xo, False, 1e10, 1e9)
+        a, b, _ = forces.step_pairs(x, bonds, s.verlet.pairs, n_pairs, vo,
+                                    Kick(v, damping, gravity, ext, 0.02, 0.01, 1e10, xo, False, False, 1e10, 1e9))
         t += a + b
         if check:
             t += neighbors.beyond(xo, s.verlet.x_ref)

@@ -4,6 +4,7 @@ import pytest
 
 import reference
 from atom_previz.engine import World, build_model, forces, load_scene, neighbors, packaged_scenes
+from atom_previz.engine.data import Kick
 from engine_cases import SCENES, TOL, allowed_pairs, brute_impulses
 
 
@@ -162,14 +163,13 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
             q = (vr * vr).sum(axis=1)
             qhi, qlo = np.quantile(q, 0.9), np.quantile(q, 0.5)  # thresholds some new speeds exceed
             counts = (0, (q > qhi).sum(), (q > qlo).sum())
-            args = (euler, v, w.damping, g, e, s, dt, 1e6)
             vh, xh = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the serial step must overwrite everything
             nh = forces.step_pairs(x, sy.bond_pairs, sy.verlet.pairs, sy.verlet.meta[neighbors.META_PAIRS], vh,
-                                   *args, xh, push, qhi, qlo)
+                                   Kick(v, w.damping, g, e, s, dt, 1e6, xh, euler, push, qhi, qlo))
             n = len(x)
             vg, xg = np.full_like(x, np.nan), np.full_like(x, np.nan)  # the parallel gather, then the kick
             forces.impulses_parallel(x, sy.bonds, sy.verlet.nbr, sy.verlet.nbr_n, vg)
-            ng = forces.kick_range(x, vg, v, w.damping, g, e, s, dt, 1e6, xg, euler, push, qhi, qlo, 0, n)
+            ng = forces.kick_range(x, vg, Kick(v, w.damping, g, e, s, dt, 1e6, xg, euler, push, qhi, qlo), 0, n)
             assert nh == ng == counts and forces.max_speed2(vh) == q.max()
             outs = [(vh, vr), (xh, xr), (vg, vr), (xg, xr)]
             # the parallel step: blocks of atoms, each adding the pairs from earlier blocks first; any number
@@ -179,12 +179,12 @@ def test_serial_pair_step_equals_the_gather_bit_for_bit(make, euler):
                 bounds = (np.arange(blocks + 1) * n) // blocks
                 vb, xb = np.full_like(x, np.nan), np.full_like(x, np.nan)
                 nb = kernel(x, sy.bond_pairs, sy.verlet.pairs, sy.verlet.meta[neighbors.META_PAIRS],
-                            sy.verlet.meta[neighbors.META_GAP], bounds, vb, True, v, w.damping, g, e, s, dt, 1e6, xb,
-                            euler, push, qhi, qlo)
+                            sy.verlet.meta[neighbors.META_GAP], bounds, vb,
+                            Kick(v, w.damping, g, e, s, dt, 1e6, xb, euler, push, qhi, qlo))
                 assert nb == counts
                 outs += [(vb, vr), (xb, xr)]
             for a, b in outs:
                 assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
         vh[0, 1] = np.nan
-        assert forces.kick_range(x, vh, v, w.damping, g, e, s, dt, 1e6, xh, euler, False, np.inf, np.inf, 0,
+        assert forces.kick_range(x, vh, Kick(v, w.damping, g, e, s, dt, 1e6, xh, euler, False, np.inf, np.inf), 0,
                                  len(x))[0] == 1

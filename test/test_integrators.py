@@ -44,27 +44,18 @@ def test_the_table_is_what_the_model_and_the_cli_offer():
 @pytest.mark.parametrize("make", SCENES, ids=["cloud-nonlinear", "cloud-linear", "cloud-pairs", "strings"])
 def test_the_in_place_loop_steps_as_its_reference_kernel(make, name):
     """World steps euler and symplectic_euler with its fused in-place loop; the integrator's own kernel,
-    through the generic loop, gives the same bits (the table's `inplace` is only a faster road)."""
+    through the generic loop (World(fused=False)), gives the same bits (the table's `loop` is a faster road)."""
     from atom_previz.engine import integrators
-    from atom_previz.engine.world import RUN_STEPS, STATUS_GROW, STATUS_OK
+    from atom_previz.engine.world import RUN_STEPS
 
     model = make()
     w = World(model, integrator=name)
     w.parallel = False
     w.step(40)
-    ref = World(model, integrator=name)
+    ref = World(model, integrator=name, fused=False)  # the integrator's own kernel, through the generic loop
     ref.parallel = False
-    ref._ws = ref._ws._replace(j=np.zeros_like(model.x0))  # the reference kernel's work array
-    x, v = ref.state.x, ref.state.v
-    steps = 0
-    while steps < 40:
-        done, status = RUN_STEPS[name](40 - steps, x, v, ref._xb, ref._vb, ref.system, ref._ws, ref.damping,
-                                       ref._gravity, ref.control.force, model.tau, model.dt, model.max_speed,
-                                       ref._fault)
-        steps += done
-        if status != STATUS_OK:
-            assert status == STATUS_GROW
-            ref._grow_list()
+    ref.step(40)
+    assert RUN_STEPS[name].signatures  # the kernel's loop ran (World steps these with it only when not fused)
     assert integrators.METHODS[name].loop == (integrators.LOOP_FUSED_EULER if name == "euler"
                                               else integrators.LOOP_FUSED_SYMPLECTIC)
-    assert np.array_equal(w.state.x, x) and np.array_equal(w.state.v, v)
+    assert np.array_equal(w.state.x, ref.state.x) and np.array_equal(w.state.v, ref.state.v)

@@ -463,7 +463,7 @@ def test_render_greys_fixed_parts_and_draws_planes_from_a_scene_and_its_bag(tmp_
     for traj in (render.from_scene(model, 30), render.from_bag(Bag(tmp_path / "bag"))):
         assert traj.fixed == model.fixed_components() == [pole]
         assert [name for name, _, _ in traj.planes] == list(model.plane_names) and len(traj.planes) == 1
-        colours = render._colors(traj)
+        colours = render.atom_colors(traj)
         comp_rgb = marker_colors(model)
         np.testing.assert_allclose(colours[model.components[pole].start], comp_rgb[pole])
         np.testing.assert_allclose(colours[0], comp_rgb[traj.group[0]])

@@ -239,7 +239,7 @@ def test_the_32k_chain_written_by_a_program_takes_the_fast_layers(form):
     # libyaml's emitter writes safe_dump's block style, in a tenth of the time
     text = json.dumps(data) if form == "json" else yaml.dump(data, Dumper=yaml.CSafeDumper)
     if form == "json":
-        assert scene_yaml._json(text) == data
+        assert scene_yaml.json_scene(text) == data
     else:
         replaced, rows = scene_yaml._replace_rows(text)
         assert len(rows) == 3 and len(replaced) < 1000 + text.count("\n")

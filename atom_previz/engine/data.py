@@ -70,3 +70,10 @@ Work.__doc__ = """The integrators' own state (written): the (n, 3) work arrays, 
 not use (integrators.METHODS[name].work names the ones it uses). j: impulses; j_cached: impulses kept
 from the end of the previous step; xs, vs, kx, kv: Runge-Kutta stage point and accumulated slopes;
 cached (int64[1]): 1 while j_cached holds the impulses at the current positions (velocity_verlet)."""
+
+Kick = namedtuple("Kick", "v damping gravity ext s dt vmax2 x_out euler push qhi qlo")
+Kick.__doc__ = """What the kick of euler / symplectic_euler takes besides the impulse sums (forces.kick_range,
+step_pairs, block_step): the velocities v, per-atom damping, gravity (3,), ext (n, 3) the external forces, s = dt / tau,
+dt, vmax2 the squared speed limit, x_out the new positions (written), euler (the old velocity drifts the
+positions) or symplectic_euler, push (False: ext is all +0.0 and not read), and the two thresholds
+qhi, qlo the new squared speeds are counted against (world.run_inplace's bound on the largest speed)."""

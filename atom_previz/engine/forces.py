@@ -26,9 +26,9 @@ from .jit import serial_and_parallel
 
 
 @njit(cache=True, error_model="numpy")
-def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, lo, hi):
+def kick_range(x, vo, kick, lo, hi):
     """The velocity and position update of euler / symplectic_euler of atoms lo <= i < hi, from the impulse
-    sums in vo.
+    sums in vo; kick: data.Kick (v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo).
 
     vo[i] becomes atom i's new velocity v + s (J - m v) + dt (gravity + ext), x_out[i] its new position
     x + dt w (w the old velocity for euler, the new one otherwise), the integrators' arithmetic term
@@ -40,6 +40,7 @@ def kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push
     push=False: ext is all +0.0 (no controller pushes), so dt (gravity + ext) is the same constant for
     every atom and ext is not read.
     """
+    v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo = kick
     xf = x.reshape(-1)
     vf = v.reshape(-1)
     of = vo.reshape(-1)
@@ -237,11 +238,10 @@ def _plane_sums(xf, of, point, normal, lo, hi):
             of[b + 2] += j * n2
 
 
-def _block_step(x, bonds, pairs, n_pairs, pair_gap, bounds, vo, kick, v, damping, gravity, ext, s, dt, vmax2, x_out,
-                euler, push, qhi, qlo, fixed=None, planes=None):
+def _block_step(x, bonds, pairs, n_pairs, pair_gap, bounds, vo, kick, fixed=None, planes=None):
     """step_pairs' result, bit for bit, in parallel over contiguous blocks of atoms, each pair still computed
-    once (but for the few between blocks). kick=False: vo gets the impulse sums only (pair_sums' result),
-    v .. qlo are not read, and the counts are 0.
+    once (but for the few between blocks). kick: data.Kick; None: vo gets the impulse sums only (pair_sums'
+    result), and the counts are 0 (None is decided at compile time: that copy has no kick).
 
     Block t (atoms bounds[t] <= a < bounds[t + 1]) adds to its own atoms only, in
     this order: the bonds from earlier blocks (their upper side: each such bond
@@ -344,8 +344,8 @@ def _block_step(x, bonds, pairs, n_pairs, pair_gap, bounds, vo, kick, v, damping
         _fixed_contact_sums(xf, of, fpairs, _first_at_least(fpi, nfp, lo), _first_at_least(fpi, nfp, hi))
         if npl > 0:
             _plane_sums(xf, of, point, normal, lo, hi)
-        if kick:
-            r = kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, lo, hi)
+        if kick is not None:
+            r = kick_range(x, vo, kick, lo, hi)
             nbad += r[0]
             nhi += r[1]
             nlo += r[2]
@@ -417,8 +417,7 @@ def pair_sums(x, bonds, pairs, n_pairs, out, fixed=None, planes=None):
 
 
 @njit(cache=True, error_model="numpy")
-def step_pairs(x, bonds, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s, dt, vmax2, x_out, push, qhi, qlo,
-               fixed=None, planes=None):
+def step_pairs(x, bonds, pairs, n_pairs, vo, kick, fixed=None, planes=None):
     """One euler / symplectic_euler step from the Verlet pairs: the gather's impulse sums (impulses), bit for
     bit, with each pair computed once (Newton's third law), then the kick (kick_range; its result returned).
 
@@ -439,7 +438,7 @@ def step_pairs(x, bonds, pairs, n_pairs, vo, euler, v, damping, gravity, ext, s,
     n = x.shape[0]
     if fixed is not None:
         n = fixed.moving
-    return kick_range(x, vo, v, damping, gravity, ext, s, dt, vmax2, x_out, euler, push, qhi, qlo, 0, n)
+    return kick_range(x, vo, kick, 0, n)
 
 
 @njit(cache=True)
@@ -508,8 +507,7 @@ def _pair_impulses(x, bonds, pairs, n_pairs, pair_gap, blocks, out, fixed, plane
     if blocks is None:
         pair_sums(x, bonds, pairs, n_pairs, out, fixed, planes)
     else:
-        block_step_parallel(x, bonds, pairs, n_pairs, pair_gap, blocks.bounds, out, False, out, bonds.rest,
-                            bonds.rest, out, 0.0, 0.0, 0.0, out, False, False, 0.0, 0.0, fixed, planes)
+        block_step_parallel(x, bonds, pairs, n_pairs, pair_gap, blocks.bounds, out, None, fixed, planes)
 
 
 @njit(cache=True)

@@ -190,7 +190,7 @@ def _json_constant(name: str):
     raise _NotYaml11(name)  # NaN, Infinity: strings in YAML
 
 
-def _json(text: str):
+def json_scene(text: str):
     """A scene written by json.dump (JSON is YAML): json's C reader, numbers read as YAML 1.1 reads them;
     None when in doubt (then the YAML path reads it and words any error)."""
     if not text.lstrip().startswith("{") or any(c in text for c in "\t\r\x85\u2028\u2029") or "\\u" in text:
@@ -204,7 +204,7 @@ def _json(text: str):
 
 def _parse(text: str, c: bool, rows: bool):
     if rows:
-        data = _json(text)
+        data = json_scene(text)
         if data is not None:
             return data
     # libyaml takes a tab where the reference refuses one (after `{`, say): such a text is the reference's

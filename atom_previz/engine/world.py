@@ -14,8 +14,8 @@ import numba
 from numba import njit
 
 from . import forces, integrators, neighbors
-from .data import (BondPairs, Bonds, CellGrid, CollisionRules, FixedAtoms, ParallelBlocks, Planes, SmallBuild, System,
-                   VerletList, Work)
+from .data import (BondPairs, Bonds, CellGrid, CollisionRules, FixedAtoms, Kick, ParallelBlocks, Planes, SmallBuild,
+                   System, VerletList, Work)
 from .forces import count_contacts, count_fixed_contacts
 from .jit import with_globals
 from .laws import list_cutoff
@@ -160,13 +160,13 @@ def _run_inplace(n_steps, euler, x, v, xb, vb, system, blocks, damping, gravity,
         # the step reports how many new squared speeds exceed qhi and qlo: the smallest of qlo, qhi and
         # the exact maximum (a pass of its own, when some exceed qhi) bounds them
         qlo = qhi / QBOUND_STEP
+        kick = Kick(va, damping, gravity, ext, s, dt, vmax2, xo, euler, push, qhi, qlo)
         if blocks is None:
-            nbad, nhi, nlo = forces.step_pairs(xa, bonds, system.verlet.pairs, meta[META_PAIRS], vo, euler, va,
-                                               damping, gravity, ext, s, dt, vmax2, xo, push, qhi, qlo, fixed, planes)
+            nbad, nhi, nlo = forces.step_pairs(xa, bonds, system.verlet.pairs, meta[META_PAIRS], vo, kick, fixed,
+                                               planes)
         else:  # the same step in parallel over blocks of atoms
             nbad, nhi, nlo = forces.block_step_parallel(xa, bonds, system.verlet.pairs, meta[META_PAIRS],
-                                                        meta[neighbors.META_GAP], blocks.bounds, vo, True, va, damping,
-                                                        gravity, ext, s, dt, vmax2, xo, euler, push, qhi, qlo, fixed,
+                                                        meta[neighbors.META_GAP], blocks.bounds, vo, kick, fixed,
                                                         planes)
         if nlo == 0:
             qmax = qlo
@@ -366,14 +366,17 @@ class World:
     errors. A reordered scene sums each atom's forces in another order, so its
     results differ from the scene-order ones by rounding (1e-12), and are still
     bit-identical across runs and thread counts.
+    `fused`: False steps euler and symplectic_euler through their kernels' generic loop instead of the
+    fused in-place loop (the same bits: for checking one against the other).
     """
 
     def __init__(self, model: Model, integrator: str | None = None, dt: float | None = None,
-                 reorder: bool | None = None):
+                 reorder: bool | None = None, fused: bool = True):
         if integrator is not None or dt is not None:
             model = model.replace(**{k: val for k, val in (("integrator", integrator), ("dt", dt)) if val is not None})
         self.model = model
         self.parallel = None
+        self.fused = fused  # False: euler and symplectic_euler step through their kernels' loop too (the same bits)
         self._perm = atom_order(model, reorder)  # kernel atom j is scene atom perm[j]
         if self._perm is not None:
             self._inv = np.empty_like(self._perm)
@@ -435,7 +438,7 @@ class World:
         self._hit = np.zeros(m8, dtype=np.uint8)
         self._hidx = np.zeros(m8 + 8 if small else 0, dtype=np.int64)
         method = integrators.METHODS[model.integrator]
-        need = () if method.fused else method.work  # the in-place loop needs none of them
+        need = () if method.fused and fused else method.work  # the in-place loop needs none of them
         self._ws = Work(*(np.zeros((n if w in need else 0, 3)) for w in Work._fields if w != "cached"),
                         cached=np.zeros(1, dtype=np.int64))
         self._xb = np.zeros((n, 3))  # the second state buffer (a blow-up keeps the last good state)
@@ -591,7 +594,7 @@ class World:
                 self._ws.xs[nm:] = x[nm:]
         left = int(n)
         while left > 0:
-            if method.fused:
+            if method.fused and self.fused:
                 done, status = run_inplace(left, method.loop == integrators.LOOP_FUSED_EULER, x, v, self._xb, self._vb,
                                            self._system, self._system.blocks, self._damping, self._gravity, force,
                                            self.model.tau, self.model.dt, self.model.max_speed, self._fault)

@@ -169,7 +169,7 @@ def _projection(view: str, x: np.ndarray):
     return x[..., [i, j]], x[..., k], (view[0], view[1])
 
 
-def _colors(traj: Trajectory) -> np.ndarray:
+def atom_colors(traj: Trajectory) -> np.ndarray:
     """RGB per atom: the component's colour in RViz, unless its name is a colour ("red", "blue")."""
     from matplotlib.colors import BASE_COLORS, CSS4_COLORS, to_rgb
 
@@ -283,7 +283,7 @@ def filmstrip(traj: Trajectory, out: str, frames: int | None = None, at=None, vi
     aspect = span[1] / span[0] if span[0] > 0 else 1.0
     fig, axes = plt.subplots(rows, cols, figsize=(cell * cols, (max(1.2, cell * aspect) + 0.45) * rows + 0.5),
                              squeeze=False)
-    colors = _colors(traj)
+    colors = atom_colors(traj)
     for a, ax in enumerate(axes.ravel()):
         ax.set_aspect("equal")
         ax.set_xticks([])
@@ -313,7 +313,7 @@ def coordinate_plot(traj: Trajectory, out: str, axis: str = "y", atoms: str | No
     import matplotlib.pyplot as plt
 
     sel = parse_atoms(atoms, traj)
-    colors = _colors(traj)
+    colors = atom_colors(traj)
     fig, ax = plt.subplots(figsize=(7.0, 3.6))
     k = AXES[axis]
     seen = set()
@@ -357,7 +357,7 @@ def animation(traj: Trajectory, out: str, frames: int | None = None, view: str =
     ax.set_ylim(lo[1], hi[1])
     ax.set_xticks([])
     ax.set_yticks([])
-    colors = _colors(traj)
+    colors = atom_colors(traj)
     _draw_planes(ax, plane_polygons(traj, view, traj.x[idx]))
     coll, _ = _draw_atoms(ax, xy_all[0], depth_all[0], colors)
     label = ax.set_xlabel("")
