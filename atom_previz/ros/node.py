@@ -30,7 +30,6 @@ from rclpy.clock import ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_srvs.srv import SetBool, Trigger
 
 from atom_previz.control.commands import Commands
 from atom_previz.engine import SceneError, SimulationError, World, load_scene
@@ -40,6 +39,7 @@ from atom_previz.ros.inputs import Inputs
 from atom_previz.ros.outbox import Outbox
 from atom_previz.ros.params import PARAMETERS, ParamError, check, load_defaults, validate
 from atom_previz.ros.recording import Recording
+from atom_previz.ros.services import Services
 from atom_previz.ros.sinks import DdsSink, foxglove_sink
 from atom_previz.ros.stats import Stats
 from atom_previz.ros.stepper import Stepper
@@ -99,11 +99,8 @@ class SimNode(Node):
                                                      qos.offered(t))
                      for t in TOPICS if t.direction == SUB and t.dds}
         names.update({k: sub.topic_name for k, sub in self.subs.items()})
-        kinds = {"reset": ("std_srvs/srv/Trigger", Trigger, self._on_reset),
-                 "pause": ("std_srvs/srv/SetBool", SetBool, self._on_pause),
-                 "step": ("std_srvs/srv/Trigger", Trigger, self._on_step)}
         self.service_table = {k: (type_name, cls, self.create_service(cls, f"~/{k}", callback), callback)
-                         for k, (type_name, cls, callback) in kinds.items()}
+                              for k, (type_name, cls, callback) in Services(self).kinds().items()}
 
         self.sinks = [DdsSink({pub.topic_name: pub for pub in self.pubs.values()})]
         self.outbox = Outbox(world, self.p, self.sinks, names, now)
@@ -273,59 +270,10 @@ class SimNode(Node):
         else:  # shutting down: /rosout is gone
             print(f"[atom_previz]: {text}", file=sys.stderr)
 
-    # --- services ---------------------------------------------------------------------------------
     def call(self, name: str, request):
         """Service `~/NAME` (reset, pause, step) called in this process, as DDS or Foxglove would: -> response."""
         type_name, cls, _, callback = self.service_table[name]
         return callback(request, cls.Response())
-
-    def _on_reset(self, request, response):
-        self.stepper.join()
-
-        def restart():
-            self.stepper.reset(time.monotonic(), self.p["real_time_factor"])
-            self.commands.clear()
-            with self.stepper.world() as w:
-                self.inputs.apply(w)
-                w.control.force[:] = 0.0
-
-        self.recording.reset(restart)
-        self.publish_all()
-        response.success = True
-        response.message = f"reset to the initial state of {self.model.name}, time {self.model.start_time:g}"
-        return response
-
-    def _on_pause(self, request, response):
-        self.stepper.join()
-        result = self.set_parameters([Parameter("paused", value=bool(request.data))])[0]
-        response.success = result.successful
-        with self.stepper.world() as w:
-            response.message = (f"{'paused' if self.p['paused'] else 'running'} at t = {w.state.time:.9g} "
-                                f"(step {w.state.step})" if result.successful else result.reason)
-        return response
-
-    def _on_step(self, request, response):
-        response.success = False
-        if not self.p["paused"]:
-            response.message = "not paused: call ~/pause with data: true first"
-            return response
-        if self.fault:
-            response.message = f"stopped by a blow-up ({self.fault}); call ~/reset"
-            return response
-        with self.stepper.world() as w:
-            self.inputs.apply(w)
-        try:
-            self.stepper.step_once()
-        except SimulationError as e:
-            response.message = str(e)
-            return response
-        with self.stepper.world() as w:
-            self.inputs.apply(w)
-            self.recording.state()
-            response.message = f"t = {w.state.time:.9g} (step {w.state.step})"
-        self.publish_all()
-        response.success = True
-        return response
 
     # --- parameters at run time ---------------------------------------------------------------------
     def _check_parameters(self, params) -> SetParametersResult:
