@@ -9,9 +9,10 @@ STAMP := $(VENV)/.installed
 venv: $(STAMP)
 
 # the project itself goes in editable, so `python -m atom_previz` and `import atom_previz` work from any folder
-$(STAMP): requirements.txt constraints.txt setup.py Makefile
+$(STAMP): requirements.txt requirements-nodeps.txt constraints.txt setup.py Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q -r requirements.txt -c constraints.txt
+	$(PY) -m pip install -q --no-deps -r requirements-nodeps.txt
 	$(PY) -m pip install -q --no-deps -e .
 	$(PY) -m atom_previz warmup
 	touch $(STAMP)
