@@ -1,0 +1,129 @@
+"""Joints read from atoms and driven by internal forces: no joint equations, only what the atoms do.
+
+A joint joins a parent and a child set of atoms. Its position is measured from the two sets' Kabsch frames
+(engine/poses.kabsch) against their positions at the start: for a revolute or continuous joint, the twist of
+the child's rotation relative to the parent's about the joint axis (swing-twist decomposition, so a wobble
+off the axis does not count), unwrapped across half turns; for a prismatic joint, the child's displacement
+along the axis in the parent's frame. Its rate comes from the atoms' velocities: the rigid-body angular
+velocities fitted to each set (least squares), or the centroids' relative velocity. On an exactly rigid
+motion both are exact to rounding.
+
+An effort is internal: a torque is a pair of opposite couples (forces summing to zero on each set), a force
+along a prismatic axis pushes the child's atoms and pulls the parent's equally, so the robot's total linear
+momentum never changes.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .poses import kabsch, quaternions
+
+ROTARY = ("revolute", "continuous")
+
+
+@dataclass(frozen=True)
+class AtomJoint:
+    """A joint between atom sets `parent` and `child` (index arrays) of one World: `axis` a unit vector and
+    `point` a point of the axis, both in the scene frame at the start; `q0` the joint's position there."""
+
+    name: str
+    type: str  # revolute, continuous, prismatic
+    parent: np.ndarray
+    child: np.ndarray
+    axis: np.ndarray
+    point: np.ndarray
+    q0: float = 0.0
+
+
+class JointReader:
+    """Measures joints from a World's positions and velocities (x and v of every atom, scene order)."""
+
+    def __init__(self, joints, x0: np.ndarray):
+        self.joints = tuple(joints)
+        self.ref = [(x0[j.parent].copy(), x0[j.child].copy()) for j in self.joints]
+        self.last = np.array([j.q0 for j in self.joints], dtype=np.float64)  # for unwrapping continuous joints
+
+    def positions(self, x: np.ndarray) -> np.ndarray:
+        """Each joint's position (radians or scene units), continuous joints unwrapped against the last call."""
+        out = np.empty(len(self.joints))
+        for n, (j, (p0, c0)) in enumerate(zip(self.joints, self.ref)):
+            rp, tp = kabsch(p0, x[j.parent])
+            if j.type in ROTARY:
+                rc, _ = kabsch(c0, x[j.child])
+                q = j.q0 + twist(rp.T @ rc, j.axis)
+                if j.type == "continuous":  # the turn nearest the last reading
+                    q += 2.0 * math.pi * round((self.last[n] - q) / (2.0 * math.pi))
+            else:
+                cc = x[j.child].mean(axis=0)
+                q = j.q0 + float(j.axis @ (rp.T @ (cc - tp) - c0.mean(axis=0)))
+            out[n] = q
+        self.last = out.copy()
+        return out
+
+    def velocities(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Each joint's rate: the child's angular velocity less the parent's about the axis (as it is now), or
+        the child's centroid velocity along the axis relative to the parent's motion."""
+        out = np.empty(len(self.joints))
+        for n, (j, (p0, _)) in enumerate(zip(self.joints, self.ref)):
+            rp, _ = kabsch(p0, x[j.parent])
+            axis = rp @ j.axis
+            wp, vp, cp = rigid_velocity(x[j.parent], v[j.parent])
+            if j.type in ROTARY:
+                wc, _, _ = rigid_velocity(x[j.child], v[j.child])
+                out[n] = float(axis @ (wc - wp))
+            else:
+                cc = x[j.child].mean(axis=0)
+                vc = v[j.child].mean(axis=0)
+                out[n] = float(axis @ (vc - vp - np.cross(wp, cc - cp)))
+        return out
+
+
+def twist(r: np.ndarray, axis: np.ndarray) -> float:
+    """The angle of rotation r about the unit `axis` (the twist of its swing-twist decomposition), in
+    (-pi, pi]."""
+    qx, qy, qz, qw = quaternions(r[None])[0]
+    return 2.0 * math.atan2(float(axis @ np.array([qx, qy, qz])), qw)
+
+
+def rigid_velocity(x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(omega, centroid velocity, centroid) of the rigid motion that best fits velocities v at positions x
+    (least squares: v_i - v_c ~ omega x (x_i - c)). Fewer than three atoms off one line leave the spin about
+    that line undetermined: the smallest-norm omega."""
+    c = x.mean(axis=0)
+    vc = v.mean(axis=0)
+    d = x - c
+    u = v - vc
+    inertia = (d * d).sum() * np.eye(3) - d.T @ d  # sum |d|^2 I - d d^T
+    moment = np.cross(d, u).sum(axis=0)  # sum d x u = I omega for a rigid motion
+    omega = np.linalg.lstsq(inertia, moment, rcond=1e-12)[0]
+    return omega, vc, c
+
+
+def moment_of_inertia(x: np.ndarray, axis: np.ndarray, point: np.ndarray) -> float:
+    """Sum over unit-mass atoms of the squared distance to the line through `point` along unit `axis`."""
+    d = x - point
+    perp = d - np.outer(d @ axis, axis)
+    return float((perp * perp).sum())
+
+
+def effort_forces(joint: AtomJoint, x: np.ndarray, effort: float, axis: np.ndarray | None = None) -> np.ndarray:
+    """(n, 3) forces on every atom for an effort on the joint: a torque about its axis (revolute, continuous) as
+    a couple on the child and the opposite couple on the parent, or a force along it (prismatic) spread
+    evenly over the child's atoms and, opposite, the parent's. `axis`: the axis as it is now (default the
+    joint's at the start). Every set's forces sum to zero, or to opposite totals: momentum is kept."""
+    a = joint.axis if axis is None else axis
+    f = np.zeros_like(x)
+    if joint.type in ROTARY:
+        for atoms, sign in ((joint.child, 1.0), (joint.parent, -1.0)):
+            d = x[atoms] - x[atoms].mean(axis=0)
+            perp = d - np.outer(d @ a, a)
+            s = float((perp * perp).sum())
+            if s > 0:
+                f[atoms] += sign * effort / s * np.cross(a, perp)
+    else:
+        f[joint.child] += effort / len(joint.child) * a
+        f[joint.parent] -= effort / len(joint.parent) * a
+    return f
