@@ -19,14 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import sizes, validate
+from . import robots, sizes, validate
 from .geometry import (SHAPES, Pose, fill_shape, fill_triangles, load_mesh, plain_atoms, rpy_matrix, shape_extent,
                        thin_axes)
 from .resources import read_part
 from .validate import Context
 
 MAX_DEPTH = 8  # parts using parts, at most this deep
-NEW_COMPONENT_KEYS = ("use", "pose", "shape", "mesh", "fixed")
+NEW_COMPONENT_KEYS = ("use", "pose", "shape", "mesh", "fixed", "urdf")
+ROBOT_KEYS = {"name", "urdf", "pose", "damping"}
 USE_KEYS = {"name", "use", "pose", "velocity", "damping", "fixed"}
 PART_KEYS = {"components", "links", "collide", "actuators"}
 
@@ -265,7 +266,10 @@ class _Expander:
             if "fixed" in comp and not isinstance(comp["fixed"], bool):
                 raise here.at("fixed").error(f"must be true or false, got {validate.kind(comp['fixed'])}")
             mine = {k: comp[k] for k in ("velocity", "damping", "fixed") if k in comp}
-            if "use" in comp:
+            if "urdf" in comp:
+                self._robot(here, comp, full, placed, inherit)
+                self.groups[full] = (first, len(self.leaves))
+            elif "use" in comp:
                 validate.mapping(here, comp, USE_KEYS)
                 merged = {**mine, **inherit}  # an outer use's values win over an inner one's
                 if merged.get("fixed") and "velocity" in merged:
@@ -308,6 +312,37 @@ class _Expander:
             user_name(ctx.at("actuators"), aname, "actuator names")
             self._actuator_name(ctx.at("actuators").at(str(aname)), f"{full}/{aname}")
         self.leaves.append(_Leaf(full, out, (ctx.source, ctx.path), fixed, count))
+
+    def _robot(self, ctx, comp, full, pose: Pose, inherit: dict):
+        """A `urdf:` component: its bodies and axles as leaves NAME/LINK and NAME/JOINT.axle (engine/robots.py),
+        their bonds as links, the pairs inside the robot that may collide (none but with self_collision)."""
+        validate.mapping(ctx, comp, ROBOT_KEYS)
+        spec = robots.parse(ctx.at("urdf"), comp["urdf"], self._folder(ctx))
+        built = robots.build(ctx, spec, self.max_atoms - self.atoms)
+        damping = inherit.get("damping", comp.get("damping"))
+        first = len(self.leaves)
+        index = {}
+        for suffix, x in list(built.bodies.items()) + list(built.axles.items()):
+            name = f"{full}/{spec['prefix']}{suffix}" if suffix in built.axles else f"{full}/{suffix}"
+            x = np.ascontiguousarray(pose.apply(x), dtype=np.float64)
+            if not np.isfinite(x).all():
+                raise ctx.at("pose").error("places atoms at non-finite positions")
+            x.setflags(write=False)
+            out = {"name": name, "positions": x}
+            if suffix in built.bodies and x.shape[0] > 1:
+                out["bonds"] = {"within": robots.BOND_REACH * spec["spacing"]}
+            if damping is not None:
+                out["damping"] = damping
+            fixed = suffix in built.fixed or bool(inherit.get("fixed", False))
+            index[suffix] = len(self.leaves)
+            self.leaves.append(_Leaf(name, out, (ctx.source, ctx.path), fixed, x.shape[0]))
+            self.atoms += x.shape[0]
+        for a, i, b, k in built.links:
+            self.links.append([self.leaves[index[a]].name, i, self.leaves[index[b]].name, k])
+        for a, b in built.collide:
+            self.pairs.add((min(index[a], index[b]), max(index[a], index[b])))
+        self.warnings += [str(ctx.at("urdf").error(n)) for n in built.notes]
+        return first
 
     def _actuator_name(self, ctx, full):
         if full in self.actuator_names:

@@ -19,6 +19,7 @@ from .validate import SceneError
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 MOVING = ("revolute", "continuous", "prismatic")
+ROTARY_TYPES = ("revolute", "continuous")
 GEOMETRY = ("collision", "visual")
 
 

@@ -1,0 +1,92 @@
+"""The `urdf:` component (atom_previz.engine.robots through parts.py): a real URDF becomes one component per
+body and an axle per revolute joint, placed by forward kinematics; bad specs are one line."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from atom_previz.engine import SceneError, World, load_scene_text
+from atom_previz.engine import urdf as U
+from atom_previz.engine.joints import AtomJoint, JointReader
+
+PENDULUM = "package://example-robot-data/robots/double_pendulum_description/urdf/double_pendulum_simple.urdf"
+UR5 = "package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+
+
+def scene(urdf: str, extra: str = "", tau: float = 0.01) -> str:
+    return (f"tau: {tau}\ngravity: [0, 0, -9.81]\ncomponents:\n  - name: pend\n    urdf: {{file: {urdf}, "
+            f"scale: 200, hold: false, initial: {{joint1: 0.2}}{extra}}}\n    damping: 0.0\n")
+
+
+def span(model, name) -> np.ndarray:
+    c = next(c for c in model.components if c.name == name)
+    return np.arange(c.start, c.stop)
+
+
+def test_a_urdf_becomes_bodies_and_axles_placed_by_forward_kinematics(tmp_path):
+    model = load_scene_text(scene(PENDULUM), str(tmp_path / "s.yaml"))
+    names = [c.name for c in model.components]
+    assert names == ["pend/base_link", "pend/link1", "pend/link2", "pend/joint1.axle", "pend/joint2.axle"]
+    assert model.fixed[span(model, "pend/base_link")].all() and not model.fixed[span(model, "pend/link1")].any()
+    robot = U.load_robot(U.resolve(PENDULUM, tmp_path / "s.urdf"))
+    frames = U.forward(robot, U.positions(robot, {"joint1": 0.2}))
+    for link in ("base_link", "link1", "link2"):  # every atom inside its link's box, placed at the start
+        (box,) = robot.elements[link]
+        f = frames[link] @ box.origin
+        local = (model.x0[span(model, f"pend/{link}")] - 200 * f[:3, 3]) @ f[:3, :3]
+        assert (np.abs(local) <= 200 * np.asarray(box.size) / 2 + 1e-9).all(), link
+    axle = model.x0[span(model, "pend/joint1.axle")]
+    joint = robot.joint("joint1")
+    point = 200 * (frames["base_link"] @ joint.origin)[:3, 3]
+    np.testing.assert_allclose(axle.mean(axis=0), point, atol=1e-9)  # on the joint axis, around its origin
+    np.testing.assert_allclose(np.cross(axle[1] - axle[0], frames["base_link"][:3, :3] @ joint.axis), 0, atol=1e-9)
+    bonded = {frozenset(map(int, b)) for b in model.bonds}  # the axle holds both bodies
+    for body in ("pend/base_link", "pend/link1"):
+        for a in span(model, "pend/joint1.axle"):
+            assert sum(frozenset((int(a), int(k))) in bonded for k in span(model, body)) >= 3
+
+
+def test_the_limp_pendulum_falls_about_its_axle(tmp_path):
+    """Released at 0.2 rad from upright, the first link turns away from the vertical about its axle; the joint
+    read from the atoms (engine/joints.py) follows it, and the axle stays on the base."""
+    model = load_scene_text(scene(PENDULUM, tau=0.001), str(tmp_path / "s.yaml"))
+    w = World(model)
+    x0 = w.state.x.copy()
+    axle = x0[span(model, "pend/joint1.axle")]
+    axis = (axle[1] - axle[0]) / np.linalg.norm(axle[1] - axle[0])
+    reader = JointReader([AtomJoint("joint1", "revolute", span(model, "pend/base_link"), span(model, "pend/link1"),
+                                    axis, axle.mean(axis=0), 0.2)], x0)
+    assert reader.positions(x0)[0] == pytest.approx(0.2, abs=1e-9)
+    w.step(1500)
+    q = reader.positions(w.state.x)[0]
+    assert q > 0.4, q  # it fell further from upright (gravity), about the axle
+    drift = np.abs(w.state.x[span(model, "pend/joint1.axle")] - axle).max()
+    assert drift < 0.5, drift  # the axle atoms stay where the fixed base holds them
+
+
+def test_the_ur5_loads_from_its_collision_meshes(tmp_path):
+    text = ("components:\n  - name: arm\n    urdf: {file: " + UR5 + ", hold: false, "
+            "initial: {shoulder_lift_joint: -1.2, elbow_joint: 1.0}}\n")
+    model = load_scene_text(text, str(tmp_path / "s.yaml"))
+    names = [c.name for c in model.components]
+    assert names[:3] == ["arm/base_link", "arm/shoulder_link", "arm/upper_arm_link"]
+    assert sum(n.endswith(".axle") for n in names) == 6
+    assert all(c.count > 0 for c in model.components)
+
+
+@pytest.mark.parametrize("spec, expected", [
+    ("scale: 0, hold: false", "urdf.scale: must be > 0, got 0"),
+    ("hold: false, colour: red", "urdf.colour: unknown key"),
+    ("scale: 200", "urdf.hold: true (the default) holds every joint with its motor, and the joint motors are not "
+                   "built yet: set hold: false for a limp robot"),
+    ("hold: false, initial: {joint1: 0.2, nope: 1}", "initial names 'nope', not a moving joint"),
+    ("hold: false, packages: 3", "urdf.packages: must be a mapping of package: folder"),
+    ("hold: false, file: none.urdf", "none.urdf: no such URDF file"),
+], ids=["scale", "key", "hold", "initial", "packages", "file"])
+def test_bad_urdf_specs_are_one_line(tmp_path, spec, expected):
+    file = "" if "file:" in spec else f"file: {PENDULUM}, "
+    text = f"components:\n  - name: pend\n    urdf: {{{file}{spec}}}\n"
+    with pytest.raises(SceneError) as e:
+        load_scene_text(text, str(tmp_path / "s.yaml"))
+    msg = str(e.value)
+    assert expected in msg and "\n" not in msg and msg.startswith(str(tmp_path / "s.yaml")), msg
