@@ -48,6 +48,8 @@ TOPICS = (
           description="one pose per component (centroid and Kabsch rotation)"),
     Topic("clicked_point", "/clicked_point", "geometry_msgs/msg/PointStamped", SUB, 10, recorded=False, dds=False,
           description="Foxglove's 3D panel publish tool: pokes the nearest component"),
+    Topic("joint_states", "/joint_states", "sensor_msgs/msg/JointState", PUB, 10, recorded=False,
+          description="a robot's moving joints read from its atoms, with the cloud (scenes with a urdf: component)"),
 )
 TOPIC = {t.key: t for t in TOPICS}
 

@@ -90,3 +90,18 @@ def test_bad_urdf_specs_are_one_line(tmp_path, spec, expected):
         load_scene_text(text, str(tmp_path / "s.yaml"))
     msg = str(e.value)
     assert expected in msg and "\n" not in msg and msg.startswith(str(tmp_path / "s.yaml")), msg
+
+
+def test_run_json_adds_the_joints(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    path = tmp_path / "pendulum.yaml"
+    path.write_text(scene(PENDULUM, tau=0.001))
+    r = subprocess.run([sys.executable, "-m", "atom_previz", "run", str(path), "--steps", "300", "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    joints = json.loads(r.stdout)["joints"]
+    assert joints["names"] == ["joint1", "joint2"]
+    assert len(joints["positions"]) == len(joints["velocities"]) == 2 and joints["positions"][0] > 0.2

@@ -15,7 +15,8 @@ def add_arguments(p) -> None:
     p.add_argument("--dt", type=float, help="integration step (default: the scene's `dt`, = tau)")
     p.add_argument("--integrator", choices=INTEGRATORS, help="default: the scene's `integrator`")
     p.add_argument("--json", action="store_true",
-                   help='print one JSON object {"time", "steps", "positions", "velocities", "slips"}')
+                   help='print one JSON object {"time", "steps", "positions", "velocities", "slips"} (and "joints" '
+                        '{"names", "positions", "velocities"} when the scene has a robot)')
     p.add_argument("--record", metavar="DIR",
                    help="record a rosbag2 bag (MCAP) into DIR: markers, cloud, poses, /clock, /diagnostics; "
                         "log times = simulation time")
@@ -120,8 +121,15 @@ def main(args) -> int:
         if code:
             return code
     if args.json:
-        json.dump({"time": st.time, "steps": st.step, "positions": st.x.tolist(), "velocities": st.v.tolist(),
-                   "slips": args._watch.summary(model)}, sys.stdout)
+        out = {"time": st.time, "steps": st.step, "positions": st.x.tolist(), "velocities": st.v.tolist(),
+               "slips": args._watch.summary(model)}
+        if model.joints:  # a robot's joints, read from its atoms (engine/joints.py)
+            from atom_previz.engine.joints import JointReader
+
+            reader = JointReader.of(model)
+            out["joints"] = {"names": reader.names, "positions": reader.positions(st.x).tolist(),
+                             "velocities": reader.velocities(st.x, st.v).tolist()}
+        json.dump(out, sys.stdout)
         sys.stdout.write("\n")
         return 4 if args.record and args._recorder.error else 0
     e1 = world.energy()

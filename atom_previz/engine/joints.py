@@ -36,10 +36,23 @@ class AtomJoint:
     axis: np.ndarray
     point: np.ndarray
     q0: float = 0.0
+    lower: float | None = None  # the URDF's limits (None: none)
+    upper: float | None = None
+    effort: float | None = None  # the URDF's effort limit, in scene units (None: none given)
 
 
 class JointReader:
-    """Measures joints from a World's positions and velocities (x and v of every atom, scene order)."""
+    """Measures joints from a World's positions and velocities (x and v of every atom, scene order);
+    `x0` the positions the joints' q0 belong to (the model's start)."""
+
+    @classmethod
+    def of(cls, model) -> "JointReader":
+        """The reader of a model's joints (Model.joints), from its start."""
+        return cls(model.joints, np.asarray(model.x0))
+
+    @property
+    def names(self) -> list[str]:
+        return [j.name for j in self.joints]
 
     def __init__(self, joints, x0: np.ndarray):
         self.joints = tuple(joints)

@@ -90,8 +90,9 @@ class Expansion:
     """What expand() found: the plain scene, and what the plain form cannot say."""
 
     def __init__(self, data, where=None, fixed=None, plane_names=(), plane_point=None, plane_normal=None,
-                 warnings=()):
+                 warnings=(), joints=()):
         self.data = data  # the scene in the plain components (or explicit) form
+        self.joints = tuple(joints)  # the robots' joints: dicts naming their parent and child components
         self.warnings = tuple(warnings)  # one line each: what loads but is likely not what was meant
         self.where = where  # per leaf component: (file, key path) its errors name; None = scene.py's own
         self.fixed = fixed  # per leaf component: True if its atoms never move; None = none fixed
@@ -119,6 +120,7 @@ class _Expander:
         self.atoms = 0
         self.actuator_names: set = set()
         self.warnings: list[str] = []
+        self.joints: list[dict] = []  # the robots' joints (_robot)
 
     def _folder(self, ctx) -> Path:
         """The folder ctx's file names are relative to: base for the scene itself, else beside the file."""
@@ -341,6 +343,11 @@ class _Expander:
             self.links.append([self.leaves[index[a]].name, i, self.leaves[index[b]].name, k])
         for a, b in built.collide:
             self.pairs.add((min(index[a], index[b]), max(index[a], index[b])))
+        r = np.eye(3) if pose.rotation is None else pose.rotation
+        for name, kind, parent, child, axis, point, q0, lower, upper, _ in built.joints:
+            self.joints.append({"name": spec["prefix"] + name, "type": kind, "parent": self.leaves[index[parent]].name,
+                                "child": self.leaves[index[child]].name, "axis": r @ axis,
+                                "point": pose.apply(point[None])[0], "q0": q0, "lower": lower, "upper": upper})
         self.warnings += [str(ctx.at("urdf").error(n)) for n in built.notes]
         return first
 
@@ -532,4 +539,5 @@ def expand(top: Context, data: dict, *, max_atoms: int, base=None) -> Expansion:
     data["components"] = plain
     fixed = [leaf.fixed for leaf in ex.leaves]
     return Expansion(data, where=[leaf.where for leaf in ex.leaves], fixed=fixed if any(fixed) else None,
-                     plane_names=names, plane_point=points, plane_normal=normals, warnings=ex.warnings)
+                     plane_names=names, plane_point=points, plane_normal=normals, warnings=ex.warnings,
+                     joints=ex.joints)

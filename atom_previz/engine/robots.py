@@ -36,7 +36,8 @@ class RobotAtoms:
     axles: dict = field(default_factory=dict)  # "JOINT.axle" -> (2, 3)
     links: list = field(default_factory=list)  # [suffix a, i, suffix b, k]: bonds (rest: the start distance)
     collide: list = field(default_factory=list)  # [suffix a, suffix b] inside the robot that may collide
-    joints: list = field(default_factory=list)  # (name, type, parent body, child body, axis, point, q0)
+    joints: list = field(default_factory=list)  # (name, type, parent body, child body, axis, point, q0, lower, upper,
+    # effort) in the root frame
     notes: list = field(default_factory=list)
 
 
@@ -192,12 +193,13 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
             for a in (0, 1):
                 for k in _nearest(out.bodies[body], axle[a], AXLE_BONDS, AXLE_GAP * spacing, AXLE_REACH * spacing):
                     out.links.append([name, a, body, int(k)])
-        out.joints.append((j.name, j.type, shown[parent], shown[child], axis, point, q[j.name]))
+        out.joints.append((j.name, j.type, shown[parent], shown[child], axis, point, q[j.name], j.lower, j.upper,
+                           j.effort))
     out.links = [[shown.get(a, a), i, shown.get(b, b), k] for a, i, b, k in out.links]
     out.bodies = {shown[b]: x for b, x in out.bodies.items()}
     out.fixed = {shown[b] for b in out.fixed}
     if spec["self_collision"]:
-        adjacent = {frozenset((p, c)) for _, _, p, c, _, _, _ in out.joints}
+        adjacent = {frozenset((j[2], j[3])) for j in out.joints}
         names = list(out.bodies)
         out.collide = [[a, b] for i, a in enumerate(names) for b in names[i + 1:] if frozenset((a, b)) not in adjacent]
     return out

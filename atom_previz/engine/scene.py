@@ -109,7 +109,8 @@ def build_model(data, source: str = "<scene>", base: str | os.PathLike | None = 
                   source=source, description=description, fixed=fixed,
                   plane_point=expansion.plane_point, plane_normal=expansion.plane_normal,
                   plane_names=expansion.plane_names, start_step=start_step, start_time=start_time,
-                  force0=parts.get("force0"), warnings=expansion.warnings)
+                  force0=parts.get("force0"), warnings=expansion.warnings,
+                  joints=_joints(expansion.joints, parts["components"]))
     for arr in (model.bonds, model.bond_law, model.group, model.group_index, model.rule, model.self_gap,
                 model.pairs, model.gravity, model.fixed, model.plane_point, model.plane_normal):
         arr.setflags(write=False)
@@ -578,3 +579,12 @@ def _check_singularities(model: Model, bond_ctx: Context, collide_ctx: Context) 
             f"atoms {i} ({model.atom_name(i)}) and {k} ({model.atom_name(k)}) may collide but start at the same "
             f"position {x[i].tolist()} "
             "(Eq. 4 divides by their distance squared)")
+
+
+def _joints(specs, components) -> tuple:
+    """The robots' joints (parts.expand) with their components' atom indices."""
+    from .joints import AtomJoint
+
+    span = {c.name: np.arange(c.start, c.stop) for c in components}
+    return tuple(AtomJoint(j["name"], j["type"], span[j["parent"]], span[j["child"]], np.asarray(j["axis"]),
+                           np.asarray(j["point"]), float(j["q0"]), j["lower"], j["upper"]) for j in specs)

@@ -357,6 +357,17 @@ def pose_arrays(poses) -> tuple[np.ndarray, np.ndarray]:
 
 
 # --- clock and diagnostics ---------------------------------------------------------------------------------
+def joint_state(names, positions, velocities, stamp, frame_id: str = ""):
+    """sensor_msgs/JointState: every moving joint's position and velocity (efforts 0: no motors yet), stamped."""
+    from sensor_msgs.msg import JointState
+
+    msg = JointState(name=list(names), position=[float(q) for q in positions],
+                     velocity=[float(v) for v in velocities], effort=[0.0] * len(names))
+    msg.header.stamp = _stamp(stamp)
+    msg.header.frame_id = frame_id
+    return msg
+
+
 def clock(stamp) -> Clock:
     """rosgraph_msgs/Clock at the simulation time."""
     return Clock(clock=_stamp(stamp))

@@ -25,18 +25,26 @@ class Outbox:
         self.cloud_meter = RateMeter(CLOUD_WINDOW)
         self.cloud_meter.reset(now, 0)
         self.clock_step = -1  # the step /clock last said
+        self.joints = None  # a robot's joints read from the atoms, continuous ones unwrapped across frames
+        if self.model.joints:
+            from atom_previz.engine.joints import JointReader
+
+            self.joints = JointReader.of(self.model)
 
     def _builders(self, state, stamp) -> tuple:
         """(key, on, build) of the state topics."""
         fid, m, bonds = self.p["frame_id"], self.model, self.p["bonds"]
         return (("markers", self.p["markers"], lambda: messages.marker_array_cdr(m, state, stamp, fid, bonds)),
                 ("cloud", self.p["cloud"], lambda: messages.point_cloud_cdr(m, state, stamp, fid)),
-                ("poses", True, lambda: messages.pose_array_cdr(m, state, stamp, fid)))
+                ("poses", True, lambda: messages.pose_array_cdr(m, state, stamp, fid)),
+                ("joint_states", self.joints is not None, lambda: messages.joint_state(
+                    self.joints.names, self.joints.positions(state.x), self.joints.velocities(state.x, state.v),
+                    stamp)))
 
     def state_frame(self, state, force: bool = False) -> list:
-        """The due state messages as (topic, CDR bytes, stamp ns, sinks), built from `state` (a snapshot or the
-        world's own); a topic no sink wants is not built (a late joiner still gets the last frame, then fresh
-        ones). `force`: to DDS whether or not anyone listens."""
+        """The due state messages as (topic, CDR bytes or message, stamp ns, sinks), built from `state` (a
+        snapshot or the world's own); a topic no sink wants is not built (a late joiner still gets the last
+        frame, then fresh ones). `force`: to DDS whether or not anyone listens."""
         t0 = time.perf_counter()
         stamp = messages.time_msg(state.time)
         ns = messages.to_ns(stamp)
