@@ -58,8 +58,8 @@ def test_the_limp_pendulum_falls_about_its_axle(tmp_path):
                                     axis, axle.mean(axis=0), 0.2)], x0)
     assert reader.positions(x0)[0] == pytest.approx(0.2, abs=1e-9)
     w.step(1500)
-    q = reader.positions(w.state.x)[0]
-    assert q > 0.4, q  # it fell further from upright (gravity), about the axle
+    q, rate = reader.positions(w.state.x)[0], reader.velocities(w.state.x, w.state.v)[0]
+    assert q > 0.3 and rate > 0, (q, rate)  # falling further from upright (gravity), about the axle
     drift = np.abs(w.state.x[span(model, "pend/joint1.axle")] - axle).max()
     assert drift < 0.5, drift  # the axle atoms stay where the fixed base holds them
 
@@ -105,3 +105,16 @@ def test_run_json_adds_the_joints(tmp_path):
     joints = json.loads(r.stdout)["joints"]
     assert joints["names"] == ["joint1", "joint2"]
     assert len(joints["positions"]) == len(joints["velocities"]) == 2 and joints["positions"][0] > 0.2
+
+
+def test_a_limp_pendulum_swings_with_the_period_of_rigid_body_theory():
+    """A rod on a continuous joint (scripts/robot_pendulum.py), released from 0.2 rad without damping at
+    dt = tau = 0.01, g = 9.81: its period within 2 % of 2 pi sqrt(I / (g |sum r_perp|)) from its own atoms
+    (+1.93 %: only just; +0.51 % at tau = dt = 0.001)."""
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "scripts" / "robot_pendulum.py"
+    r = runpy.run_path(str(script))["period_error"](40.0, 3.0, 0.01, 0.01)
+    assert abs(r["error"]) < 0.02, r
+    assert r["atoms"] == 36

@@ -332,7 +332,7 @@ class _Expander:
             x.setflags(write=False)
             out = {"name": name, "positions": x}
             if suffix in built.bodies and x.shape[0] > 1:
-                out["bonds"] = {"within": robots.BOND_REACH * spec["spacing"]}
+                out["bonds"] = {"within": spec["bond_reach"] * spec["spacing"]}
             if damping is not None:
                 out["damping"] = damping
             fixed = suffix in built.fixed or bool(inherit.get("fixed", False))

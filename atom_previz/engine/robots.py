@@ -18,8 +18,8 @@ from .geometry import fill_shape, fill_triangles
 from .urdf import MOVING, ROTARY_TYPES, Robot, forward, load_robot, positions
 
 URDF_KEYS = {"file", "scale", "spacing", "geometry", "fixed_base", "hold", "initial", "prefix", "packages",
-             "self_collision"}
-BOND_REACH = 1.75  # bodies are bonded within this many spacings: the 26 lattice neighbours (rigid links)
+             "self_collision", "bond_reach"}
+BOND_REACH = 3.0  # bodies are bonded within this many spacings (1.75, the 26 neighbours, lets a link stretch)
 AXLE_BONDS = 4  # each axle atom bonds to this many nearest atoms of each body (at least 3 off one line)
 AXLE_REACH = 2.5  # ... and to every atom of each body within this many spacings
 AXLE_GAP = 0.5  # an axle atom bonds only to atoms at least this many spacings from it
@@ -51,7 +51,8 @@ def parse(ctx, spec, folder: Path) -> dict:
     out = {"file": file, "scale": validate.number(ctx.at("scale"), spec.get("scale", 40.0), lo=0.0, lo_open=True),
            "spacing": validate.number(ctx.at("spacing"), spec.get("spacing", 2.0), lo=0.0, lo_open=True),
            "geometry": validate.choice(ctx.at("geometry"), spec.get("geometry", "collision"), ("collision", "visual")),
-           "prefix": validate.string(ctx.at("prefix"), spec.get("prefix", ""))}
+           "prefix": validate.string(ctx.at("prefix"), spec.get("prefix", "")),
+           "bond_reach": validate.number(ctx.at("bond_reach"), spec.get("bond_reach", BOND_REACH), lo=1.0)}
     for key, default in (("fixed_base", True), ("hold", True), ("self_collision", False)):
         v = spec.get(key, default)
         if not isinstance(v, bool):
