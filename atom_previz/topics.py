@@ -50,6 +50,8 @@ TOPICS = (
           description="Foxglove's 3D panel publish tool: pokes the nearest component"),
     Topic("joint_states", "/joint_states", "sensor_msgs/msg/JointState", PUB, 10, recorded=False,
           description="a robot's moving joints read from its atoms, with the cloud (scenes with a urdf: component)"),
+    Topic("robot_description", "/robot_description", "std_msgs/msg/String", PUB, 1, latched=True, recorded=False,
+          description="the robot's URDF with absolute mesh URIs (scenes with one urdf: component)"),
 )
 TOPIC = {t.key: t for t in TOPICS}
 

@@ -711,3 +711,38 @@ def test_a_robot_scene_publishes_its_joint_states_read_from_the_atoms(tmp_path, 
         assert np.isfinite(reader.positions(w.state.x)).all()
     finally:
         close_in_process_sim(node)
+
+
+def test_a_robot_scene_offers_its_description_to_late_joiners(tmp_path):
+    """/robot_description is latched: a subscriber joining after the start gets the URDF, its mesh URIs
+    absolute file:// ones."""
+    import time
+
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    path = tmp_path / "ur5.yaml"
+    path.write_text("components:\n  - name: arm\n    urdf: {file: package://example-robot-data/robots/ur_description/"
+                    "urdf/ur5_robot.urdf, hold: false}\n")
+    node = in_process_sim(path, 168)
+    probe = rclpy.create_node("probe", context=node.ctx)
+    got = []
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    probe.create_subscription(String, "/robot_description", got.append, qos)
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.ctx)
+    executor.add_node(probe)
+    try:
+        end = time.monotonic() + 30
+        while not got and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.2)
+        assert got, "no /robot_description"
+        text = got[-1].data
+        assert text.startswith("<robot") and 'name="ur5"' in text and "package://" not in text
+        assert 'filename="file:///' in text and "ur5/collision/base.stl" in text
+    finally:
+        executor.shutdown(timeout_sec=0)
+        probe.destroy_node()
+        close_in_process_sim(node)

@@ -75,6 +75,7 @@ class Model:
     force0: np.ndarray | None = None  # (N, 3) external forces held at the start (a saved run's last command)
     warnings: tuple = ()  # one line each ("FILE: key: what"): what loads but is likely not what was meant
     joints: tuple = ()  # joints.AtomJoint of the robots (`urdf:` components), in tree order per robot
+    descriptions: tuple = ()  # (robot component name, URDF text with absolute mesh URIs) per `urdf:` component
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):

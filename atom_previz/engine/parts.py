@@ -90,9 +90,10 @@ class Expansion:
     """What expand() found: the plain scene, and what the plain form cannot say."""
 
     def __init__(self, data, where=None, fixed=None, plane_names=(), plane_point=None, plane_normal=None,
-                 warnings=(), joints=()):
+                 warnings=(), joints=(), descriptions=()):
         self.data = data  # the scene in the plain components (or explicit) form
         self.joints = tuple(joints)  # the robots' joints: dicts naming their parent and child components
+        self.descriptions = tuple(descriptions)  # (robot component name, URDF text) of each urdf: component
         self.warnings = tuple(warnings)  # one line each: what loads but is likely not what was meant
         self.where = where  # per leaf component: (file, key path) its errors name; None = scene.py's own
         self.fixed = fixed  # per leaf component: True if its atoms never move; None = none fixed
@@ -121,6 +122,7 @@ class _Expander:
         self.actuator_names: set = set()
         self.warnings: list[str] = []
         self.joints: list[dict] = []  # the robots' joints (_robot)
+        self.descriptions: list[tuple] = []  # (robot name, URDF text with absolute mesh URIs)
 
     def _folder(self, ctx) -> Path:
         """The folder ctx's file names are relative to: base for the scene itself, else beside the file."""
@@ -349,6 +351,7 @@ class _Expander:
                                 "child": self.leaves[index[child]].name, "axis": r @ axis,
                                 "point": pose.apply(point[None])[0], "q0": q0, "lower": lower, "upper": upper})
         self.warnings += [str(ctx.at("urdf").error(n)) for n in built.notes]
+        self.descriptions.append((full, built.description))
         return first
 
     def _actuator_name(self, ctx, full):
@@ -540,4 +543,4 @@ def expand(top: Context, data: dict, *, max_atoms: int, base=None) -> Expansion:
     fixed = [leaf.fixed for leaf in ex.leaves]
     return Expansion(data, where=[leaf.where for leaf in ex.leaves], fixed=fixed if any(fixed) else None,
                      plane_names=names, plane_point=points, plane_normal=normals, warnings=ex.warnings,
-                     joints=ex.joints)
+                     joints=ex.joints, descriptions=ex.descriptions)

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import neighbors, validate
 from .geometry import fill_shape, fill_triangles
-from .urdf import MOVING, ROTARY_TYPES, Robot, forward, load_robot, positions
+from .urdf import MOVING, ROTARY_TYPES, Robot, description, forward, load_robot, positions
 
 URDF_KEYS = {"file", "scale", "spacing", "geometry", "fixed_base", "hold", "initial", "prefix", "packages",
              "self_collision", "bond_reach"}
@@ -39,6 +39,7 @@ class RobotAtoms:
     joints: list = field(default_factory=list)  # (name, type, parent body, child body, axis, point, q0, lower, upper,
     # effort) in the root frame
     notes: list = field(default_factory=list)
+    description: str = ""  # the URDF with absolute mesh URIs (urdf.description): /robot_description
 
 
 def parse(ctx, spec, folder: Path) -> dict:
@@ -151,7 +152,7 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
         q = positions(robot, spec["initial"])
     except validate.SceneError as e:
         raise ctx.at("urdf").error(str(e)) from None
-    out = RobotAtoms(notes=list(robot.notes))
+    out = RobotAtoms(notes=list(robot.notes), description=description(spec["path"], spec["packages"]))
     scale, spacing = spec["scale"], spec["spacing"]
     frames = forward(robot, q)
     body_of = _bodies(robot)

@@ -275,6 +275,25 @@ def _joint(path: Path, j, notes: list) -> Joint:
                  upper=upper, effort=effort, velocity=velocity, mimic=mimic)
 
 
+def description(path, packages: dict | None = None) -> str:
+    """The URDF's text (a .xacro expanded) with every mesh file name made an absolute file:// URI: what
+    /robot_description carries, so RViz and Foxglove find the meshes without the packages."""
+    from lxml import etree
+
+    path = Path(path)
+    data = path.read_bytes()
+    if path.suffix == ".xacro":
+        import xacro
+
+        data = xacro.process_file(str(path)).toxml().encode()
+    root = etree.fromstring(data)
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename")
+        if name:
+            mesh.set("filename", "file://" + str(resolve(name, path, packages).resolve()))
+    return etree.tostring(root, encoding="unicode")
+
+
 # --------------------------------------------------------------------------- kinematics
 def motion(joint: Joint, q: float) -> np.ndarray:
     """The 4x4 motion of a joint at position q (radians or metres): a rotation about its axis, a translation

@@ -34,7 +34,7 @@ from rclpy.parameter import Parameter
 from atom_previz.control.commands import Commands
 from atom_previz.engine import SceneError, SimulationError, World, load_scene
 from atom_previz.engine.jit import use_threads
-from atom_previz.ros import qos
+from atom_previz.ros import messages, qos
 from atom_previz.ros.inputs import Inputs
 from atom_previz.ros.outbox import Outbox
 from atom_previz.ros.params import PARAMETERS, ParamError, check, load_defaults, validate
@@ -102,8 +102,15 @@ class SimNode(Node):
         self.service_table = {k: (type_name, cls, self.create_service(cls, f"~/{k}", callback), callback)
                               for k, (type_name, cls, callback) in Services(self).kinds().items()}
 
+        if len(model.descriptions) > 1:  # several robots: ~/NAME/robot_description each
+            t = TOPIC["robot_description"]
+            for robot, _ in model.descriptions:
+                key = f"{robot}/robot_description"
+                self.pubs[key] = self.create_publisher(qos.message_class(t.type), f"~/{key}", qos.offered(t))
+                names[key] = self.pubs[key].topic_name
         self.sinks = [DdsSink({pub.topic_name: pub for pub in self.pubs.values()})]
         self.outbox = Outbox(world, self.p, self.sinks, names, now)
+        self.outbox.descriptions(messages.to_ns(messages.time_msg(world.state.time)), self.sinks[:1])
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self._next_pub = self._next_diag = now
         self._timer = None
@@ -245,6 +252,8 @@ class SimNode(Node):
                  "publish_time_ms": self.outbox.publish_cost * 1e3, "cloud_rate_hz": self.outbox.cloud_rate(now),
                  "schedule_drops": self.stepper.drops, "slips": s.count,
                  "last_slip": s.last.describe(self.model) if s.last else "", "slip_checked_share": s.checked}
+        if self.foxglove is not None:  # a Foxglove client may have joined since
+            self.outbox.descriptions(messages.to_ns(messages.time_msg(readings[0].time)), [self.foxglove])
         self.outbox.diagnostics(readings, st, extra, self.fault, real_time_factor=self.achieved_rtf(),
                                 target_real_time_factor=self.p["real_time_factor"],
                                 paused=self.p["paused"] or bool(self.fault), name=self.get_name())

@@ -117,6 +117,9 @@ def foxglove_sink(node, handlers: dict, services: dict):
     for t in TOPICS:
         if t.direction == PUB:
             server.channel(node.pubs[t.key].topic_name, t.type)
+    for key, pub in node.pubs.items():  # several robots: one description each
+        if key.endswith("/robot_description"):
+            server.channel(pub.topic_name, "std_msgs/msg/String")
     layout = packaged_file("foxglove/atom_previz.json")
     log.info(f"Foxglove: open ws://{host}:{server.port} (Open connection > Foxglove WebSocket)"
              + (f", layout {layout}" if layout is not None else ""))
