@@ -21,6 +21,7 @@ class Topic:
     latched: bool = False  # transient local: a late joiner gets the last message
     recorded: bool = True  # a bag holds it (a command topic: every command received, accepted or not)
     dds: bool = True  # on DDS; False: only a Foxglove client publishes it
+    robot: bool = False  # only in a scene with a robot (a urdf: component): published and recorded there
     description: str = ""
 
     def resolve(self, namespace: str) -> str:
@@ -48,14 +49,15 @@ TOPICS = (
           description="one pose per component (centroid and Kabsch rotation)"),
     Topic("clicked_point", "/clicked_point", "geometry_msgs/msg/PointStamped", SUB, 10, recorded=False, dds=False,
           description="Foxglove's 3D panel publish tool: pokes the nearest component"),
-    Topic("joint_states", "/joint_states", "sensor_msgs/msg/JointState", PUB, 10, recorded=False,
+    Topic("joint_states", "/joint_states", "sensor_msgs/msg/JointState", PUB, 10, robot=True,
           description="a robot's moving joints read from its atoms, with the cloud (scenes with a urdf: component)"),
-    Topic("robot_description", "/robot_description", "std_msgs/msg/String", PUB, 1, latched=True, recorded=False,
+    Topic("robot_description", "/robot_description", "std_msgs/msg/String", PUB, 1, latched=True, robot=True,
           description="the robot's URDF with absolute mesh URIs (scenes with one urdf: component)"),
 )
 TOPIC = {t.key: t for t in TOPICS}
 
 
-def recorded(namespace: str) -> dict:
-    """full topic name -> Topic of everything a bag of this node holds, in bag order."""
-    return {t.resolve(namespace): t for t in TOPICS if t.recorded}
+def recorded(namespace: str, robot: bool = False) -> dict:
+    """full topic name -> Topic of everything a bag of this node holds, in bag order (`robot`: a scene with a
+    robot, whose bags hold its joint states and description too)."""
+    return {t.resolve(namespace): t for t in TOPICS if t.recorded and (robot or not t.robot)}

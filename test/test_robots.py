@@ -118,3 +118,25 @@ def test_a_limp_pendulum_swings_with_the_period_of_rigid_body_theory():
     r = runpy.run_path(str(script))["period_error"](40.0, 3.0, 0.01, 0.01)
     assert abs(r["error"]) < 0.02, r
     assert r["atoms"] == 36
+
+
+def test_a_robots_bag_holds_its_joint_states_and_description_and_verifies(tmp_path):
+    import subprocess
+    import sys
+
+    from atom_previz.record.reader import Bag
+
+    path = tmp_path / "pendulum.yaml"
+    path.write_text(scene(PENDULUM, tau=0.001))
+    bag = tmp_path / "bag"
+    r = subprocess.run([sys.executable, "-m", "atom_previz", "run", str(path), "--steps", "300", "--record", str(bag)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    counts = Bag(bag).counts()
+    assert counts["/joint_states"] == counts["/atom_previz/cloud"] > 5 and counts["/robot_description"] == 1
+    states = [m for _, _, m in Bag(bag).messages(["/joint_states"])]
+    assert list(states[0].name) == ["joint1", "joint2"] and states[0].position[0] == pytest.approx(0.2, abs=1e-9)
+    assert "package://" not in next(m for _, _, m in Bag(bag).messages(["/robot_description"])).data
+    v = subprocess.run([sys.executable, "-m", "atom_previz", "verify", str(bag)], capture_output=True, text=True,
+                       timeout=300)
+    assert v.returncode == 0 and "reproduced exactly" in v.stdout, v.stdout + v.stderr

@@ -82,7 +82,7 @@ class SimNode(Node):
 
         # the topic table (atom_previz.topics): a publisher per published topic, a handler per taken one
         self.pubs = {t.key: self.create_publisher(qos.message_class(t.type), t.name, qos.offered(t))
-                     for t in TOPICS if t.direction == PUB}
+                     for t in TOPICS if t.direction == PUB and (model.joints or not t.robot)}
         names = {k: pub.topic_name for k, pub in self.pubs.items()}  # key -> full topic name (remapped)
         self.commands = Commands(model, self.p["command_timeout"], self.p["max_force"],
                                  wrench_topic=self.resolve_topic_name(TOPIC["wrench"].name),

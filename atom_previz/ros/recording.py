@@ -23,13 +23,13 @@ from atom_previz.record.writer import Recorder
 NAMESPACE = "/atom_previz"
 
 
-def topic_specs(namespace: str = NAMESPACE) -> dict:
+def topic_specs(namespace: str = NAMESPACE, robot: bool = False) -> dict:
     """full topic name -> (type name, offered QoS) of everything a bag holds (atom_previz.topics: ~/markers,
     ~/cloud and ~/poses are transient local, so RViz or a controller joining late gets the last state)."""
     from atom_previz.record.schema import qos_profile
 
     return {name: (t.type, [qos_profile(durability="transient_local" if t.latched else "volatile")])
-            for name, t in recorded(namespace).items()}
+            for name, t in recorded(namespace, robot).items()}
 
 
 def scene_info(model, rate: float, extra: dict | None = None) -> dict:
@@ -75,7 +75,13 @@ class WorldRecorder:
         self.bonds = bonds
         self.topic = {t.key: t.resolve(namespace) for t in TOPICS}  # key -> full name
         self.recorder = Recorder(on_error=on_error)
-        self.recorder.open(directory, topic_specs(namespace), info=scene_info(world.model, rate, info),
+        self.joints = None  # a robot's joints, read from the atoms at each recorded state
+        if world.model.joints:
+            from atom_previz.engine.joints import JointReader
+
+            self.joints = JointReader.of(world.model)
+        self.recorder.open(directory, topic_specs(namespace, bool(world.model.joints)),
+                           info=scene_info(world.model, rate, info),
                            compression=compression)
         self.states = 0
         self.commands = 0
@@ -129,12 +135,29 @@ class WorldRecorder:
               and rec.write(topic["poses"], m.pose_array_cdr(w.model, w.state, stamp, self.frame_id), ns)
               and rec.write(topic["clock"], m.clock(stamp), ns)
               and rec.write(topic["diagnostics"], m.diagnostics(w, stamp, real_time_factor=real_time_factor, **diag),
-                            ns))
+                            ns)
+              and self._record_robot(stamp, ns))
         if ok:
             self.states += 1
             self.last_step = w.state.step
             self._last_time = w.state.time
         return ok
+
+    def _record_robot(self, stamp, ns: int) -> bool:
+        """A robot's joint states at this state, and its description with the first state."""
+        if self.joints is None:
+            return True
+        from atom_previz.ros import messages as m
+
+        w = self.world
+        ok = True
+        if self.states == 0 and len(w.model.descriptions) == 1:
+            from std_msgs.msg import String
+
+            ok = self.recorder.write(self.topic["robot_description"], String(data=w.model.descriptions[0][1]), ns)
+        return ok and self.recorder.write(self.topic["joint_states"], m.joint_state(
+            self.joints.names, self.joints.positions(w.state.x), self.joints.velocities(w.state.x, w.state.v), stamp),
+            ns)
 
     def record_command(self, topic: str, msg) -> bool:
         """Write a received force command (message or CDR bytes) at the current simulation time.

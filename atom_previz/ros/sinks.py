@@ -76,7 +76,7 @@ def foxglove_sink(node, handlers: dict, services: dict):
     from atom_previz.engine.resources import packaged_file
     from atom_previz.ros import foxglove, qos
     from atom_previz.ros.params import BY_NAME
-    from atom_previz.topics import PUB, SUB, TOPICS
+    from atom_previz.topics import SUB, TOPICS
 
     log = node.get_logger()
     port, host = node.p["foxglove_port"], node.p["foxglove_host"]
@@ -115,7 +115,7 @@ def foxglove_sink(node, handlers: dict, services: dict):
                     "Foxglove server (--foxglove-port PORT to choose another, 0 for none)")
         return None
     for t in TOPICS:
-        if t.direction == PUB:
+        if t.key in node.pubs:  # the published topics (a robot's only in a scene with one)
             server.channel(node.pubs[t.key].topic_name, t.type)
     for key, pub in node.pubs.items():  # several robots: one description each
         if key.endswith("/robot_description"):
