@@ -20,7 +20,7 @@ class Topic:
     depth: int  # KEEP_LAST depth (every topic is reliable)
     latched: bool = False  # transient local: a late joiner gets the last message
     recorded: bool = True  # a bag holds it (a command topic: every command received, accepted or not)
-    dds: bool = True  # on DDS; False: only a Foxglove client publishes it
+    dds: bool = True  # on DDS; False: only Foxglove (a client publishes it, or the node sends it there) and bags
     robot: bool = False  # only in a scene with a robot (a urdf: component): published and recorded there
     description: str = ""
 
@@ -53,6 +53,8 @@ TOPICS = (
           description="a robot's moving joints read from its atoms, with the cloud (scenes with a urdf: component)"),
     Topic("robot_description", "/robot_description", "std_msgs/msg/String", PUB, 1, latched=True, robot=True,
           description="the robot's URDF with absolute mesh URIs (scenes with one urdf: component)"),
+    Topic("tf", "/tf", "tf2_msgs/msg/TFMessage", PUB, 100, robot=True, dds=False,
+          description="world -> every robot link, from its body's atoms (Foxglove and bags: tf2_msgs is not on PyPI)"),
 )
 TOPIC = {t.key: t for t in TOPICS}
 

@@ -385,3 +385,33 @@ def test_a_full_server_inbox_drops_and_counts_client_requests():
         assert server.dropped() == 8
     finally:
         server.stop()
+
+
+def test_a_robot_scene_sends_tf_joint_states_and_its_description_to_a_client(tmp_path):
+    """A robot scene: Foxglove's own reader decodes /tf (encoded by the project, schema included), /joint_states
+    and /robot_description as a 3D panel and a plot would take them."""
+    mods = _modules()
+    path = tmp_path / "pendulum.yaml"
+    path.write_text("tau: 0.001\ngravity: [0, 0, -9.81]\ncomponents:\n  - name: pend\n    urdf: {file: "
+                    "package://example-robot-data/robots/double_pendulum_description/urdf/double_pendulum_simple.urdf"
+                    ", scale: 200, hold: false, initial: {joint1: 0.2}}\n")
+    proc, port = start_foxglove_sim(path, domain_id(3))
+    client = FoxgloveClient(mods, port)
+    try:
+        channels = client.wait(lambda e: e["ev"] == "advertise", 30, "channels")["channels"]
+        topics = {c["topic"]: c["schemaName"] for c in channels}
+        assert topics["/tf"] == "tf2_msgs/msg/TFMessage" and topics["/joint_states"] == "sensor_msgs/msg/JointState"
+        for topic in ("/tf", "/joint_states", "/robot_description"):
+            client.send(op="subscribe", topic=topic)
+        tf = client.wait(lambda e: e["ev"] == "message" and e["topic"] == "/tf", 120, "/tf")
+        assert {t["child"] for t in tf["transforms"]} == {"base_link", "link1", "link2", "link3"}
+        assert {t["parent"] for t in tf["transforms"]} == {"world"}
+        js = client.wait(lambda e: e["ev"] == "message" and e["topic"] == "/joint_states", 30, "/joint_states")
+        assert js["names"] == ["joint1", "joint2"] and len(js["positions"]) == 2
+        desc = client.wait(lambda e: e["ev"] == "message" and e["topic"] == "/robot_description", 30, "description")
+        assert desc["text"].startswith('<robot name="2dof_planar"')  # (boxes only: no mesh URIs to make absolute)
+        assert not [e for e in client.seen if e["ev"] == "error"], [e for e in client.seen if e["ev"] == "error"]
+    finally:
+        client.close()
+        code, out, err = stop(proc)
+    assert code == 0 and "Traceback" not in err, err[-2000:]

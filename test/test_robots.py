@@ -140,3 +140,59 @@ def test_a_robots_bag_holds_its_joint_states_and_description_and_verifies(tmp_pa
     v = subprocess.run([sys.executable, "-m", "atom_previz", "verify", str(bag)], capture_output=True, text=True,
                        timeout=300)
     assert v.returncode == 0 and "reproduced exactly" in v.stdout, v.stdout + v.stderr
+
+
+def test_link_frames_follow_the_atoms_from_forward_kinematics(tmp_path):
+    """Every link's frame at the start is the URDF's forward kinematics at the initial positions (scaled and
+    posed); after any rigid motion of the robot it moves with it; and the frames agree with the joints read
+    from the same atoms."""
+    from atom_previz.engine.joints import link_frames, twist
+    from atom_previz.engine.parts import rpy_matrix
+
+    text = scene(PENDULUM, tau=0.001) + "    pose: {position: [5, -3, 2], rpy: [0.3, -0.2, 1.0]}\n"
+    model = load_scene_text(text, str(tmp_path / "s.yaml"))
+    robot = U.load_robot(U.resolve(PENDULUM, tmp_path / "s.urdf"))
+    fk = U.forward(robot, U.positions(robot, {"joint1": 0.2}))
+    r, t = rpy_matrix(0.3, -0.2, 1.0), np.array([5.0, -3.0, 2.0])
+    frames = link_frames(model, np.asarray(model.x0))
+    assert set(frames) == {"base_link", "link1", "link2", "link3"}  # link3: frames only, on link2's body
+    for link, f in frames.items():
+        np.testing.assert_allclose(f[:3, :3], r @ fk[link][:3, :3], atol=1e-12)
+        np.testing.assert_allclose(f[:3, 3], r @ (200 * fk[link][:3, 3]) + t, atol=1e-6 * 200)
+    m = np.eye(4)  # a rigid motion of everything (the fixed base's frame stays: fixed atoms never move)
+    m[:3, :3] = rpy_matrix(1.1, 0.4, -0.7)
+    m[:3, 3] = [10.0, 20.0, -5.0]
+    moved = link_frames(model, np.asarray(model.x0) @ m[:3, :3].T + m[:3, 3])
+    for link in ("link1", "link2", "link3"):
+        np.testing.assert_allclose(moved[link], m @ frames[link], atol=1e-9)
+    w = World(model)
+    w.step(800)
+    now = link_frames(model, w.state.x)
+    rel = (now["base_link"][:3, :3].T @ now["link1"][:3, :3]) @ (frames["base_link"][:3, :3].T
+                                                                  @ frames["link1"][:3, :3]).T
+    axis = frames["base_link"][:3, :3].T @ model.joints[0].axis
+    q = JointReader.of(model).positions(w.state.x)[0]
+    assert twist(rel, axis) == pytest.approx(q - 0.2, abs=1e-9)
+
+
+def test_tf_carries_every_link_frame_as_ros_decodes_it(tmp_path):
+    """/tf is encoded here (tf2_msgs is not on PyPI); rosbags' Jazzy types decode it to the link frames."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from atom_previz.engine.joints import link_frames
+    from atom_previz.engine.poses import rotation_matrices
+    from atom_previz.ros.messages import time_msg, tf_cdr
+
+    model = load_scene_text(scene(PENDULUM, tau=0.001), str(tmp_path / "s.yaml"))
+    w = World(model)
+    w.step(300)
+    frames = link_frames(model, w.state.x)
+    data = tf_cdr(frames, time_msg(w.state.time), "world")
+    msg = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(data, "tf2_msgs/msg/TFMessage")
+    assert [t.child_frame_id for t in msg.transforms] == list(frames)
+    for t in msg.transforms:
+        assert t.header.frame_id == "world" and t.header.stamp.sec + t.header.stamp.nanosec * 1e-9 == pytest.approx(0.3)
+        f = frames[t.child_frame_id]
+        tr, q = t.transform.translation, t.transform.rotation
+        np.testing.assert_allclose([tr.x, tr.y, tr.z], f[:3, 3], atol=1e-12)
+        np.testing.assert_allclose(rotation_matrices(np.array([[q.x, q.y, q.z, q.w]]))[0], f[:3, :3], atol=1e-12)

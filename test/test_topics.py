@@ -11,8 +11,8 @@ def doc_rows() -> dict:
     """name -> (kind, type, QoS text) of docs/node.md's pub and sub rows."""
     text = (ROOT / "docs" / "node.md").read_text()
     rows = {}
-    for kind, name, type_, qos in re.findall(r"^\| (pub|sub|sub \(Foxglove\)) \| `([^`]+)` \| (\S+) \| ([^|]+) \|$",
-                                             text, re.M):
+    row = r"^\| ((?:pub|sub)(?: \(Foxglove\))?) \| `([^`]+)` \| (\S+) \| ([^|]+) \|$"
+    for kind, name, type_, qos in re.findall(row, text, re.M):
         rows[name] = (kind, type_, qos.strip())
     return rows
 
@@ -22,7 +22,7 @@ def test_docs_topic_table_is_the_code_table():
     assert sorted(rows) == sorted(t.name for t in TOPICS)
     for t in TOPICS:
         kind, type_, qos = rows[t.name]
-        assert kind == (t.direction if t.dds else "sub (Foxglove)"), t.name
+        assert kind == (t.direction if t.dds else f"{t.direction} (Foxglove)"), t.name
         assert type_ == t.type.replace("/msg/", "/"), t.name
         durability = "transient local" if t.latched else "volatile"
         assert qos.startswith(f"reliable, {durability}, depth {t.depth}"), (t.name, qos)

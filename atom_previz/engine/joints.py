@@ -140,3 +140,21 @@ def effort_forces(joint: AtomJoint, x: np.ndarray, effort: float, axis: np.ndarr
         f[joint.child] += effort / len(joint.child) * a
         f[joint.parent] -= effort / len(joint.parent) * a
     return f
+
+
+def link_frames(model, x: np.ndarray) -> dict:
+    """Every robot link's frame (Model.frames) at positions x: its body's rigid motion from the start (the
+    Kabsch rotation about the centroids, engine/poses.py) applied to the link's pose at the start."""
+    from .poses import component_poses
+
+    now = component_poses(model, x)
+    start = component_poses(model, np.asarray(model.x0))
+    out = {}
+    for name, component, t0 in model.frames:
+        c1, r = now.pose(component)
+        c0, _ = start.pose(component)
+        t = np.eye(4)
+        t[:3, :3] = r
+        t[:3, 3] = c1 - r @ c0
+        out[name] = t @ t0
+    return out

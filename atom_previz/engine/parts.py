@@ -90,10 +90,11 @@ class Expansion:
     """What expand() found: the plain scene, and what the plain form cannot say."""
 
     def __init__(self, data, where=None, fixed=None, plane_names=(), plane_point=None, plane_normal=None,
-                 warnings=(), joints=(), descriptions=()):
+                 warnings=(), joints=(), descriptions=(), frames=()):
         self.data = data  # the scene in the plain components (or explicit) form
         self.joints = tuple(joints)  # the robots' joints: dicts naming their parent and child components
         self.descriptions = tuple(descriptions)  # (robot component name, URDF text) of each urdf: component
+        self.frames = tuple(frames)  # (link frame, body component, 4x4 pose at the start) of the robots' links
         self.warnings = tuple(warnings)  # one line each: what loads but is likely not what was meant
         self.where = where  # per leaf component: (file, key path) its errors name; None = scene.py's own
         self.fixed = fixed  # per leaf component: True if its atoms never move; None = none fixed
@@ -123,6 +124,7 @@ class _Expander:
         self.warnings: list[str] = []
         self.joints: list[dict] = []  # the robots' joints (_robot)
         self.descriptions: list[tuple] = []  # (robot name, URDF text with absolute mesh URIs)
+        self.frames: list[tuple] = []  # (link frame name, its body's component, 4x4 pose at the start)
 
     def _folder(self, ctx) -> Path:
         """The folder ctx's file names are relative to: base for the scene itself, else beside the file."""
@@ -352,6 +354,11 @@ class _Expander:
                                 "point": pose.apply(point[None])[0], "q0": q0, "lower": lower, "upper": upper})
         self.warnings += [str(ctx.at("urdf").error(n)) for n in built.notes]
         self.descriptions.append((full, built.description))
+        for link, body, f in built.frames:  # the links' frames at the start, posed
+            t = np.eye(4)
+            t[:3, :3] = r @ f[:3, :3]
+            t[:3, 3] = pose.apply(f[:3, 3][None])[0]
+            self.frames.append((spec["prefix"] + link, self.leaves[index[body]].name, t))
         return first
 
     def _actuator_name(self, ctx, full):
@@ -543,4 +550,4 @@ def expand(top: Context, data: dict, *, max_atoms: int, base=None) -> Expansion:
     fixed = [leaf.fixed for leaf in ex.leaves]
     return Expansion(data, where=[leaf.where for leaf in ex.leaves], fixed=fixed if any(fixed) else None,
                      plane_names=names, plane_point=points, plane_normal=normals, warnings=ex.warnings,
-                     joints=ex.joints, descriptions=ex.descriptions)
+                     joints=ex.joints, descriptions=ex.descriptions, frames=ex.frames)

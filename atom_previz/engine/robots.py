@@ -40,6 +40,7 @@ class RobotAtoms:
     # effort) in the root frame
     notes: list = field(default_factory=list)
     description: str = ""  # the URDF with absolute mesh URIs (urdf.description): /robot_description
+    frames: list = field(default_factory=list)  # (link, its body, 4x4 pose at the start in the root frame, scene units)
 
 
 def parse(ctx, spec, folder: Path) -> dict:
@@ -198,6 +199,11 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
         out.joints.append((j.name, j.type, shown[parent], shown[child], axis, point, q[j.name], j.lower, j.upper,
                            j.effort))
     out.links = [[shown.get(a, a), i, shown.get(b, b), k] for a, i, b, k in out.links]
+    for link in robot.links:  # every link frame on a body with atoms (frames-only links ride on theirs)
+        if body_of[link] in shown:
+            f = frames[link].copy()
+            f[:3, 3] *= scale
+            out.frames.append((link, shown[body_of[link]], f))
     out.bodies = {shown[b]: x for b, x in out.bodies.items()}
     out.fixed = {shown[b] for b in out.fixed}
     if spec["self_collision"]:

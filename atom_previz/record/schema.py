@@ -61,8 +61,14 @@ def _split(type_name: str) -> tuple[str, str]:
     return m.group(1), m.group(2)
 
 
+# message types the project encodes itself (their packages are not on PyPI): their .msg text, as ROS has it
+PROVIDED = {"tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n"}
+
+
 def msg_text(type_name: str) -> str:
-    """The installed .msg file of a type, byte for byte."""
+    """The installed .msg file of a type, byte for byte (or the project's copy of one it encodes itself)."""
+    if type_name in PROVIDED:
+        return PROVIDED[type_name]
     package, name = _split(type_name)
     return _interface_file(package, name, ".msg").read_text(encoding="utf-8")
 

@@ -357,6 +357,32 @@ def pose_arrays(poses) -> tuple[np.ndarray, np.ndarray]:
 
 
 # --- clock and diagnostics ---------------------------------------------------------------------------------
+def _cdr_string(out: bytearray, text: str) -> None:
+    """A CDR string at the 4-aligned end of `out` (offsets from after the 4-byte encapsulation header)."""
+    out += b"\x00" * ((-(len(out) - 4)) % 4)
+    data = text.encode()
+    out += struct.pack("<I", len(data) + 1) + data + b"\x00"
+
+
+def tf_cdr(frames: dict, stamp, frame_id: str = "world") -> bytes:
+    """Serialized tf2_msgs/TFMessage (encoded here: tf2_msgs is not on PyPI): one TransformStamped per frame
+    (name -> 4x4 pose in `frame_id`), parent `frame_id`, a frame named as the parent left out."""
+    from atom_previz.engine.poses import quaternions
+
+    items = [(name, f) for name, f in frames.items() if name != frame_id]
+    out = bytearray(b"\x00\x01\x00\x00") + struct.pack("<I", len(items))
+    head = _stamp_bytes(stamp)
+    for name, f in items:
+        out += b"\x00" * ((-(len(out) - 4)) % 4)
+        out += head
+        _cdr_string(out, frame_id)
+        _cdr_string(out, name)
+        out += b"\x00" * ((-(len(out) - 4)) % 8)
+        q = quaternions(np.asarray(f)[None, :3, :3])[0]
+        out += struct.pack("<7d", *np.asarray(f)[:3, 3], *q)
+    return bytes(out)
+
+
 def joint_state(names, positions, velocities, stamp, frame_id: str = ""):
     """sensor_msgs/JointState: every moving joint's position and velocity (efforts 0: no motors yet), stamped."""
     from sensor_msgs.msg import JointState

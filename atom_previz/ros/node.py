@@ -82,8 +82,13 @@ class SimNode(Node):
 
         # the topic table (atom_previz.topics): a publisher per published topic, a handler per taken one
         self.pubs = {t.key: self.create_publisher(qos.message_class(t.type), t.name, qos.offered(t))
-                     for t in TOPICS if t.direction == PUB and (model.joints or not t.robot)}
+                     for t in TOPICS if t.direction == PUB and t.dds and (model.joints or not t.robot)}
         names = {k: pub.topic_name for k, pub in self.pubs.items()}  # key -> full topic name (remapped)
+        # what goes to Foxglove (and bags) only: name -> type
+        self.foxglove_only = {t.resolve(self.get_fully_qualified_name()): t.type for t in TOPICS
+                              if t.direction == PUB and not t.dds and (model.joints or not t.robot)}
+        names.update({t.key: t.resolve(self.get_fully_qualified_name()) for t in TOPICS
+                      if t.resolve(self.get_fully_qualified_name()) in self.foxglove_only})
         self.commands = Commands(model, self.p["command_timeout"], self.p["max_force"],
                                  wrench_topic=self.resolve_topic_name(TOPIC["wrench"].name),
                                  actuators_topic=self.resolve_topic_name(TOPIC["actuators"].name))

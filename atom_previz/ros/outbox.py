@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import time
 
+from atom_previz.engine.joints import link_frames
 from atom_previz.ros import messages
 from atom_previz.ros.schedule import RateMeter
 
@@ -39,7 +40,8 @@ class Outbox:
                 ("poses", True, lambda: messages.pose_array_cdr(m, state, stamp, fid)),
                 ("joint_states", self.joints is not None, lambda: messages.joint_state(
                     self.joints.names, self.joints.positions(state.x), self.joints.velocities(state.x, state.v),
-                    stamp)))
+                    stamp)),
+                ("tf", bool(m.frames), lambda: messages.tf_cdr(link_frames(m, state.x), stamp, fid)))
 
     def state_frame(self, state, force: bool = False) -> list:
         """The due state messages as (topic, CDR bytes or message, stamp ns, sinks), built from `state` (a

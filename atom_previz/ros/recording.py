@@ -155,9 +155,12 @@ class WorldRecorder:
             from std_msgs.msg import String
 
             ok = self.recorder.write(self.topic["robot_description"], String(data=w.model.descriptions[0][1]), ns)
-        return ok and self.recorder.write(self.topic["joint_states"], m.joint_state(
+        from atom_previz.engine.joints import link_frames
+
+        return (ok and self.recorder.write(self.topic["joint_states"], m.joint_state(
             self.joints.names, self.joints.positions(w.state.x), self.joints.velocities(w.state.x, w.state.v), stamp),
-            ns)
+            ns) and self.recorder.write(self.topic["tf"], m.tf_cdr(link_frames(w.model, w.state.x), stamp,
+                                                                   self.frame_id), ns))
 
     def record_command(self, topic: str, msg) -> bool:
         """Write a received force command (message or CDR bytes) at the current simulation time.

@@ -17,8 +17,10 @@ class DdsSink:
         self.publishers = publishers
 
     def wants(self, topic: str, always: bool = False) -> bool:
-        """`always`: published whether or not anyone listens (/clock, /diagnostics, a forced state)."""
-        return always or self.publishers[topic].get_subscription_count() > 0
+        """`always`: published whether or not anyone listens (/clock, /diagnostics, a forced state); a topic
+        with no DDS publisher (/tf) never."""
+        pub = self.publishers.get(topic)
+        return pub is not None and (always or pub.get_subscription_count() > 0)
 
     def send(self, topic: str, data, ns: int) -> None:
         self.publishers[topic].publish(data)
@@ -120,6 +122,8 @@ def foxglove_sink(node, handlers: dict, services: dict):
     for key, pub in node.pubs.items():  # several robots: one description each
         if key.endswith("/robot_description"):
             server.channel(pub.topic_name, "std_msgs/msg/String")
+    for topic, type_name in node.foxglove_only.items():  # e.g. /tf: no DDS publisher
+        server.channel(topic, type_name)
     layout = packaged_file("foxglove/atom_previz.json")
     log.info(f"Foxglove: open ws://{host}:{server.port} (Open connection > Foxglove WebSocket)"
              + (f", layout {layout}" if layout is not None else ""))

@@ -50,6 +50,14 @@ function summary(topic, msg) {
     return { values, level: msg.status[0].level };
   }
   if (msg.clock !== undefined) return { clock: msg.clock };
+  if (msg.transforms !== undefined) {  // tf2_msgs/TFMessage
+    return { transforms: msg.transforms.map((t) => ({ parent: t.header.frame_id, child: t.child_frame_id,
+      translation: [t.transform.translation.x, t.transform.translation.y, t.transform.translation.z] })) };
+  }
+  if (msg.name !== undefined && msg.position !== undefined) {  // sensor_msgs/JointState
+    return { names: msg.name, positions: Array.from(msg.position) };
+  }
+  if (typeof msg.data === "string") return { text: msg.data.slice(0, 200000) };  // std_msgs/String
   return {};
 }
 
