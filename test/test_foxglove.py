@@ -415,3 +415,31 @@ def test_a_robot_scene_sends_tf_joint_states_and_its_description_to_a_client(tmp
         client.close()
         code, out, err = stop(proc)
     assert code == 0 and "Traceback" not in err, err[-2000:]
+
+
+def test_a_client_fetches_the_robots_mesh_files_and_nothing_else(tmp_path):
+    """The asset handler serves the mesh files /robot_description names (so the 3D panel can draw them), and
+    refuses any other file."""
+    import re
+
+    mods = _modules()
+    path = tmp_path / "ur5.yaml"
+    path.write_text("components:\n  - name: arm\n    urdf: {file: package://example-robot-data/robots/ur_description/"
+                    "urdf/ur5_robot.urdf, hold: false}\n")
+    proc, port = start_foxglove_sim(path, domain_id(4))
+    client = FoxgloveClient(mods, port)
+    try:
+        client.wait(lambda e: e["ev"] == "advertise", 30, "channels")
+        client.send(op="subscribe", topic="/robot_description")
+        desc = client.wait(lambda e: e["ev"] == "message" and e["topic"] == "/robot_description", 60, "description")
+        uri = re.search(r'filename="(file://[^"]+\.stl)"', desc["text"]).group(1)
+        client.send(op="fetchAsset", uri=uri, requestId=1)
+        ok = client.wait(lambda e: e["ev"] == "asset" and e["requestId"] == 1, 30, "the mesh")
+        assert ok["status"] == 0 and ok["length"] == Path(uri[len("file://"):]).stat().st_size > 0, ok
+        client.send(op="fetchAsset", uri="file:///etc/passwd", requestId=2)
+        no = client.wait(lambda e: e["ev"] == "asset" and e["requestId"] == 2, 30, "a refusal")
+        assert no["status"] == 1 and no["length"] == 0, no
+    finally:
+        client.close()
+        code, out, err = stop(proc)
+    assert code == 0 and "Traceback" not in err, err[-2000:]

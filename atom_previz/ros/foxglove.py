@@ -150,10 +150,11 @@ class FoxgloveServer(ServerListener):
     `inputs`: topic -> (rclpy message class, handler(msg)) for client publish;
     `services`: name -> (srv type name, rclpy srv class, handler(request) -> response);
     `get_params()` -> {name: value}; `set_param(name, value)` -> '' or the reason it was refused;
-    `reject(kind, text)` counts and warns (called on the node's thread)."""
+    `reject(kind, text)` counts and warns (called on the node's thread); `assets(uri)` -> the bytes of a
+    file a client asks for (a robot's meshes), or None (the SDK answers with an error)."""
 
     def __init__(self, host: str, port: int, *, name: str, inputs: dict, services: dict, get_params, set_param,
-                 reject):
+                 reject, assets=None):
         self.inputs = inputs
         self.get_params = get_params
         self.set_param = set_param
@@ -166,7 +167,7 @@ class FoxgloveServer(ServerListener):
             name=name, host=host, port=port, server_listener=self,
             capabilities=[Capability.ClientPublish, Capability.Parameters, Capability.Services, Capability.Time],
             supported_encodings=list(ENCODINGS), services=[self._service(n, *s) for n, s in services.items()],
-            message_backlog_size=SEND_BACKLOG)
+            message_backlog_size=SEND_BACKLOG, asset_handler=assets)
         self.port = self._server.port
         self._time_sent = -TIME_PERIOD
 

@@ -106,11 +106,24 @@ def foxglove_sink(node, handlers: dict, services: dict):
     inputs = {t.resolve(namespace): (qos.message_class(t.type), handlers[t.key]) for t in TOPICS if t.direction == SUB}
     served = {node.resolve_service_name(srv.srv_name): (type_name, cls, callback)
               for type_name, cls, srv, callback in services.values()}
+    served_files = mesh_files(node.model)
+
+    def asset(uri: str):
+        """A mesh file the robot descriptions name (file://), nothing else: the server reads no other file."""
+        path = served_files.get(uri)
+        if path is None:
+            return None
+        try:
+            return path.read_bytes()
+        except OSError:
+            return None
+
     try:
         server = foxglove.FoxgloveServer(host, port, name=namespace, inputs=inputs, services=served,
                                          get_params=lambda: dict(node.p), set_param=set_param,
                                          reject=lambda kind, text: node.stats.reject(text, f"foxglove {kind}",
-                                                                                     foxglove=True))
+                                                                                     foxglove=True),
+                                         assets=asset if served_files else None)
     except RuntimeError as e:
         reason = " ".join(str(e).split()).replace("FoxgloveError: ", "")
         log.warning(f"foxglove: cannot serve on {host}:{port} ({reason}); running without the "
@@ -128,3 +141,15 @@ def foxglove_sink(node, handlers: dict, services: dict):
     log.info(f"Foxglove: open ws://{host}:{server.port} (Open connection > Foxglove WebSocket)"
              + (f", layout {layout}" if layout is not None else ""))
     return FoxgloveSink(server)
+
+
+def mesh_files(model) -> dict:
+    """file:// URI -> path of every mesh file the model's robot descriptions name (what Foxglove may fetch)."""
+    import re
+    from pathlib import Path
+
+    out = {}
+    for _, text in model.descriptions:
+        for uri in re.findall(r'filename="(file://[^"]+)"', text):
+            out[uri] = Path(uri[len("file://"):])
+    return out

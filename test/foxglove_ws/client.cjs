@@ -96,6 +96,8 @@ client.on("message", ({ subscriptionId, data }) => {
     emit({ ev: "error", text: `decoding ${topic}: ${e}` });
   }
 });
+client.on("fetchAssetResponse", (r) => emit({ ev: "asset", requestId: r.requestId, status: r.status,
+                                               length: r.data ? r.data.byteLength : 0, error: r.error || "" }));
 client.on("parameterValues", (p) => emit({ ev: "parameters", id: p.id,
                                             parameters: Object.fromEntries(p.parameters.map((x) => [x.name, x.value])) }));
 client.on("serviceCallResponse", (r) => {
@@ -149,6 +151,8 @@ rl.on("line", (line) => {
       }
       client.sendServiceCallRequest({ serviceId: s.id, callId, encoding: req ? req.encoding : "json", data });
       emit({ ev: "called", service: cmd.service, callId });
+    } else if (cmd.op === "fetchAsset") {
+      client.fetchAsset(cmd.uri, cmd.requestId);
     } else if (cmd.op === "getParameters") {
       client.getParameters(cmd.names || [], cmd.id || "get");
     } else if (cmd.op === "setParameters") {
