@@ -148,7 +148,9 @@ def link_frames(model, x: np.ndarray) -> dict:
     from .poses import component_poses
 
     now = component_poses(model, x)
-    start = component_poses(model, np.asarray(model.x0))
+    if "start_poses" not in model._cache:  # the start never changes: computed once per model
+        model._cache["start_poses"] = component_poses(model, np.asarray(model.x0))
+    start = model._cache["start_poses"]
     out = {}
     for name, component, t0 in model.frames:
         c1, r = now.pose(component)
