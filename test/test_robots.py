@@ -38,8 +38,11 @@ def test_a_urdf_becomes_bodies_and_axles_placed_by_forward_kinematics(tmp_path):
     axle = model.x0[span(model, "pend/joint1.axle")]
     joint = robot.joint("joint1")
     point = 200 * (frames["base_link"] @ joint.origin)[:3, 3]
-    np.testing.assert_allclose(axle.mean(axis=0), point, atol=1e-9)  # on the joint axis, around its origin
-    np.testing.assert_allclose(np.cross(axle[1] - axle[0], frames["base_link"][:3, :3] @ joint.axis), 0, atol=1e-9)
+    axis = frames["base_link"][:3, :3] @ joint.axis
+    t = (axle - point) @ axis  # on the joint axis, a spacing apart, over the origin a spacing either side at least
+    np.testing.assert_allclose(axle - point - np.outer(t, axis), 0, atol=1e-9)
+    np.testing.assert_allclose(np.diff(t), 2.0, atol=1e-9)
+    assert t.min() <= -2.0 + 1e-9 and t.max() >= 2.0 - 1e-9
     bonded = {frozenset(map(int, b)) for b in model.bonds}  # the axle holds both bodies
     for body in ("pend/base_link", "pend/link1"):
         for a in span(model, "pend/joint1.axle"):
@@ -53,7 +56,7 @@ def test_the_limp_pendulum_falls_about_its_axle(tmp_path):
     w = World(model)
     x0 = w.state.x.copy()
     axle = x0[span(model, "pend/joint1.axle")]
-    axis = (axle[1] - axle[0]) / np.linalg.norm(axle[1] - axle[0])
+    axis = (axle[-1] - axle[0]) / np.linalg.norm(axle[-1] - axle[0])
     reader = JointReader([AtomJoint("joint1", "revolute", span(model, "pend/base_link"), span(model, "pend/link1"),
                                     axis, axle.mean(axis=0), 0.2)], x0)
     assert reader.positions(x0)[0] == pytest.approx(0.2, abs=1e-9)
@@ -77,12 +80,12 @@ def test_the_ur5_loads_from_its_collision_meshes(tmp_path):
 @pytest.mark.parametrize("spec, expected", [
     ("scale: 0, hold: false", "urdf.scale: must be > 0, got 0"),
     ("hold: false, colour: red", "urdf.colour: unknown key"),
-    ("scale: 200", "urdf.hold: true (the default) holds every joint with its motor, and the joint motors are not "
-                   "built yet: set hold: false for a limp robot"),
+    ("motors: {bandwidth: 0}", "urdf.motors.bandwidth: must be > 0, got 0"),
+    ("motors: {max_effort: {nope: 1}}", "urdf.motors.max_effort: names 'nope', not a moving joint"),
     ("hold: false, initial: {joint1: 0.2, nope: 1}", "initial names 'nope', not a moving joint"),
     ("hold: false, packages: 3", "urdf.packages: must be a mapping of package: folder"),
     ("hold: false, file: none.urdf", "none.urdf: no such URDF file"),
-], ids=["scale", "key", "hold", "initial", "packages", "file"])
+], ids=["scale", "key", "bandwidth", "max_effort", "initial", "packages", "file"])
 def test_bad_urdf_specs_are_one_line(tmp_path, spec, expected):
     file = "" if "file:" in spec else f"file: {PENDULUM}, "
     text = f"components:\n  - name: pend\n    urdf: {{{file}{spec}}}\n"

@@ -38,12 +38,19 @@ class AtomJoint:
     q0: float = 0.0
     lower: float | None = None  # the URDF's limits (None: none)
     upper: float | None = None
-    effort: float | None = None  # the URDF's effort limit, in scene units (None: none given)
+    carried: np.ndarray | None = None  # the atoms the joint turns: the child and everything below it (None: child)
+    axle: np.ndarray | None = None  # the joint's own axle atoms
+    robot: np.ndarray | None = None  # every atom of its robot (the motor's reaction goes to those not carried)
+    mimic: tuple | None = None  # (leader joint, multiplier, offset): follows the leader's position
+    hold: bool = False  # its motor holds the start position until commanded (urdf `hold`)
+    bandwidth: float = 5.0  # the motor's bandwidth, 1 / time (engine/motors.py)
+    max_effort: float | None = None  # the motor's effort limit in scene units (None: from its atoms)
 
 
 class JointReader:
     """Measures joints from a World's positions and velocities (x and v of every atom, scene order);
-    `x0` the positions the joints' q0 belong to (the model's start)."""
+    `x0` the positions the joints' q0 belong to (the model's start). Each body's Kabsch frame is computed
+    once per reading, however many joints share it."""
 
     @classmethod
     def of(cls, model) -> "JointReader":
@@ -56,37 +63,57 @@ class JointReader:
 
     def __init__(self, joints, x0: np.ndarray):
         self.joints = tuple(joints)
-        self.ref = [(x0[j.parent].copy(), x0[j.child].copy()) for j in self.joints]
+        index: dict = {}
+        self.bodies: list[np.ndarray] = []  # the distinct atom sets joints join
+        self.sides = []  # per joint: (its parent's, its child's) index in bodies
+        for j in self.joints:
+            side = []
+            for atoms in (j.parent, j.child):
+                key = (int(atoms[0]), atoms.shape[0])
+                if key not in index:
+                    index[key] = len(self.bodies)
+                    self.bodies.append(np.asarray(atoms))
+                side.append(index[key])
+            self.sides.append(tuple(side))
+        self.ref = [x0[b].copy() for b in self.bodies]
         self.last = np.array([j.q0 for j in self.joints], dtype=np.float64)  # for unwrapping continuous joints
 
-    def positions(self, x: np.ndarray) -> np.ndarray:
+    def frames(self, x: np.ndarray) -> list:
+        """Every body's Kabsch frame (R, t) at positions x: x_i ~ R x0_i + t."""
+        return [kabsch(ref, x[b]) for ref, b in zip(self.ref, self.bodies)]
+
+    def axes(self, frames: list) -> np.ndarray:
+        """(J, 3) each joint's axis as it is now: turned with its parent body."""
+        return np.array([frames[p][0] @ j.axis for j, (p, _) in zip(self.joints, self.sides)]).reshape(-1, 3)
+
+    def positions(self, x: np.ndarray, frames: list | None = None) -> np.ndarray:
         """Each joint's position (radians or scene units), continuous joints unwrapped against the last call."""
+        frames = self.frames(x) if frames is None else frames
         out = np.empty(len(self.joints))
-        for n, (j, (p0, c0)) in enumerate(zip(self.joints, self.ref)):
-            rp, tp = kabsch(p0, x[j.parent])
+        for n, (j, (p, c)) in enumerate(zip(self.joints, self.sides)):
+            rp, tp = frames[p]
             if j.type in ROTARY:
-                rc, _ = kabsch(c0, x[j.child])
-                q = j.q0 + twist(rp.T @ rc, j.axis)
+                q = j.q0 + twist(rp.T @ frames[c][0], j.axis)
                 if j.type == "continuous":  # the turn nearest the last reading
                     q += 2.0 * math.pi * round((self.last[n] - q) / (2.0 * math.pi))
             else:
                 cc = x[j.child].mean(axis=0)
-                q = j.q0 + float(j.axis @ (rp.T @ (cc - tp) - c0.mean(axis=0)))
+                q = j.q0 + float(j.axis @ (rp.T @ (cc - tp) - self.ref[c].mean(axis=0)))
             out[n] = q
         self.last = out.copy()
         return out
 
-    def velocities(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def velocities(self, x: np.ndarray, v: np.ndarray, frames: list | None = None) -> np.ndarray:
         """Each joint's rate: the child's angular velocity less the parent's about the axis (as it is now), or
         the child's centroid velocity along the axis relative to the parent's motion."""
+        frames = self.frames(x) if frames is None else frames
+        spins = [rigid_velocity(x[b], v[b]) for b in self.bodies]
         out = np.empty(len(self.joints))
-        for n, (j, (p0, _)) in enumerate(zip(self.joints, self.ref)):
-            rp, _ = kabsch(p0, x[j.parent])
-            axis = rp @ j.axis
-            wp, vp, cp = rigid_velocity(x[j.parent], v[j.parent])
+        for n, (j, (p, c)) in enumerate(zip(self.joints, self.sides)):
+            axis = frames[p][0] @ j.axis
+            wp, vp, cp = spins[p]
             if j.type in ROTARY:
-                wc, _, _ = rigid_velocity(x[j.child], v[j.child])
-                out[n] = float(axis @ (wc - wp))
+                out[n] = float(axis @ (spins[c][0] - wp))
             else:
                 cc = x[j.child].mean(axis=0)
                 vc = v[j.child].mean(axis=0)

@@ -348,10 +348,18 @@ class _Expander:
         for a, b in built.collide:
             self.pairs.add((min(index[a], index[b]), max(index[a], index[b])))
         r = np.eye(3) if pose.rotation is None else pose.rotation
-        for name, kind, parent, child, axis, point, q0, lower, upper, _ in built.joints:
-            self.joints.append({"name": spec["prefix"] + name, "type": kind, "parent": self.leaves[index[parent]].name,
-                                "child": self.leaves[index[child]].name, "axis": r @ axis,
-                                "point": pose.apply(point[None])[0], "q0": q0, "lower": lower, "upper": upper})
+        robot = [leaf.name for leaf in self.leaves[first:]]
+        limits = spec["max_effort"]
+        for j in built.joints:
+            leaf = self.leaves.__getitem__
+            mimic = None if j.mimic is None else (spec["prefix"] + j.mimic[0],) + tuple(j.mimic[1:])
+            self.joints.append({
+                "name": spec["prefix"] + j.name, "type": j.type, "parent": leaf(index[j.parent]).name,
+                "child": leaf(index[j.child]).name, "carried": [leaf(index[b]).name for b in j.carried],
+                "axle": leaf(index[j.axle]).name, "robot": robot, "axis": r @ j.axis,
+                "point": pose.apply(j.point[None])[0], "q0": j.q0, "lower": j.lower, "upper": j.upper,
+                "mimic": mimic, "hold": spec["hold"], "bandwidth": spec["bandwidth"],
+                "max_effort": limits.get(j.name) if isinstance(limits, dict) else limits})
         self.warnings += [str(ctx.at("urdf").error(n)) for n in built.notes]
         self.descriptions.append((full, built.description))
         for link, body, f in built.frames:  # the links' frames at the start, posed

@@ -18,12 +18,38 @@ from .geometry import fill_shape, fill_triangles
 from .urdf import MOVING, ROTARY_TYPES, Robot, description, forward, load_robot, positions
 
 URDF_KEYS = {"file", "scale", "spacing", "geometry", "fixed_base", "hold", "initial", "prefix", "packages",
-             "self_collision", "bond_reach"}
+             "self_collision", "bond_reach", "motors"}
+MOTOR_KEYS = {"bandwidth", "max_effort"}
 BOND_REACH = 3.0  # bodies are bonded within this many spacings (1.75, the 26 neighbours, lets a link stretch)
+AXLE_LONGEST = 8  # an axle reaches at most this many spacings either side of the joint's origin
 AXLE_BONDS = 4  # each axle atom bonds to this many nearest atoms of each body (at least 3 off one line)
 AXLE_REACH = 2.5  # ... and to every atom of each body within this many spacings
 AXLE_GAP = 0.5  # an axle atom bonds only to atoms at least this many spacings from it
-DUPLICATE = 0.5  # atoms of overlapping elements closer than this many spacings: the later one is dropped
+BANDWIDTH = 5.0  # the joint motors' bandwidth (1 / time): gains from each joint's carried atoms (engine/motors.py)
+BRIDGE_BONDS = 3  # bonds from each atom of a separate piece of a body to its main piece
+FILL_STEPS = (1.0, 0.75, 0.5)  # the spacings (times the scene's) a thin element is filled at, coarsest first
+SOLID = 0.3  # an atom is inside a solid when its neighbours spread at least this many spacings every way
+DUPLICATE = 0.4  # atoms of overlapping elements closer than this many spacings: the later one is dropped
+
+
+@dataclass
+class BuiltJoint:
+    """A moving joint as built: its parent and child bodies, the bodies and axles it carries (the child's
+    and everything below it), its axis and a point of it in the root frame (scene units), its position at the
+    start, limits, and the joint it mimics (leader, multiplier, offset) or None."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    carried: tuple
+    axle: str
+    axis: np.ndarray
+    point: np.ndarray
+    q0: float
+    lower: float | None
+    upper: float | None
+    mimic: tuple | None
 
 
 @dataclass
@@ -36,8 +62,7 @@ class RobotAtoms:
     axles: dict = field(default_factory=dict)  # "JOINT.axle" -> (2, 3)
     links: list = field(default_factory=list)  # [suffix a, i, suffix b, k]: bonds (rest: the start distance)
     collide: list = field(default_factory=list)  # [suffix a, suffix b] inside the robot that may collide
-    joints: list = field(default_factory=list)  # (name, type, parent body, child body, axis, point, q0, lower, upper,
-    # effort) in the root frame
+    joints: list = field(default_factory=list)  # BuiltJoint, in tree order
     notes: list = field(default_factory=list)
     description: str = ""  # the URDF with absolute mesh URIs (urdf.description): /robot_description
     frames: list = field(default_factory=list)  # (link, its body, 4x4 pose at the start in the root frame, scene units)
@@ -60,9 +85,16 @@ def parse(ctx, spec, folder: Path) -> dict:
         if not isinstance(v, bool):
             raise ctx.at(key).error(f"must be true or false, got {validate.kind(v)}")
         out[key] = v
-    if out["hold"]:
-        raise ctx.at("hold").error("true (the default) holds every joint with its motor, and the joint motors are "
-                                   "not built yet: set hold: false for a limp robot")
+    motors = spec.get("motors", {})
+    mctx = ctx.at("motors")
+    validate.mapping(mctx, motors, MOTOR_KEYS)
+    out["bandwidth"] = validate.number(mctx.at("bandwidth"), motors.get("bandwidth", BANDWIDTH), lo=0.0, lo_open=True)
+    limit = motors.get("max_effort", {})
+    if isinstance(limit, dict):
+        out["max_effort"] = {str(k): validate.number(mctx.at("max_effort").at(str(k)), v, lo=0.0, lo_open=True)
+                             for k, v in limit.items()}
+    else:
+        out["max_effort"] = validate.number(mctx.at("max_effort"), limit, lo=0.0, lo_open=True)
     initial = spec.get("initial", {})
     if not isinstance(initial, dict):
         raise ctx.at("initial").error(f"must be a mapping of joint: position, got {validate.kind(initial)}")
@@ -81,26 +113,62 @@ def parse(ctx, spec, folder: Path) -> dict:
     return out
 
 
-def _element_atoms(element, scale: float, spacing: float, room: int, notes: list, link: str) -> np.ndarray:
+def _element_atoms(element, scale: float, spacing: float, reach: float, room: int, notes: list,
+                   link: str) -> np.ndarray:
     """An element's atoms in its link's frame (scene units); never none (one atom at its centre if the lattice
-    misses it: a note)."""
-    if element.kind == "box":
-        x = fill_shape("box", {"size": np.asarray(element.size) * scale}, spacing, room)
-    elif element.kind == "cylinder":
-        x = fill_shape("cylinder", {"radius": element.radius * scale, "length": element.length * scale}, spacing,
-                       room)
-    elif element.kind == "sphere":
-        x = fill_shape("sphere", {"radius": element.radius * scale}, spacing, room)
+    misses it: a note). Where the lattice leaves a part of it a string or a sheet of atoms (thinner than about
+    two spacings), which would bend without resistance, it is filled at a finer spacing (down to FINEST
+    spacings) until every atom's bonded neighbours surround it in three dimensions: a solid link."""
+    mesh = _load_mesh(element, scale, notes, link) if element.kind == "mesh" else None
+    for fine in (spacing * f for f in FILL_STEPS):
+        x = _fill(element, scale, mesh, fine, room, notes, link)
+        if x.shape[0] == 0 or _solid(x, reach * spacing, fine):
+            break
     else:
-        x = _mesh_atoms(element, scale, spacing, room, notes, link)
+        notes.append(f"link {link}: its {element.kind} is too thin for a solid fill even at spacing {fine:.3g}: "
+                     "parts of it may bend freely")
+    if fine < spacing:
+        notes.append(f"link {link}: its {element.kind} is thin for spacing {spacing:g}: filled at spacing {fine:.3g}")
     if x.shape[0] == 0:
-        notes.append(f"link {link}: its {element.kind} is thinner than the lattice (spacing {spacing:g}): one atom")
+        notes.append(f"link {link}: its {element.kind} is thinner than the lattice (spacing {fine:g}): one atom")
         x = np.zeros((1, 3))
     r = element.origin[:3, :3]
     return x @ r.T + scale * element.origin[:3, 3]
 
 
-def _mesh_atoms(element, scale: float, spacing: float, room: int, notes: list, link: str) -> np.ndarray:
+def _fill(element, scale: float, mesh, spacing: float, room: int, notes: list, link: str) -> np.ndarray:
+    if element.kind == "box":
+        return fill_shape("box", {"size": np.asarray(element.size) * scale}, spacing, room)
+    if element.kind == "cylinder":
+        return fill_shape("cylinder", {"radius": element.radius * scale, "length": element.length * scale}, spacing,
+                          room)
+    if element.kind == "sphere":
+        return fill_shape("sphere", {"radius": element.radius * scale}, spacing, room)
+    return _fill_mesh(mesh, element, spacing, room, notes, link)
+
+
+def _solid(x: np.ndarray, reach: float, spacing: float) -> bool:
+    """True when every atom's neighbours within `reach` spread around it in three dimensions (the least
+    principal spread of their offsets at least SOLID spacings): no part of the set is a string or a sheet.
+    A set of fewer than four atoms counts as solid (nothing finer fills it better)."""
+    n = x.shape[0]
+    if n < 4:
+        return True
+    pairs = neighbors.pairs_within(x, reach)
+    moment = np.zeros((n, 3, 3))
+    count = np.zeros(n)
+    d = x[pairs[:, 1]] - x[pairs[:, 0]]
+    outer = d[:, :, None] * d[:, None, :]
+    np.add.at(moment, pairs[:, 0], outer)
+    np.add.at(moment, pairs[:, 1], outer)
+    np.add.at(count, pairs[:, 0], 1.0)
+    np.add.at(count, pairs[:, 1], 1.0)
+    least = np.linalg.eigvalsh(moment / np.maximum(count, 1.0)[:, None, None])[:, 0]
+    return bool((least >= (SOLID * spacing) ** 2).all())
+
+
+def _load_mesh(element, scale: float, notes: list, link: str):
+    """The element's mesh in scene units, closed (holes filled, or else its convex hull: a note)."""
     import trimesh
 
     mesh = trimesh.load(str(element.path), force="mesh", process=True)
@@ -114,6 +182,10 @@ def _mesh_atoms(element, scale: float, spacing: float, room: int, notes: list, l
         else:
             mesh = mesh.convex_hull
             notes.append(f"link {link}: mesh {element.path.name} is not closed: filled as its convex hull")
+    return mesh
+
+
+def _fill_mesh(mesh, element, spacing: float, room: int, notes: list, link: str) -> np.ndarray:
     try:
         return fill_triangles(np.asarray(mesh.triangles, dtype=np.float64), spacing, room)
     except ValueError:  # a column crossing the surface an odd number of times
@@ -130,6 +202,60 @@ def _without_duplicates(x: np.ndarray, spacing: float) -> np.ndarray:
     keep = np.ones(x.shape[0], dtype=bool)
     keep[pairs[:, 1]] = False
     return x[keep]
+
+
+def _axle_offsets(parent: np.ndarray, child: np.ndarray, point: np.ndarray, axis: np.ndarray,
+                  spacing: float) -> np.ndarray:
+    """Where a joint's axle atoms go along its axis (offsets from `point`): a spacing apart over the length of
+    the axis both bodies have atoms near (within AXLE_REACH spacings of it), so the bearing is as long as the
+    links allow, and never shorter than one spacing either side of the joint's origin."""
+    reach = AXLE_REACH * spacing
+    spans = []
+    for x in (parent, child):
+        d = x - point
+        t = d @ axis
+        near = np.linalg.norm(d - np.outer(t, axis), axis=1) <= reach
+        spans.append((t[near].min(), t[near].max()) if near.any() else (0.0, 0.0))
+    lo = max(min(spans[0][0], spans[1][0]), -AXLE_LONGEST * spacing)
+    hi = min(max(spans[0][1], spans[1][1]), AXLE_LONGEST * spacing)
+    lo, hi = min(lo, -spacing), max(hi, spacing)
+    n = int(np.floor((hi - lo) / spacing)) + 1
+    return lo + (hi - lo - (n - 1) * spacing) / 2.0 + spacing * np.arange(n)
+
+
+def _pieces(n: int, pairs: np.ndarray) -> np.ndarray:
+    """The connected piece of each of n atoms under bonds `pairs` (P, 2): labels, the smallest atom of each."""
+    label = np.arange(n)
+    if pairs.shape[0] == 0:
+        return label
+    a, b = pairs[:, 0], pairs[:, 1]
+    while True:
+        low = np.minimum(label[a], label[b])
+        new = label.copy()
+        np.minimum.at(new, a, low)
+        np.minimum.at(new, b, low)
+        new = new[new]  # pointer jumping: long chains settle in few rounds
+        if np.array_equal(new, label):
+            return label
+        label = new
+
+
+def _bridges(x: np.ndarray, reach: float) -> list:
+    """Bonds (i, k) that make one piece of a body whose lattice atoms fall apart at its bond reach (a link
+    thinner than the lattice fills as separate clumps): every atom outside the largest piece is bonded to its
+    BRIDGE_BONDS nearest atoms of that piece, so the link is one rigid body."""
+    label = _pieces(x.shape[0], neighbors.pairs_within(x, reach))
+    main = np.flatnonzero(label == np.bincount(label).argmax())
+    out = []
+    for start in range(0, x.shape[0], 256):
+        rows = np.arange(start, min(start + 256, x.shape[0]))
+        rows = rows[label[rows] != label[main[0]]]
+        if rows.shape[0] == 0:
+            continue
+        d2 = ((x[rows, None, :] - x[None, main, :]) ** 2).sum(axis=2)
+        near = np.argsort(d2, axis=1, kind="stable")[:, :BRIDGE_BONDS]
+        out += [(int(i), int(main[k])) for i, ks in zip(rows, near) for k in ks]
+    return out
 
 
 def _nearest(x: np.ndarray, p: np.ndarray, k: int, gap: float, reach: float) -> np.ndarray:
@@ -153,6 +279,12 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
         q = positions(robot, spec["initial"])
     except validate.SceneError as e:
         raise ctx.at("urdf").error(str(e)) from None
+    if isinstance(spec["max_effort"], dict):
+        moving = {j.name for j in robot.moving}
+        for name in spec["max_effort"]:
+            if name not in moving:
+                raise ctx.at("urdf").at("motors").at("max_effort").error(
+                    f"names {name!r}, not a moving joint of {robot.source} ({', '.join(sorted(moving)) or 'none'})")
     out = RobotAtoms(notes=list(robot.notes), description=description(spec["path"], spec["packages"]))
     scale, spacing = spec["scale"], spec["spacing"]
     frames = forward(robot, q)
@@ -161,7 +293,7 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
     count = 0
     for link in robot.links:
         for element in robot.elements[link]:
-            x = _element_atoms(element, scale, spacing, room - count, out.notes, link)
+            x = _element_atoms(element, scale, spacing, spec["bond_reach"], room - count, out.notes, link)
             f = frames[link]
             atoms[body_of[link]].append(x @ f[:3, :3].T + scale * f[:3, 3])
             count += x.shape[0]
@@ -170,7 +302,12 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
                                            f"spacing {spacing:g}: a larger spacing fits")
     for body, parts in atoms.items():
         if parts:
-            out.bodies[body] = _without_duplicates(np.concatenate(parts), spacing)
+            x = out.bodies[body] = _without_duplicates(np.concatenate(parts), spacing)
+            bridges = _bridges(x, spec["bond_reach"] * spacing)
+            out.links += [[body, i, body, k] for i, k in bridges]
+            if bridges:
+                out.notes.append(f"link {body}: its atoms fall apart into pieces at bond_reach {spec['bond_reach']:g}: "
+                                 f"{len(bridges)} bonds join them")
     _check_moving_bodies(ctx, robot, body_of, out.bodies)
     if spec["fixed_base"] and robot.root in out.bodies:
         out.fixed.add(robot.root)
@@ -187,17 +324,21 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
         f = frames[j.parent] @ j.origin  # the joint frame at q = 0 of its motion: the axis does not move with q
         axis = f[:3, :3] @ j.axis
         point = scale * f[:3, 3]
-        h = spacing
-        axle = np.stack([point - h * axis, point + h * axis])
+        axle = point + _axle_offsets(out.bodies[parent], out.bodies[child], point, axis, spacing)[:, None] * axis
         name = f"{j.name}.axle"
         out.axles[name] = axle
-        out.links.append([name, 0, name, 1])
+        if parent in out.fixed:  # a fixed body's bearing is fixed too: the child hangs on fixed points
+            out.fixed.add(name)
+        out.links += [[name, a, name, b] for a in range(len(axle)) for b in range(a + 1, len(axle))]
         for body in (parent, child):
-            for a in (0, 1):
+            for a in range(len(axle)):
                 for k in _nearest(out.bodies[body], axle[a], AXLE_BONDS, AXLE_GAP * spacing, AXLE_REACH * spacing):
                     out.links.append([name, a, body, int(k)])
-        out.joints.append((j.name, j.type, shown[parent], shown[child], axis, point, q[j.name], j.lower, j.upper,
-                           j.effort))
+        out.joints.append(BuiltJoint(j.name, j.type, parent, child, _carried(robot, j, body_of, out.bodies), name,
+                                     axis, point, q[j.name], j.lower, j.upper, j.mimic))
+    for j in out.joints:  # bodies by the names their components get
+        j.parent, j.child = shown[j.parent], shown[j.child]
+        j.carried = tuple(shown.get(b, b) for b in j.carried)
     out.links = [[shown.get(a, a), i, shown.get(b, b), k] for a, i, b, k in out.links]
     for link in robot.links:  # every link frame on a body with atoms (frames-only links ride on theirs)
         if body_of[link] in shown:
@@ -205,12 +346,24 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
             f[:3, 3] *= scale
             out.frames.append((link, shown[body_of[link]], f))
     out.bodies = {shown[b]: x for b, x in out.bodies.items()}
-    out.fixed = {shown[b] for b in out.fixed}
+    out.fixed = {shown.get(b, b) for b in out.fixed}
     if spec["self_collision"]:
-        adjacent = {frozenset((j[2], j[3])) for j in out.joints}
+        adjacent = {frozenset((j.parent, j.child)) for j in out.joints}
         names = list(out.bodies)
         out.collide = [[a, b] for i, a in enumerate(names) for b in names[i + 1:] if frozenset((a, b)) not in adjacent]
     return out
+
+
+def _carried(robot: Robot, joint, body_of: dict, bodies: dict) -> tuple:
+    """The bodies (with atoms) and axles a moving joint turns: its child's body and everything below it."""
+    below, out = {joint.child}, []
+    for j in robot.joints:  # parents before children
+        if j.parent in below:
+            below.add(j.child)
+            if j.type in MOVING:
+                out.append(f"{j.name}.axle")
+    bodies_below = [b for b in dict.fromkeys(body_of[link] for link in robot.links if link in below) if b in bodies]
+    return tuple(bodies_below + out)
 
 
 def _bodies(robot: Robot) -> dict:

@@ -587,5 +587,12 @@ def _joints(specs, components) -> tuple:
     from .joints import AtomJoint
 
     span = {c.name: np.arange(c.start, c.stop) for c in components}
+
+    def atoms(names):
+        return np.concatenate([span[n] for n in names]) if names else np.zeros(0, dtype=np.int64)
+
     return tuple(AtomJoint(j["name"], j["type"], span[j["parent"]], span[j["child"]], np.asarray(j["axis"]),
-                           np.asarray(j["point"]), float(j["q0"]), j["lower"], j["upper"]) for j in specs)
+                           np.asarray(j["point"]), float(j["q0"]), j["lower"], j["upper"],
+                           carried=atoms(j["carried"]), axle=span[j["axle"]], robot=atoms(j["robot"]),
+                           mimic=j["mimic"], hold=j["hold"], bandwidth=j["bandwidth"], max_effort=j["max_effort"])
+                 for j in specs)

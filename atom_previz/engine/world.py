@@ -20,6 +20,7 @@ from .forces import count_contacts, count_fixed_contacts
 from .jit import with_globals
 from .laws import list_cutoff
 from .model import Model, csr_rows
+from .motors import Motors
 from .neighbors import (FIXED_BINNED, FIXED_NEED, FIXED_PAIRS, FIXED_SIZE, META_BUILDS, META_EVALS,
                         META_NEED, META_PAIRS, META_SIZE, META_VALID)
 from .state import Control, State
@@ -461,6 +462,9 @@ class World:
         self.control = Control(n)
         if self.model.force0 is not None:  # a saved run's held command
             self.control.force[:] = self.model.force0
+        # the robots' joint motors (engine/motors.py), stepped with the world
+        self.motors = Motors(self.model) if self.model.joints else None
+        self._motor_force = np.zeros((n, 3)) if self.motors is not None else None
         self.state = State(self.model.x0.copy(), self.model.v0.copy())
         self.set_state(self.model.x0, self.model.v0, self.model.start_time, self.model.start_step)
         if self._perm is None:  # the kernels work on the public arrays themselves
@@ -477,11 +481,11 @@ class World:
         """True when the kernels step the atoms in cell order (locality_order)."""
         return self._perm is not None
 
-    def _kernel_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x, v, force) in the kernels' atom order, copied in from the public state and control."""
+    def _kernel_state(self, force: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, v, force) in the kernels' atom order, copied in from the public state and `force` (scene order)."""
         if self._perm is None:
-            return self.state.x, self.state.v, self.control.force
-        _take_rows(self._inv, self.state.x, self.state.v, self.control.force, self._x, self._v, self._f)
+            return self.state.x, self.state.v, force
+        _take_rows(self._inv, self.state.x, self.state.v, force, self._x, self._v, self._f)
         return self._x, self._v, self._f
 
     def _publish_state(self) -> None:
@@ -556,8 +560,11 @@ class World:
         return self.model.dt
 
     def reset(self) -> None:
-        """Back to the scene's initial state, at its start time and step (control forces are kept)."""
+        """Back to the scene's initial state, at its start time and step (control forces are kept; joint
+        motors go back to the scene's hold)."""
         self.set_state(self.model.x0, self.model.v0, self.model.start_time, self.model.start_step)
+        if self.motors is not None:
+            self.motors.reset()
 
     def set_state(self, x, v, time: float = 0.0, step: int = 0) -> None:
         """The state (x, v) at `time` after `step` steps; later times are time + (steps since) * dt."""
@@ -577,14 +584,27 @@ class World:
 
     # --- stepping ----------------------------------------------------------
     def step(self, n: int = 1) -> State:
-        """Advance n steps of dt. Raises SimulationError (state = last good) on a blow-up."""
+        """Advance n steps of dt. Raises SimulationError (state = last good) on a blow-up. With joint motors
+        running (self.motors), one step at a time: their forces are set from each state, added to control's."""
+        motors = self.motors
+        if motors is None or not motors.active:
+            return self._advance(int(n), self.control.force)
+        f = self._motor_force
+        for _ in range(int(n)):
+            np.copyto(f, self.control.force)
+            motors.forces(self.state.x, self.state.v, self.state.time, self.model.dt, f)
+            self._advance(1, f)
+        return self.state
+
+    def _advance(self, n: int, force: np.ndarray) -> State:
+        """Advance n steps of dt under the external forces `force` (scene order)."""
         method = integrators.METHODS[self.model.integrator]
         run_steps = RUN_STEPS[method.name]
         par = self._use_parallel()
         if par != self._parallel:
             self._pack(par)
         st = self.state
-        x, v, force = self._kernel_state()
+        x, v, force = self._kernel_state(force)
         nm = self._moving
         if nm < x.shape[0]:  # the fixed atoms' rows of every buffer: their positions, zero velocity (never written)
             v[nm:] = 0.0
@@ -657,7 +677,7 @@ class World:
 
     def ensure_neighbors(self) -> np.ndarray:
         """Keep the list valid for the current state; returns the positions in the kernels' order."""
-        x = self._kernel_state()[0]
+        x = self._kernel_state(self.control.force)[0]
         while not forces.ensure_list(x, self._system):
             self._grow_list()
         return x
