@@ -55,6 +55,10 @@ TOPICS = (
           description="the robot's URDF with absolute mesh URIs (scenes with one urdf: component)"),
     Topic("tf", "/tf", "tf2_msgs/msg/TFMessage", PUB, 100, robot=True, dds=False,
           description="world -> every robot link, from its body's atoms (Foxglove and bags: tf2_msgs is not on PyPI)"),
+    Topic("joint_commands", "~/joint_commands", "sensor_msgs/msg/JointState", SUB, 10, robot=True,
+          description="name and one of position, velocity, effort: each named joint's motor keeps it"),
+    Topic("joint_trajectory", "~/joint_trajectory", "trajectory_msgs/msg/JointTrajectory", SUB, 10, robot=True,
+          description="joint targets in simulation time, as joint_trajectory_controller's topic takes them"),
 )
 TOPIC = {t.key: t for t in TOPICS}
 

@@ -1,6 +1,8 @@
 """Obvious, slow reference implementations of the paper's laws (for the tests only)."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from atom_previz.engine.model import RULE_ALL, RULE_EXCEPT_BONDED, RULE_NONE
@@ -108,3 +110,74 @@ def best_rotation(p, q):
                   [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
                   [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]])
     return r
+
+
+def motor_forces(motors, x, v, dt):
+    """The joint motors' forces at (x, v), written out plainly from engine/motors' docstring: each joint's
+    position from Kabsch frames (numpy SVD) and rate from fitted spins (engine/joints), its mode's effort (PID
+    with gravity balance, evaluated at the end of the step; the limit stop; the effort limit), the carried
+    atoms pushed as a rigid turn about the axis and the rest by the opposite rigid field. Returns
+    (forces, efforts, positions); reads motors' data and a copy of its state (the integrals advance there)."""
+    from atom_previz.engine.joints import JointReader
+
+    d, st = motors.data, motors.state
+    reader = JointReader(motors.joints, np.zeros((x.shape[0], 3)))
+    reader.ref = [d.body_ref[d.body_start[b]:d.body_start[b + 1]] for b in range(len(reader.bodies))]
+    reader.last = st.q.copy()
+    frames = reader.frames(x)
+    q = reader.positions(x, frames)
+    qd = reader.velocities(x, v, frames)
+    out = np.zeros_like(x)
+    efforts = np.zeros(len(motors.joints))
+    integral = st.integral.copy()
+    target = st.target.copy()
+    for i, j in enumerate(motors.joints):
+        rp, tp = frames[reader.sides[i][0]]
+        axis, point = rp @ j.axis, rp @ j.point + tp
+        carried, rest = motors.carried(i), motors.reaction(i)
+        rate = st.rate[i]
+        if d.leader[i] >= 0:
+            target[i], rate = d.mult[i] * q[d.leader[i]] + d.offset[i], d.mult[i] * qd[d.leader[i]]
+        dc = x[carried] - point
+        if j.type == "prismatic":
+            push = np.tile(axis, (len(carried), 1)) / len(carried)
+            inertia = float(len(carried))
+        else:
+            perp = dc - np.outer(dc @ axis, axis)
+            inertia = float((perp ** 2).sum())
+            push = np.cross(axis, dc) / inertia
+        force, torque = push.sum(axis=0), np.cross(x[carried], push).sum(axis=0)
+        centroid = x[rest].mean(axis=0)
+        dr = x[rest] - centroid
+        tensor = (dr ** 2).sum() * np.eye(3) - dr.T @ dr
+        b = np.linalg.lstsq(tensor, np.cross(centroid, force) - torque, rcond=1e-12)[0]
+        pull = np.cross(b, dr) - force / len(rest)
+        back = 1.0 / len(rest) if j.type == "prismatic" else max(0.0, -float(axis @ b))
+        compliance = (1.0 / inertia + (0.0 if d.parent_fixed[i] else back)) / d.unit[i]
+
+        def stable(e, r, kp=d.kp[i], kd=d.kd[i], c=compliance):
+            return (-kp * (e + dt * r) - kd * r) / (1 + (kp * dt * dt + kd * dt) * c)
+
+        mode = int(st.mode[i])
+        tau = 0.0
+        if mode in (1, 2):
+            if mode == 2:
+                target[i] = min(max(target[i] + rate * dt, d.lower[i]), d.upper[i])
+            e = q[i] - target[i]
+            cap = d.limit[i] / d.ki[i]
+            integral[i] = min(max(integral[i] + e * dt, -cap), cap)
+            if j.type == "prismatic":
+                balance = -len(carried) * float(axis @ d.gravity)
+            else:
+                balance = -float(axis @ np.cross(dc, d.gravity).sum(axis=0))
+            tau = stable(e, qd[i] - rate) - d.ki[i] * integral[i] + balance
+        elif mode == 3:
+            tau = st.command[i]
+        tau = min(max(tau, -d.limit[i]), d.limit[i])
+        if q[i] < d.lower[i] or q[i] > d.upper[i]:  # the end stop: 20 times stiffer, beyond the limit
+            e = q[i] - (d.lower[i] if q[i] < d.lower[i] else d.upper[i])
+            tau += stable(e, qd[i], kp=20 * d.kp[i], kd=math.sqrt(20) * d.kd[i])
+        efforts[i] = tau
+        out[carried] += tau * push
+        out[rest] += tau * pull
+    return out, efforts, q

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from atom_previz.engine.joints import AtomJoint, JointReader, effort_forces, moment_of_inertia, rigid_velocity, twist
+from atom_previz.engine.joints import AtomJoint, JointReader, moment_of_inertia, rigid_velocity, twist
 from atom_previz.engine.poses import rotation_matrices
 
 
@@ -78,24 +78,6 @@ def test_rigid_velocity_fits_a_spinning_body():
     omega, vc, _ = rigid_velocity(x, v)
     np.testing.assert_allclose(omega, w, atol=1e-12)
     np.testing.assert_allclose(vc, u, atol=1e-12)
-
-
-@pytest.mark.parametrize("kind", ["revolute", "prismatic"])
-def test_an_effort_keeps_the_momentum_and_gives_the_torque_asked_for(kind):
-    rng = np.random.default_rng(4)
-    p0, c0, axis, point = two_links(rng)
-    x = np.concatenate([p0, c0])
-    joint = AtomJoint("j", kind, np.arange(40), np.arange(40, 70), axis, point)
-    f = effort_forces(joint, x, 3.5)
-    np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-12)  # internal: no net force on the robot
-    child = joint.child
-    if kind == "revolute":
-        np.testing.assert_allclose(f[child].sum(axis=0), 0.0, atol=1e-12)  # a couple on each set
-        d = x[child] - x[child].mean(axis=0)
-        assert float(axis @ np.cross(d, f[child]).sum(axis=0)) == pytest.approx(3.5, rel=1e-12)
-    else:
-        assert float(axis @ f[child].sum(axis=0)) == pytest.approx(3.5, rel=1e-12)
-        assert float(axis @ f[joint.parent].sum(axis=0)) == pytest.approx(-3.5, rel=1e-12)
 
 
 def test_moment_of_inertia_about_a_line():

@@ -4,13 +4,11 @@ A joint joins a parent and a child set of atoms. Its position is measured from t
 (engine/poses.kabsch) against their positions at the start: for a revolute or continuous joint, the twist of
 the child's rotation relative to the parent's about the joint axis (swing-twist decomposition, so a wobble
 off the axis does not count), unwrapped across half turns; for a prismatic joint, the child's displacement
-along the axis in the parent's frame. Its rate comes from the atoms' velocities: the rigid-body angular
-velocities fitted to each set (least squares), or the centroids' relative velocity. On an exactly rigid
-motion both are exact to rounding.
+along the axis in the parent's frame (in metres: over the joint's `unit`). Its rate comes from the atoms'
+velocities: the rigid-body angular velocities fitted to each set (least squares), or the centroids' relative
+velocity. On an exactly rigid motion both are exact to rounding.
 
-An effort is internal: a torque is a pair of opposite couples (forces summing to zero on each set), a force
-along a prismatic axis pushes the child's atoms and pulls the parent's equally, so the robot's total linear
-momentum never changes.
+The motors that push joints are engine/motors.py.
 """
 from __future__ import annotations
 
@@ -45,6 +43,8 @@ class AtomJoint:
     hold: bool = False  # its motor holds the start position until commanded (urdf `hold`)
     bandwidth: float = 5.0  # the motor's bandwidth, 1 / time (engine/motors.py)
     max_effort: float | None = None  # the motor's effort limit in scene units (None: from its atoms)
+    max_velocity: float = 1.0  # the speed (rad or m per time) a position command moves it at
+    unit: float = 1.0  # scene units per unit of its position: 1 for a turn (rad), the robot's scale for a slide (m)
 
 
 class JointReader:
@@ -98,7 +98,7 @@ class JointReader:
                     q += 2.0 * math.pi * round((self.last[n] - q) / (2.0 * math.pi))
             else:
                 cc = x[j.child].mean(axis=0)
-                q = j.q0 + float(j.axis @ (rp.T @ (cc - tp) - self.ref[c].mean(axis=0)))
+                q = j.q0 + float(j.axis @ (rp.T @ (cc - tp) - self.ref[c].mean(axis=0))) / j.unit
             out[n] = q
         self.last = out.copy()
         return out
@@ -117,7 +117,7 @@ class JointReader:
             else:
                 cc = x[j.child].mean(axis=0)
                 vc = v[j.child].mean(axis=0)
-                out[n] = float(axis @ (vc - vp - np.cross(wp, cc - cp)))
+                out[n] = float(axis @ (vc - vp - np.cross(wp, cc - cp))) / j.unit
         return out
 
 
@@ -147,26 +147,6 @@ def moment_of_inertia(x: np.ndarray, axis: np.ndarray, point: np.ndarray) -> flo
     d = x - point
     perp = d - np.outer(d @ axis, axis)
     return float((perp * perp).sum())
-
-
-def effort_forces(joint: AtomJoint, x: np.ndarray, effort: float, axis: np.ndarray | None = None) -> np.ndarray:
-    """(n, 3) forces on every atom for an effort on the joint: a torque about its axis (revolute, continuous) as
-    a couple on the child and the opposite couple on the parent, or a force along it (prismatic) spread
-    evenly over the child's atoms and, opposite, the parent's. `axis`: the axis as it is now (default the
-    joint's at the start). Every set's forces sum to zero, or to opposite totals: momentum is kept."""
-    a = joint.axis if axis is None else axis
-    f = np.zeros_like(x)
-    if joint.type in ROTARY:
-        for atoms, sign in ((joint.child, 1.0), (joint.parent, -1.0)):
-            d = x[atoms] - x[atoms].mean(axis=0)
-            perp = d - np.outer(d @ a, a)
-            s = float((perp * perp).sum())
-            if s > 0:
-                f[atoms] += sign * effort / s * np.cross(a, perp)
-    else:
-        f[joint.child] += effort / len(joint.child) * a
-        f[joint.parent] -= effort / len(joint.parent) * a
-    return f
 
 
 def link_frames(model, x: np.ndarray) -> dict:

@@ -15,21 +15,45 @@ Modes, per joint, measured on the atoms (engine/joints.JointReader):
     limp       no effort (a robot with `hold: false`, until commanded)
 Gains come from the carried atoms' moment of inertia I about the axis and the bandwidth w (`motors:
 bandwidth`): kp = 3 I w^2, ki = I w^3, kd = 3 I w (the triple pole (s + w)^3 of a rigid joint). A joint
-beyond a URDF limit is pushed back by the same PD whatever its mode; a position target beyond it is clamped.
+beyond a URDF limit is pushed back by an end stop (the PD, STOP times stiffer, beyond the effort limit) whatever
+its mode; a position target beyond it is clamped.
 A mimic joint follows its leader's measured position in position mode. Units: torques in radii^2 / time^2 for
 unit-mass atoms (the URDF's effort limits, in N m of real masses, are not used).
 """
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from .joints import JointReader, moment_of_inertia
+from .joints import ROTARY, JointReader, moment_of_inertia
 
 POSITION, VELOCITY, EFFORT, LIMP = "position", "velocity", "effort", "limp"
 MODES = (POSITION, VELOCITY, EFFORT)
+CODE = {LIMP: 0, POSITION: 1, VELOCITY: 2, EFFORT: 3}  # MotorState.mode
+KIND = {"revolute": 0, "continuous": 1, "prismatic": 2}  # MotorData.kind
+
+MotorData = namedtuple("MotorData", "body_start body_atoms body_ref parent child kind carried_start carried_atoms "
+                                    "rest_start rest_atoms axis point q0 kp ki kd limit lower upper parent_fixed "
+                                    "inertia leader mult offset speed unit gravity")
+MotorData.__doc__ = """The motors' fixed data for the kernel (motor_forces). Bodies (the distinct atom sets joints
+join) as CSR rows body_atoms[body_start[b]:body_start[b + 1]], their start positions body_ref (same rows);
+per joint: parent and child body, kind (KIND), the carried and rest atoms (CSR rows), the axis and a point
+of it at the start (scene frame), q0, the gains kp ki kd, the effort limit, the limits lower upper (inf:
+none), parent_fixed, the carried atoms' moment of inertia about the axis at the start, the leader joint of
+a mimic joint (-1: none) with mult and offset, the speed a position command moves it at, scene units per
+unit of position (1 for a turn, the robot's scale for a slide, whose positions are metres); gravity."""
+
+MotorState = namedtuple("MotorState", "mode target rate command integral effort q qd start goal since length")
+MotorState.__doc__ = """The motors' state (all written): per joint its mode (CODE), position target, rate (velocity
+mode's command, or a trajectory's feed-forward), commanded effort, integral of the error, the effort of the
+last step, the position and rate measured at its start (continuous joints unwrapped against q), and the move
+a position command makes: from `start` to `goal`, begun at time `since`, taking `length` (0: none)."""
+MINIMUM_JERK_PEAK = 1.875  # a minimum-jerk move's peak speed over its mean speed
+STOP = 20.0  # a joint's end stop is this many times stiffer than its motor (damped sqrt(STOP) times more)
 EFFORT_RANGE = 1.0  # the default effort limit: the PID's effort at this error (rad), plus the worst gravity torque
 
 
@@ -72,67 +96,132 @@ class CommandError(ValueError):
     """A joint command that cannot be taken: one line naming what is wrong."""
 
 
+def _csr(sets) -> tuple[np.ndarray, np.ndarray]:
+    start = np.zeros(len(sets) + 1, dtype=np.int64)
+    start[1:] = np.cumsum([len(a) for a in sets])
+    atoms = np.concatenate([np.asarray(a, dtype=np.int64) for a in sets]) if sets else np.zeros(0, dtype=np.int64)
+    return start, atoms
+
+
 class Motors:
-    """The motors of a model's joints (Model.joints); `forces` adds their efforts at a state to a force array.
-    Scene order throughout, as World's public state."""
+    """The motors of a model's joints (Model.joints); `forces` adds their efforts at a state to a force array
+    (the kernel motor_forces). Scene order throughout, as World's public state."""
 
     def __init__(self, model):
         self.joints = tuple(model.joints)
-        self.reader = JointReader.of(model)
+        self.reader = JointReader.of(model)  # the bodies, shared with the kernel's data
         x0 = np.asarray(model.x0)
-        self.gravity = np.asarray(model.gravity, dtype=np.float64)
         n = len(self.joints)
-        self.carried, self.rest = [], []
-        self.kp, self.ki, self.kd, self.limit, self.inertia = (np.zeros(n) for _ in range(5))
-        g = float(np.linalg.norm(self.gravity))
         carries = {}  # a body (first atom, count) -> the atoms the joint above it carries
         for j in self.joints:
             carries[(int(j.child[0]), j.child.shape[0])] = j.child if j.carried is None else j.carried
+        carried, rest = [], []
+        kp, ki, kd, limit, inertia = (np.zeros(n) for _ in range(5))
+        gravity = np.asarray(model.gravity, dtype=np.float64)
+        g = float(np.linalg.norm(gravity))
         for i, j in enumerate(self.joints):
-            carried = j.child if j.carried is None else j.carried
+            c = np.asarray(j.child if j.carried is None else j.carried)
             # the reaction: on the parent's side inside the subtree the parent's own joint turns (the whole robot
             # below the root), so the efforts inside any subtree cancel as a rigid chain's do
             side = carries.get((int(j.parent[0]), j.parent.shape[0]), j.parent if j.robot is None else j.robot)
-            skip = carried if j.axle is None else np.concatenate([carried, j.axle])
-            self.carried.append(np.asarray(carried))
-            self.rest.append(np.setdiff1d(side, skip))
-            inertia = self.inertia[i] = moment_of_inertia(x0[carried], j.axis, j.point)
+            skip = c if j.axle is None else np.concatenate([c, j.axle])
+            carried.append(c)
+            rest.append(np.setdiff1d(side, skip))
+            # the effort per unit acceleration of q: I about the axis, or a slide's mass times its unit
+            inertia[i] = moment_of_inertia(x0[c], j.axis, j.point) if j.type in ROTARY else c.shape[0] * j.unit
             w = j.bandwidth
-            self.kp[i], self.ki[i], self.kd[i] = 3.0 * inertia * w * w, inertia * w**3, 3.0 * inertia * w
-            d = x0[carried] - j.point
-            lever = float(np.linalg.norm(d - np.outer(d @ j.axis, j.axis), axis=1).sum())
-            self.limit[i] = j.max_effort if j.max_effort is not None else self.kp[i] * EFFORT_RANGE + g * lever
+            kp[i], ki[i], kd[i] = 3.0 * inertia[i] * w * w, inertia[i] * w**3, 3.0 * inertia[i] * w
+            d = x0[c] - j.point
+            if j.type in ROTARY:
+                lever = float(np.linalg.norm(d - np.outer(d @ j.axis, j.axis), axis=1).sum())
+            else:
+                lever = float(c.shape[0])
+            limit[i] = j.max_effort if j.max_effort is not None else kp[i] * EFFORT_RANGE / j.unit + g * lever
         self.index = {j.name: i for i, j in enumerate(self.joints)}
-        self.leaders = [None if j.mimic is None or j.mimic[0] not in self.index else
-                        (self.index[j.mimic[0]], float(j.mimic[1]), float(j.mimic[2])) for j in self.joints]
-        self.lower = np.array([-math.inf if j.lower is None else j.lower for j in self.joints])
-        self.upper = np.array([math.inf if j.upper is None else j.upper for j in self.joints])
+        leader = np.array([-1 if j.mimic is None or j.mimic[0] not in self.index else self.index[j.mimic[0]]
+                           for j in self.joints], dtype=np.int64)
         fixed = np.asarray(model.fixed)
-        self.parent_fixed = [bool(fixed[j.parent].all()) for j in self.joints]
-        self.has_limits = bool(np.isfinite(self.lower).any() or np.isfinite(self.upper).any())
+        r = self.reader
+        body_start, body_atoms = _csr(r.bodies)
+        carried_start, carried_atoms = _csr(carried)
+        rest_start, rest_atoms = _csr(rest)
+        self.data = MotorData(
+            body_start, body_atoms, x0[body_atoms].copy(),
+            np.array([p for p, _ in r.sides], dtype=np.int64), np.array([c for _, c in r.sides], dtype=np.int64),
+            np.array([KIND[j.type] for j in self.joints], dtype=np.int64), carried_start, carried_atoms,
+            rest_start, rest_atoms, np.array([j.axis for j in self.joints], dtype=np.float64).reshape(n, 3),
+            np.array([j.point for j in self.joints], dtype=np.float64).reshape(n, 3),
+            np.array([j.q0 for j in self.joints], dtype=np.float64), kp, ki, kd, limit,
+            np.array([-math.inf if j.lower is None else j.lower for j in self.joints], dtype=np.float64),
+            np.array([math.inf if j.upper is None else j.upper for j in self.joints], dtype=np.float64),
+            np.array([bool(fixed[j.parent].all()) for j in self.joints]), inertia, leader,
+            np.array([1.0 if j.mimic is None else float(j.mimic[1]) for j in self.joints]),
+            np.array([0.0 if j.mimic is None else float(j.mimic[2]) for j in self.joints]),
+            np.array([j.max_velocity for j in self.joints], dtype=np.float64),
+            np.array([j.unit for j in self.joints], dtype=np.float64), gravity)
+        self.state = MotorState(np.zeros(n, dtype=np.int64), *(np.zeros(n) for _ in range(11)))
+        self.has_limits = bool(np.isfinite(self.data.lower).any() or np.isfinite(self.data.upper).any())
         self.reset()
 
     @property
     def names(self) -> list[str]:
         return [j.name for j in self.joints]
 
+    @property
+    def positions(self) -> np.ndarray:
+        """Each joint's position measured at the start of the last step (or at the start)."""
+        return self.state.q
+
+    @property
+    def velocities(self) -> np.ndarray:
+        return self.state.qd
+
+    @property
+    def efforts(self) -> np.ndarray:
+        """The efforts of the last step (scene units)."""
+        return self.state.effort
+
+    @property
+    def targets(self) -> np.ndarray:
+        return self.state.target
+
+    def carried(self, i: int) -> np.ndarray:
+        """The atoms joint i turns: its child and everything below it."""
+        d = self.data
+        return d.carried_atoms[d.carried_start[i]:d.carried_start[i + 1]]
+
+    def reaction(self, i: int) -> np.ndarray:
+        """The atoms joint i's reaction pushes: the rest of its parent's side."""
+        d = self.data
+        return d.rest_atoms[d.rest_start[i]:d.rest_start[i + 1]]
+
+    @property
+    def limits(self) -> np.ndarray:
+        """Each joint's effort limit (scene units)."""
+        return self.data.limit
+
+    def modes(self) -> list[str]:
+        names = {code: name for name, code in CODE.items()}
+        return [names[int(c)] for c in self.state.mode]
+
     def reset(self) -> None:
         """Back to the scene's start: held joints hold their start positions, limp ones are limp."""
-        q0 = np.array([j.q0 for j in self.joints])
-        self.mode = [POSITION if j.hold or self.leaders[i] is not None else LIMP for i, j in enumerate(self.joints)]
-        self.target = q0.copy()  # position targets (position and velocity modes)
-        self.rate = np.zeros(len(self.joints))  # velocity feed-forward (velocity mode, trajectories)
-        self.command_effort = np.zeros(len(self.joints))
-        self.integral = np.zeros(len(self.joints))
-        self.effort = np.zeros(len(self.joints))  # the efforts of the last step (JointState's effort)
+        st = self.state
+        st.mode[:] = [CODE[POSITION] if j.hold or self.data.leader[i] >= 0 else CODE[LIMP]
+                      for i, j in enumerate(self.joints)]
+        st.target[:] = self.data.q0
+        for a in (st.rate, st.command, st.integral, st.effort, st.qd):
+            a[:] = 0.0
+        st.q[:] = self.data.q0
+        st.length[:] = 0.0
         self.trajectory = None
         self.trajectory_start = None
-        self.reader.last = q0.copy()
+        self.time = 0.0
 
     @property
     def active(self) -> bool:
         """True when some joint has a motor to run each step (a mode other than limp, or limits to keep)."""
-        return self.has_limits or any(m != LIMP for m in self.mode)
+        return self.has_limits or bool((self.state.mode != CODE[LIMP]).any())
 
     # --- commands ------------------------------------------------------------
     def _indices(self, names) -> list[int]:
@@ -140,7 +229,7 @@ class Motors:
         for name in names:
             if name not in self.index:
                 raise CommandError(f"unknown joint {name!r} (joints: {', '.join(self.index) or 'none'})")
-            if self.leaders[self.index[name]] is not None:
+            if self.data.leader[self.index[name]] >= 0:
                 raise CommandError(f"joint {name!r} mimics {self.joints[self.index[name]].mimic[0]!r}: command "
                                    "its leader")
             out.append(self.index[name])
@@ -162,32 +251,36 @@ class Motors:
         if not np.isfinite(values).all():
             raise CommandError(f"{mode} values must be finite, got {values.tolist()}")
         idx = self._indices(names)
-        clamped = []
-        if self.trajectory is not None and set(idx) & set(self.index[n] for n in self.trajectory.names):
+        st, d = self.state, self.data
+        if self.trajectory is not None and set(idx) & {self.index[n] for n in self.trajectory.names}:
             self.trajectory = None
+        clamped = []
         for i, value in zip(idx, values):
             if mode == EFFORT:
-                v = min(max(value, -self.limit[i]), self.limit[i])
-                self.command_effort[i] = v
-            elif mode == POSITION:
-                v = min(max(value, self.lower[i]), self.upper[i])
-                if self.mode[i] not in (POSITION, VELOCITY):
-                    self._start_hold(i)
-                self.target[i], self.rate[i] = v, 0.0
+                v = min(max(value, -d.limit[i]), d.limit[i])
+                st.command[i] = v
             else:
-                v = value
-                if self.mode[i] not in (POSITION, VELOCITY):
-                    self._start_hold(i)
-                self.rate[i] = v
+                if st.mode[i] not in (CODE[POSITION], CODE[VELOCITY]):  # from limp or effort: from where it is
+                    st.target[i], st.integral[i] = st.q[i], 0.0
+                if mode == POSITION:
+                    v = min(max(value, d.lower[i]), d.upper[i])
+                    # a smooth move from the target it has to the new one at the joint's speed limit
+                    st.start[i], st.goal[i], st.since[i] = st.target[i], v, self.time
+                    st.length[i] = MINIMUM_JERK_PEAK * abs(v - st.target[i]) / d.speed[i]
+                    st.rate[i] = 0.0
+                else:
+                    v = value
+                    st.rate[i], st.length[i] = v, 0.0
             if v != value:
                 clamped.append(self.joints[i].name)
-            self.mode[i] = mode
+            st.mode[i] = CODE[mode]
         return clamped
 
-    def _start_hold(self, i: int) -> None:
-        """A joint switching from limp or effort to a target starts from where it is, with no integral."""
-        self.target[i] = self.reader.last[i]
-        self.integral[i] = 0.0
+    def limp(self, names=None) -> None:
+        """The named joints (default all but mimic ones) stop pushing."""
+        for i in (range(len(self.joints)) if names is None else self._indices(names)):
+            if self.data.leader[i] < 0:
+                self.state.mode[i] = CODE[LIMP]
 
     def follow(self, trajectory: Trajectory, now: float) -> None:
         """Run `trajectory` (its joints in position mode; CommandError for unknown or mimic joints); it replaces
@@ -197,91 +290,313 @@ class Motors:
                 trajectory.velocities is not None and not np.isfinite(trajectory.velocities).all()):
             raise CommandError("trajectory values must be finite")
         for i in idx:
-            self.mode[i] = POSITION
+            if self.state.mode[i] not in (CODE[POSITION], CODE[VELOCITY]):
+                self.state.integral[i] = 0.0
+            self.state.mode[i] = CODE[POSITION]
+            self.state.length[i] = 0.0
         trajectory.begin = now
         self.trajectory = trajectory
-        self.trajectory_start = self.reader.last[idx].copy()
+        self.trajectory_start = self.state.q[idx].copy()
 
     # --- the step -------------------------------------------------------------
     def forces(self, x: np.ndarray, v: np.ndarray, time: float, dt: float, out: np.ndarray) -> None:
-        """Add every motor's couples at state (x, v) to `out` (N, 3), and advance the integrals by dt."""
-        r = self.reader
-        frames = r.frames(x)
-        q = r.positions(x, frames)
-        qd = r.velocities(x, v, frames)
-        axes = r.axes(frames)
-        points = [frames[p][0] @ j.point + frames[p][1] for j, (p, _) in zip(self.joints, r.sides)]
+        """Add every motor's forces at state (x, v) to `out` (N, 3), and advance the integrals by dt."""
         if self.trajectory is not None:
             tr = self.trajectory
             tq, tv = tr.sample(time, self.trajectory_start)
             for k, name in enumerate(tr.names):
                 i = self.index[name]
-                self.target[i] = min(max(tq[k], self.lower[i]), self.upper[i])
-                self.rate[i] = tv[k]
-        for i in range(len(self.joints)):
-            mode = self.mode[i]
-            lead = self.leaders[i]
-            if lead is not None:
-                k, mult, offset = lead
-                self.target[i], self.rate[i] = mult * q[k] + offset, mult * qd[k]
-            child, rest, compliance = _drive(x, self.carried[i], self.rest[i], axes[i], points[i])
-            if self.parent_fixed[i]:  # a fixed parent does not turn back
-                compliance = 1.0 / max(self.inertia[i], 1e-300)
-            tau = 0.0
-            if mode in (POSITION, VELOCITY):
-                if mode == VELOCITY:
-                    self.target[i] = min(max(self.target[i] + self.rate[i] * dt, self.lower[i]), self.upper[i])
-                e = q[i] - self.target[i]
-                self.integral[i] += e * dt
-                cap = self.limit[i] / self.ki[i] if self.ki[i] > 0 else 0.0  # no wind-up beyond the limit
-                self.integral[i] = min(max(self.integral[i], -cap), cap)
-                tau = (_stable_pd(self.kp[i], self.kd[i], e, qd[i] - self.rate[i], dt, compliance)
-                       - self.ki[i] * self.integral[i] + self._gravity_torque(x, i, axes[i], points[i]))
-            elif mode == EFFORT:
-                tau = self.command_effort[i]
-            if q[i] < self.lower[i] or q[i] > self.upper[i]:  # the stop: pushed back inside, any mode
-                edge = self.lower[i] if q[i] < self.lower[i] else self.upper[i]
-                tau += _stable_pd(self.kp[i], self.kd[i], q[i] - edge, qd[i], dt, compliance)
-            tau = min(max(tau, -self.limit[i]), self.limit[i])
-            self.effort[i] = tau
-            if tau != 0.0:
-                out[self.carried[i]] += tau * child
-                out[self.rest[i]] += tau * rest
-
-    def _gravity_torque(self, x: np.ndarray, i: int, axis: np.ndarray, point: np.ndarray) -> float:
-        """The effort that balances gravity on the carried atoms about the joint's axis through `point`:
-        -axis . sum (x_k - point) x g, unit masses."""
-        c = self.carried[i]
-        return -float(axis @ np.cross(x[c].sum(axis=0) - c.shape[0] * point, self.gravity))
+                self.state.target[i] = min(max(tq[k], self.data.lower[i]), self.data.upper[i])
+                self.state.rate[i] = tv[k]
+        self.time = time + dt  # when the next step starts: a command given before it starts its move then
+        motor_forces(x, v, self.data, self.state, time, dt, out)
 
 
-def _stable_pd(kp: float, kd: float, e: float, rate: float, dt: float, compliance: float) -> float:
+# --------------------------------------------------------------------------- the kernel
+@njit(cache=True)
+def _cross(a, b):
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+@njit(cache=True)
+def _mv(m, v):
+    """m @ v for a 3x3 m (numba's @ needs SciPy's BLAS)."""
+    return np.array([m[0, 0] * v[0] + m[0, 1] * v[1] + m[0, 2] * v[2], m[1, 0] * v[0] + m[1, 1] * v[1] + m[1, 2] * v[2],
+                     m[2, 0] * v[0] + m[2, 1] * v[1] + m[2, 2] * v[2]])
+
+
+@njit(cache=True)
+def _tmm(a, b):
+    """a^T @ b for 3x3 matrices."""
+    out = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = a[0, i] * b[0, j] + a[1, i] * b[1, j] + a[2, i] * b[2, j]
+    return out
+
+
+@njit(cache=True)
+def _tensor(d):
+    """The inertia tensor of unit masses at offsets d (n, 3): sum |d|^2 E - d d^T."""
+    t = np.zeros((3, 3))
+    for k in range(d.shape[0]):
+        s = d[k, 0] ** 2 + d[k, 1] ** 2 + d[k, 2] ** 2
+        for a in range(3):
+            t[a, a] += s
+            for b in range(3):
+                t[a, b] -= d[k, a] * d[k, b]
+    return t
+
+
+@njit(cache=True)
+def _eigen(a):
+    """Eigenvalues and eigenvectors (columns) of a small symmetric matrix, by cyclic Jacobi rotations (numba's
+    np.linalg needs SciPy's LAPACK; these 3x3 and 4x4 matrices need no more)."""
+    n = a.shape[0]
+    a = a.copy()
+    vec = np.eye(n)
+    for _ in range(50):
+        off = 0.0
+        scale = 0.0
+        for i in range(n):
+            for j in range(n):
+                if i != j:
+                    off += a[i, j] * a[i, j]
+                scale += a[i, j] * a[i, j]
+        if off <= 1e-30 * scale or off == 0.0:
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                if a[p, q] == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * a[p, q])
+                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):  # a <- J^T a J, columns then rows
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p], a[k, q] = c * akp - s * akq, s * akp + c * akq
+                for k in range(n):
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k], a[q, k] = c * apk - s * aqk, s * apk + c * aqk
+                for k in range(n):
+                    vkp, vkq = vec[k, p], vec[k, q]
+                    vec[k, p], vec[k, q] = c * vkp - s * vkq, s * vkp + c * vkq
+    w = np.zeros(n)
+    for i in range(n):
+        w[i] = a[i, i]
+    return w, vec
+
+
+@njit(cache=True)
+def _solve(t, b):
+    """Least squares t w = b for a symmetric t (the smallest-norm w where t is singular, as lstsq)."""
+    lam, vec = _eigen(t)
+    top = np.abs(lam).max()
+    w = np.zeros(3)
+    for k in range(3):
+        if abs(lam[k]) > 1e-12 * top:
+            c = (vec[0, k] * b[0] + vec[1, k] * b[1] + vec[2, k] * b[2]) / lam[k]
+            for a in range(3):
+                w[a] += c * vec[a, k]
+    return w
+
+
+@njit(cache=True)
+def _rotation(h):
+    """The proper rotation R maximising trace(R^T ... ) that best maps offsets p onto q, from h = sum p q^T: Horn's
+    quaternion (the top eigenvector of his 4x4 matrix), the same rotation as Kabsch's with the reflection fix
+    (engine/poses.kabsch) wherever that is unique."""
+    sxx, sxy, sxz = h[0, 0], h[0, 1], h[0, 2]
+    syx, syy, syz = h[1, 0], h[1, 1], h[1, 2]
+    szx, szy, szz = h[2, 0], h[2, 1], h[2, 2]
+    n = np.array([[sxx + syy + szz, syz - szy, szx - sxz, sxy - syx],
+                  [syz - szy, sxx - syy - szz, sxy + syx, szx + sxz],
+                  [szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy],
+                  [sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz]])
+    lam, vec = _eigen(n)
+    k = int(np.argmax(lam))
+    w, x, y, z = vec[0, k], vec[1, k], vec[2, k], vec[3, k]
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+@njit(cache=True)
+def _body_frames(x, v, d):
+    """Every body's Kabsch rotation (B, 3, 3), centroid, start centroid, angular velocity (the rigid motion
+    fitted to its atoms' velocities, as joints.rigid_velocity) and centroid velocity."""
+    nb = d.body_start.shape[0] - 1
+    rot = np.zeros((nb, 3, 3))
+    cen = np.zeros((nb, 3))
+    cen0 = np.zeros((nb, 3))
+    omega = np.zeros((nb, 3))
+    vel = np.zeros((nb, 3))
+    for b in range(nb):
+        s, e = d.body_start[b], d.body_start[b + 1]
+        n = e - s
+        for k in range(s, e):
+            a = d.body_atoms[k]
+            for c in range(3):
+                cen[b, c] += x[a, c] / n
+                cen0[b, c] += d.body_ref[k, c] / n
+                vel[b, c] += v[a, c] / n
+        h = np.zeros((3, 3))
+        off = np.zeros((n, 3))
+        mom = np.zeros(3)
+        for k in range(s, e):
+            a = d.body_atoms[k]
+            p = d.body_ref[k] - cen0[b]
+            q = x[a] - cen[b]
+            off[k - s] = q
+            for i in range(3):
+                for j in range(3):
+                    h[i, j] += p[i] * q[j]
+            mom += _cross(q, v[a] - vel[b])
+        rot[b] = _rotation(h)
+        omega[b] = _solve(_tensor(off), mom)
+    return rot, cen, cen0, omega, vel
+
+
+@njit(cache=True)
+def _twist(r, axis):
+    """The angle of rotation r about unit `axis` (swing-twist), as joints.twist (Shepperd's quaternion)."""
+    t = np.array([1 + r[0, 0] - r[1, 1] - r[2, 2], 1 - r[0, 0] + r[1, 1] - r[2, 2],
+                  1 - r[0, 0] - r[1, 1] + r[2, 2], 1 + r[0, 0] + r[1, 1] + r[2, 2]])
+    k = int(np.argmax(t))
+    s = math.sqrt(max(t[k], 0.0)) * 2.0
+    zy, xz, yx = r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]
+    yz, zx, xy = r[2, 1] + r[1, 2], r[0, 2] + r[2, 0], r[1, 0] + r[0, 1]
+    if k == 0:
+        q = np.array([s / 4, xy / s, zx / s, zy / s])
+    elif k == 1:
+        q = np.array([xy / s, s / 4, yz / s, xz / s])
+    elif k == 2:
+        q = np.array([zx / s, yz / s, s / 4, yx / s])
+    else:
+        q = np.array([zy / s, xz / s, yx / s, s / 4])
+    q /= math.sqrt((q * q).sum())
+    if q[3] < 0:
+        q = -q
+    return 2.0 * math.atan2(axis[0] * q[0] + axis[1] * q[1] + axis[2] * q[2], q[3])
+
+
+@njit(cache=True)
+def _stable_pd(kp, kd, e, rate, dt, compliance):
     """The PD effort -kp e - kd rate evaluated at the end of the step it acts over (implicitly: Tan, Liu and
     Turk's stable PD), where the rate answers the effort by effort * compliance * dt: stable at any gain."""
     return (-kp * (e + dt * rate) - kd * rate) / (1.0 + (kp * dt * dt + kd * dt) * compliance)
 
 
-def _drive(x: np.ndarray, carried: np.ndarray, rest: np.ndarray, axis: np.ndarray,
-           point: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """The force fields, per unit effort, of a motor turning unit-mass atoms `carried` about the axis through
-    `point` against `rest`: (on carried, on rest, compliance). The carried atoms get the accelerations of a
-    rigid turn about the axis, axis x (x - point) / I (I their moment of inertia about it), so a carried
-    rigid body starts to turn at effort / I as if its axle already held it; the rest gets the rigid field
-    a + b x (x - centroid) of opposite total force and torque, so momentum and angular momentum are kept.
-    compliance: how fast the joint's rate answers a unit effort (1 / I plus the rest's turn back)."""
-    d = x[carried] - point
-    perp = d - np.outer(d @ axis, axis)
-    inertia = float((perp * perp).sum())
-    if inertia <= 0.0:
-        return np.zeros_like(d), np.zeros((rest.shape[0], 3)), 0.0
-    on_carried = np.cross(axis, d) / inertia
-    if rest.shape[0] == 0:
-        return on_carried, np.zeros((0, 3)), 1.0 / inertia
-    force = on_carried.sum(axis=0)
-    torque = np.cross(x[carried], on_carried).sum(axis=0)
-    centroid = x[rest].mean(axis=0)
-    dr = x[rest] - centroid
-    tensor = (dr * dr).sum() * np.eye(3) - dr.T @ dr
-    b = np.linalg.lstsq(tensor, np.cross(centroid, force) - torque, rcond=1e-9)[0]  # rest on one line: no spin
-    on_rest = np.cross(b, dr) - force / rest.shape[0]
-    return on_carried, on_rest, 1.0 / inertia + max(0.0, -float(axis @ b))
+@njit(cache=True)
+def motor_forces(x, v, d, st, time, dt, out):
+    """Every joint's motor at state (x, v): measure q and q' from the bodies' Kabsch frames and fitted spins
+    (as engine/joints.JointReader), run each joint's mode (MotorState), add its forces to `out` (the rigid
+    fields of engine/motors' docstring) and advance the integrals by dt."""
+    rot, cen, cen0, omega, vel = _body_frames(x, v, d)
+    nj = d.parent.shape[0]
+    axes = np.zeros((nj, 3))
+    points = np.zeros((nj, 3))
+    for i in range(nj):
+        p, c = d.parent[i], d.child[i]
+        r = rot[p]
+        origin = cen[p] - _mv(r, cen0[p])  # x ~ r x0 + origin on the parent
+        axes[i] = _mv(r, d.axis[i])
+        points[i] = _mv(r, d.point[i]) + origin
+        if d.kind[i] == 2:
+            rel = _mv(r.T.copy(), cen[c] - origin) - cen0[c]
+            q = d.q0[i] + (d.axis[i] * rel).sum() / d.unit[i]
+            qd = (axes[i] * (vel[c] - vel[p] - _cross(omega[p], cen[c] - cen[p]))).sum() / d.unit[i]
+        else:
+            q = d.q0[i] + _twist(_tmm(r, rot[c]), d.axis[i])
+            if d.kind[i] == 1:  # continuous: the turn nearest the last reading
+                q += 2.0 * math.pi * np.round((st.q[i] - q) / (2.0 * math.pi))
+            qd = (axes[i] * (omega[c] - omega[p])).sum()
+        st.q[i] = q
+        st.qd[i] = qd
+    for i in range(nj):
+        if d.leader[i] >= 0:  # a mimic joint follows its leader's measured position
+            st.target[i] = d.mult[i] * st.q[d.leader[i]] + d.offset[i]
+            st.rate[i] = d.mult[i] * st.qd[d.leader[i]]
+        cs, ce = d.carried_start[i], d.carried_start[i + 1]
+        rs, re = d.rest_start[i], d.rest_start[i + 1]
+        axis, point = axes[i], points[i]
+        # the carried atoms' field per unit effort: a rigid turn about the axis (or a push along it)
+        nc = ce - cs
+        on_carried = np.zeros((nc, 3))
+        inertia = 0.0
+        for k in range(cs, ce):
+            a = d.carried_atoms[k]
+            if d.kind[i] == 2:
+                on_carried[k - cs] = axis
+            else:
+                dd = x[a] - point
+                perp = dd - (dd * axis).sum() * axis
+                inertia += (perp * perp).sum()
+                on_carried[k - cs] = _cross(axis, dd)
+        if d.kind[i] == 2:
+            inertia = float(nc)
+        if inertia > 0.0:
+            on_carried /= inertia
+        force = np.zeros(3)
+        torque = np.zeros(3)
+        for k in range(cs, ce):
+            force += on_carried[k - cs]
+            torque += _cross(x[d.carried_atoms[k]], on_carried[k - cs])
+        nr = re - rs
+        on_rest = np.zeros((nr, 3))
+        back = 0.0
+        if nr > 0 and inertia > 0.0:
+            cr = np.zeros(3)
+            for k in range(rs, re):
+                cr += x[d.rest_atoms[k]] / nr
+            dr = np.zeros((nr, 3))
+            for k in range(rs, re):
+                dr[k - rs] = x[d.rest_atoms[k]] - cr
+            b = _solve(_tensor(dr), _cross(cr, force) - torque)
+            for k in range(nr):
+                on_rest[k] = _cross(b, dr[k]) - force / nr
+            if d.kind[i] == 2:
+                back = 1.0 / nr
+            else:
+                back = max(0.0, -(axis * b).sum())
+        compliance = ((1.0 / inertia if inertia > 0.0 else 0.0) + (0.0 if d.parent_fixed[i] else back)) / d.unit[i]
+        mode = st.mode[i]
+        q, qd = st.q[i], st.qd[i]
+        tau = 0.0
+        if mode == 1 and st.length[i] > 0.0:  # a move under way: the minimum-jerk path s(u) = 10u^3 - 15u^4 + 6u^5
+            u = min(max((time - st.since[i]) / st.length[i], 0.0), 1.0)
+            span = st.goal[i] - st.start[i]
+            st.target[i] = st.start[i] + span * u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+            st.rate[i] = span * 30.0 * u * u * (1.0 - u) * (1.0 - u) / st.length[i]
+            if u >= 1.0:
+                st.length[i] = 0.0
+        if mode == 1 or mode == 2:
+            if mode == 2:
+                st.target[i] = min(max(st.target[i] + st.rate[i] * dt, d.lower[i]), d.upper[i])
+            e = q - st.target[i]
+            st.integral[i] += e * dt
+            cap = d.limit[i] / d.ki[i] if d.ki[i] > 0 else 0.0  # no wind-up beyond the limit
+            st.integral[i] = min(max(st.integral[i], -cap), cap)
+            # gravity on the carried atoms, balanced: about the axis (or along it)
+            gsum = 0.0
+            for k in range(cs, ce):
+                a = d.carried_atoms[k]
+                if d.kind[i] == 2:
+                    gsum -= (axis * d.gravity).sum()
+                else:
+                    gsum -= (axis * _cross(x[a] - point, d.gravity)).sum()
+            tau = (_stable_pd(d.kp[i], d.kd[i], e, qd - st.rate[i], dt, compliance) - d.ki[i] * st.integral[i]
+                   + gsum)
+        elif mode == 3:
+            tau = st.command[i]
+        tau = min(max(tau, -d.limit[i]), d.limit[i])
+        if q < d.lower[i] or q > d.upper[i]:  # the end stop, stiffer than the motor and not bound by its limit
+            edge = d.lower[i] if q < d.lower[i] else d.upper[i]
+            tau += _stable_pd(STOP * d.kp[i], math.sqrt(STOP) * d.kd[i], q - edge, qd, dt, compliance)
+        st.effort[i] = tau
+        if tau != 0.0:
+            for k in range(cs, ce):
+                out[d.carried_atoms[k]] += tau * on_carried[k - cs]
+            for k in range(rs, re):
+                out[d.rest_atoms[k]] += tau * on_rest[k - rs]

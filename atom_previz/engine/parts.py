@@ -359,7 +359,9 @@ class _Expander:
                 "axle": leaf(index[j.axle]).name, "robot": robot, "axis": r @ j.axis,
                 "point": pose.apply(j.point[None])[0], "q0": j.q0, "lower": j.lower, "upper": j.upper,
                 "mimic": mimic, "hold": spec["hold"], "bandwidth": spec["bandwidth"],
-                "max_effort": limits.get(j.name) if isinstance(limits, dict) else limits})
+                "max_effort": limits.get(j.name) if isinstance(limits, dict) else limits,
+                "max_velocity": min(spec["max_velocity"], j.velocity or float("inf")),
+                "unit": 1.0 if j.type in ("revolute", "continuous") else spec["scale"]})
         self.warnings += [str(ctx.at("urdf").error(n)) for n in built.notes]
         self.descriptions.append((full, built.description))
         for link, body, f in built.frames:  # the links' frames at the start, posed

@@ -19,16 +19,22 @@ from .urdf import MOVING, ROTARY_TYPES, Robot, description, forward, load_robot,
 
 URDF_KEYS = {"file", "scale", "spacing", "geometry", "fixed_base", "hold", "initial", "prefix", "packages",
              "self_collision", "bond_reach", "motors"}
-MOTOR_KEYS = {"bandwidth", "max_effort"}
+MOTOR_KEYS = {"bandwidth", "max_effort", "max_velocity"}
 BOND_REACH = 3.0  # bodies are bonded within this many spacings (1.75, the 26 neighbours, lets a link stretch)
 AXLE_LONGEST = 8  # an axle reaches at most this many spacings either side of the joint's origin
 AXLE_BONDS = 4  # each axle atom bonds to this many nearest atoms of each body (at least 3 off one line)
 AXLE_REACH = 2.5  # ... and to every atom of each body within this many spacings
 AXLE_GAP = 0.5  # an axle atom bonds only to atoms at least this many spacings from it
-BANDWIDTH = 5.0  # the joint motors' bandwidth (1 / time): gains from each joint's carried atoms (engine/motors.py)
+MAX_VELOCITY = 0.5  # the speed (rad / time) a position command moves a joint at, at most (and the URDF's limit)
+BANDWIDTH = 10.0  # the joint motors' bandwidth (1 / time): gains from each joint's carried atoms (engine/motors.py)
 BRIDGE_BONDS = 3  # bonds from each atom of a separate piece of a body to its main piece
 FILL_STEPS = (1.0, 0.75, 0.5)  # the spacings (times the scene's) a thin element is filled at, coarsest first
 SOLID = 0.3  # an atom is inside a solid when its neighbours spread at least this many spacings every way
+RAIL_PITCH = 0.5  # a prismatic joint's rail atoms this far apart along its axis (a smooth slide)
+RAIL_OFFSET = 2.0  # its two rails this far either side of the axis
+SLEEVE_RING = 6  # atoms in each ring of its sleeve
+SLEEVE_RADIUS = 1.95  # the rings' radius round a rail: just inside contact (2), so the rail is held without play
+SLIDE = 8  # a prismatic joint without limits gets rails this many spacings either way of its start
 DUPLICATE = 0.4  # atoms of overlapping elements closer than this many spacings: the later one is dropped
 
 
@@ -50,6 +56,7 @@ class BuiltJoint:
     lower: float | None
     upper: float | None
     mimic: tuple | None
+    velocity: float | None
 
 
 @dataclass
@@ -89,6 +96,8 @@ def parse(ctx, spec, folder: Path) -> dict:
     mctx = ctx.at("motors")
     validate.mapping(mctx, motors, MOTOR_KEYS)
     out["bandwidth"] = validate.number(mctx.at("bandwidth"), motors.get("bandwidth", BANDWIDTH), lo=0.0, lo_open=True)
+    out["max_velocity"] = validate.number(mctx.at("max_velocity"), motors.get("max_velocity", MAX_VELOCITY), lo=0.0,
+                                          lo_open=True)
     limit = motors.get("max_effort", {})
     if isinstance(limit, dict):
         out["max_effort"] = {str(k): validate.number(mctx.at("max_effort").at(str(k)), v, lo=0.0, lo_open=True)
@@ -317,13 +326,14 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
     for j in robot.joints:
         if j.type not in MOVING:
             continue
-        if j.type not in ROTARY_TYPES:
-            raise ctx.at("urdf").error(f"{robot.source}: joint {j.name} is {j.type}: prismatic joints from atoms "
-                                       "are not built yet")
         parent, child = body_of[j.parent], body_of[j.child]
         f = frames[j.parent] @ j.origin  # the joint frame at q = 0 of its motion: the axis does not move with q
         axis = f[:3, :3] @ j.axis
         point = scale * f[:3, 3]
+        if j.type not in ROTARY_TYPES:
+            out.joints.append(_slider(out, robot, j, parent, child, body_of, axis, point, scale * q[j.name], scale,
+                                      spacing))
+            continue
         axle = point + _axle_offsets(out.bodies[parent], out.bodies[child], point, axis, spacing)[:, None] * axis
         name = f"{j.name}.axle"
         out.axles[name] = axle
@@ -335,7 +345,7 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
                 for k in _nearest(out.bodies[body], axle[a], AXLE_BONDS, AXLE_GAP * spacing, AXLE_REACH * spacing):
                     out.links.append([name, a, body, int(k)])
         out.joints.append(BuiltJoint(j.name, j.type, parent, child, _carried(robot, j, body_of, out.bodies), name,
-                                     axis, point, q[j.name], j.lower, j.upper, j.mimic))
+                                     axis, point, q[j.name], j.lower, j.upper, j.mimic, j.velocity))
     for j in out.joints:  # bodies by the names their components get
         j.parent, j.child = shown[j.parent], shown[j.child]
         j.carried = tuple(shown.get(b, b) for b in j.carried)
@@ -354,14 +364,52 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
     return out
 
 
+def _slider(out: RobotAtoms, robot: Robot, j, parent: str, child: str, body_of: dict, axis: np.ndarray,
+            point: np.ndarray, q: float, scale: float, spacing: float) -> BuiltJoint:
+    """A prismatic joint: two rails of the parent's (lines of atoms RAIL_PITCH apart along the axis, either side
+    of it, bonded to the parent) threaded through a sleeve of the child's (two rings of SLEEVE_RING atoms round
+    each rail, a spacing either side of the joint's origin, bonded to the child). The sleeve's atoms touch the
+    rails' (Eq. 4, the only contacts inside a robot without self_collision), so the child slides along the
+    axis and nothing else: two rails also stop it turning about the axis. Frictionless; the rails reach a
+    sleeve's length past the limits (or SLIDE spacings either way without them), beyond which it comes off."""
+    side = np.cross(axis, np.eye(3)[int(np.argmin(np.abs(axis)))])
+    side /= np.linalg.norm(side)
+    other = np.cross(axis, side)
+    h = spacing
+    lo = scale * j.lower if j.lower is not None else q - SLIDE * spacing
+    hi = scale * j.upper if j.upper is not None else q + SLIDE * spacing
+    t = np.arange(lo - h - SLEEVE_RADIUS, hi + h + SLEEVE_RADIUS + 1e-9, RAIL_PITCH)
+    lines = [point + RAIL_OFFSET * sgn * side for sgn in (-1.0, 1.0)]
+    rail = np.concatenate([c + t[:, None] * axis for c in lines])
+    angles = 2.0 * np.pi * np.arange(SLEEVE_RING) / SLEEVE_RING
+    ring = SLEEVE_RADIUS * (np.outer(np.cos(angles), side) + np.outer(np.sin(angles), other))
+    sleeve = np.concatenate([c + (q + a) * axis + ring for c in lines for a in (-h, h)])
+    rail_name, sleeve_name = f"{j.name}.rail", f"{j.name}.sleeve"
+    out.axles[rail_name], out.axles[sleeve_name] = rail, sleeve
+    if parent in out.fixed:
+        out.fixed.add(rail_name)
+    for name, x, body in ((rail_name, rail, parent), (sleeve_name, sleeve, child)):
+        out.links += [[name, a, name, b] for a in range(len(x)) for b in range(a + 1, len(x))
+                      if np.linalg.norm(x[a] - x[b]) <= AXLE_REACH * spacing * 2]
+        for a in range(len(x)):
+            for k in _nearest(out.bodies[body], x[a], AXLE_BONDS, AXLE_GAP * spacing, AXLE_REACH * spacing):
+                out.links.append([name, a, body, int(k)])
+    out.collide.append([rail_name, sleeve_name])
+    carried = _carried(robot, j, body_of, out.bodies) + (sleeve_name,)
+    return BuiltJoint(j.name, j.type, parent, child, carried, rail_name, axis, point, q / scale, j.lower, j.upper,
+                      j.mimic, j.velocity)
+
+
 def _carried(robot: Robot, joint, body_of: dict, bodies: dict) -> tuple:
     """The bodies (with atoms) and axles a moving joint turns: its child's body and everything below it."""
     below, out = {joint.child}, []
     for j in robot.joints:  # parents before children
         if j.parent in below:
             below.add(j.child)
-            if j.type in MOVING:
+            if j.type in ROTARY_TYPES:
                 out.append(f"{j.name}.axle")
+            elif j.type in MOVING:
+                out += [f"{j.name}.rail", f"{j.name}.sleeve"]
     bodies_below = [b for b in dict.fromkeys(body_of[link] for link in robot.links if link in below) if b in bodies]
     return tuple(bodies_below + out)
 

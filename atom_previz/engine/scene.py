@@ -594,5 +594,6 @@ def _joints(specs, components) -> tuple:
     return tuple(AtomJoint(j["name"], j["type"], span[j["parent"]], span[j["child"]], np.asarray(j["axis"]),
                            np.asarray(j["point"]), float(j["q0"]), j["lower"], j["upper"],
                            carried=atoms(j["carried"]), axle=span[j["axle"]], robot=atoms(j["robot"]),
-                           mimic=j["mimic"], hold=j["hold"], bandwidth=j["bandwidth"], max_effort=j["max_effort"])
+                           mimic=j["mimic"], hold=j["hold"], bandwidth=j["bandwidth"], max_effort=j["max_effort"],
+                           max_velocity=j["max_velocity"], unit=j["unit"])
                  for j in specs)

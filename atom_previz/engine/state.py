@@ -8,15 +8,18 @@ import numpy as np
 
 @dataclass
 class State:
-    """Positions and velocities, float64 (N, 3), at simulation time `time` after `step` steps."""
+    """Positions and velocities, float64 (N, 3), at simulation time `time` after `step` steps; `efforts`: the
+    robots' joint motors' efforts over the step that led here (None without joints)."""
 
     x: np.ndarray
     v: np.ndarray
     time: float = 0.0
     step: int = 0
+    efforts: np.ndarray | None = None
 
     def copy(self) -> "State":
-        return State(self.x.copy(), self.v.copy(), self.time, self.step)
+        return State(self.x.copy(), self.v.copy(), self.time, self.step,
+                     None if self.efforts is None else self.efforts.copy())
 
 
 def spread_force(out: np.ndarray, atoms, force) -> None:

@@ -465,7 +465,8 @@ class World:
         # the robots' joint motors (engine/motors.py), stepped with the world
         self.motors = Motors(self.model) if self.model.joints else None
         self._motor_force = np.zeros((n, 3)) if self.motors is not None else None
-        self.state = State(self.model.x0.copy(), self.model.v0.copy())
+        self.state = State(self.model.x0.copy(), self.model.v0.copy(),
+                           efforts=None if self.motors is None else self.motors.state.effort)
         self.set_state(self.model.x0, self.model.v0, self.model.start_time, self.model.start_step)
         if self._perm is None:  # the kernels work on the public arrays themselves
             self._x = self._v = self._f = None
@@ -565,6 +566,7 @@ class World:
         self.set_state(self.model.x0, self.model.v0, self.model.start_time, self.model.start_step)
         if self.motors is not None:
             self.motors.reset()
+            self.motors.time = self.state.time
 
     def set_state(self, x, v, time: float = 0.0, step: int = 0) -> None:
         """The state (x, v) at `time` after `step` steps; later times are time + (steps since) * dt."""
@@ -578,6 +580,8 @@ class World:
         self._ws.cached[0] = 0
         self._fmeta[FIXED_BINNED] = 0  # the fixed atoms may have been moved: bin them again
         self.state.v[self.model.fixed] = 0.0
+        if getattr(self, "motors", None) is not None:
+            self.motors.time = float(time)
         if self.model.skin_auto:  # a new state: the next build starts from the scene's skin again
             self._meta[neighbors.META_BUILT_AT] = self._meta[META_EVALS]
             self._grid[neighbors.GRID_CUTOFF] = list_cutoff(float(self.model.skin))

@@ -1,4 +1,4 @@
-"""Replay a bag's force commands into a fresh headless World and compare with the recorded states.
+"""Replay a bag's force and joint commands into a fresh headless World and compare with the recorded states.
 
     python -m atom_previz verify BAG        # exit 0 when every recorded state is reproduced
 
@@ -29,11 +29,12 @@ FIELDS = ("x", "y", "z", "vx", "vy", "vz")  # the cloud's float32 fields that ve
 @dataclass
 class Command:
     step: int
-    kind: str  # "wrench" | "actuators"
+    kind: str  # "wrench" | "actuators" | "joints" | "trajectory"
     frame_id: str = ""
     force: tuple = (0.0, 0.0, 0.0)
     torque: tuple = (0.0, 0.0, 0.0)
     data: tuple = ()
+    joints: dict | None = None  # a joint command's or trajectory's fields (control/joints.py's arguments)
 
     @property
     def has_torque(self) -> bool:
@@ -70,7 +71,9 @@ def bag_commands_and_states(bag_path, dt: float):
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
     from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
 
     from atom_previz.record.reader import find_mcap
     from atom_previz.record.cloud import cloud_array
@@ -87,6 +90,19 @@ def bag_commands_and_states(bag_path, dt: float):
             elif ch.topic.endswith("/actuators"):
                 commands.append(Command(step, "actuators", data=tuple(deserialize_message(msg.data,
                                                                                           Float64MultiArray).data)))
+            elif ch.topic.endswith("/joint_commands"):
+                m = deserialize_message(msg.data, JointState)
+                commands.append(Command(step, "joints", joints={
+                    "names": list(m.name), "position": list(m.position), "velocity": list(m.velocity),
+                    "effort": list(m.effort)}))
+            elif ch.topic.endswith("/joint_trajectory"):
+                m = deserialize_message(msg.data, JointTrajectory)
+                commands.append(Command(step, "trajectory", joints={
+                    "names": list(m.joint_names),
+                    "times": [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in m.points],
+                    "positions": [list(p.positions) for p in m.points],
+                    "velocities": [list(p.velocities) for p in m.points],
+                    "start": m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec}))
             elif ch.topic.endswith("/cloud"):
                 states[step] = cloud_array(msg.data).copy()
     commands.sort(key=lambda c: c.step)  # stable: arrival order within a step is kept
@@ -97,6 +113,7 @@ def run_commands(world, commands, last_step: int, timeout: float, max_force: flo
     """Drive `world` from its current state to `last_step`, applying `commands` (sorted by step) as the
     node does. on_step(world) is called at every step (before stepping on). -> (applied, rejected, fault)."""
     from atom_previz.engine import SimulationError
+    from atom_previz.control import joints
     from atom_previz.control.commands import CommandError, Commands
 
     cmds = Commands(world.model, timeout, max_force)
@@ -109,6 +126,13 @@ def run_commands(world, commands, last_step: int, timeout: float, max_force: flo
             try:
                 if c.kind == "wrench":
                     cmds.set_wrench(c.frame_id, c.force, c.torque, st.time)
+                elif c.kind == "joints":
+                    j = c.joints
+                    joints.set_joints(world.motors, j["names"], j["position"], j["velocity"], j["effort"])
+                elif c.kind == "trajectory":
+                    j = c.joints
+                    joints.follow(world.motors, j["names"], j["times"], j["positions"], j["velocities"], st.time,
+                                  j["start"])
                 else:
                     cmds.set_actuators(np.asarray(c.data, dtype=np.float64), st.time)
             except CommandError:

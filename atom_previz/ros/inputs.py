@@ -7,6 +7,7 @@ import numpy as np
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from std_msgs.msg import Float64MultiArray
 
+from atom_previz.control import joints
 from atom_previz.control.commands import CommandError
 from atom_previz.topics import TOPIC
 
@@ -23,7 +24,8 @@ class Inputs:
             stepper, commands, stats, recording, p, log)
         self.topics = topics  # key -> full topic name (for the warnings)
         self.handlers = {"wrench": self.on_wrench, "actuators": self.on_actuators,
-                         "clicked_point": self.on_clicked_point}
+                         "clicked_point": self.on_clicked_point, "joint_commands": self.on_joint_commands,
+                         "joint_trajectory": self.on_joint_trajectory}
 
     def apply(self, w) -> None:
         """The commands in force now into the world's external forces (before and after every batch)."""
@@ -60,6 +62,36 @@ class Inputs:
                 self._refused(e)
                 return
             self._accepted(w, clamped, "actuators", "data")
+
+    def on_joint_commands(self, msg) -> None:
+        """sensor_msgs/JointState: name plus exactly one of position, velocity, effort; each joint keeps it."""
+        topic = self.topics["joint_commands"]
+        with self.stepper.world() as w:
+            self.recording.command("joint_commands", msg)
+            try:
+                clamped = joints.set_joints(w.motors, msg.name, msg.position, msg.velocity, msg.effort, topic)
+            except CommandError as e:
+                self._refused(e)
+                return
+            self.stats.accept(clamped=bool(clamped))
+            if clamped:
+                self.stats.warn(topic + "/clamp", f"{topic}: {', '.join(clamped)} clamped to the joint's limits")
+
+    def on_joint_trajectory(self, msg) -> None:
+        """trajectory_msgs/JointTrajectory: points in simulation time from header.stamp (zero: now)."""
+        topic = self.topics["joint_trajectory"]
+        with self.stepper.world() as w:
+            self.recording.command("joint_trajectory", msg)
+            pts = msg.points
+            try:
+                joints.follow(w.motors, msg.joint_names, [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
+                                                          for p in pts],
+                              [list(p.positions) for p in pts], [list(p.velocities) for p in pts], w.state.time,
+                              msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, topic)
+            except CommandError as e:
+                self._refused(e)
+                return
+            self.stats.accept()
 
     def on_clicked_point(self, msg: PointStamped) -> None:
         """A click in Foxglove's 3D panel (publish tool, point): the component of the atom nearest the point

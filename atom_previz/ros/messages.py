@@ -383,12 +383,13 @@ def tf_cdr(frames: dict, stamp, frame_id: str = "world") -> bytes:
     return bytes(out)
 
 
-def joint_state(names, positions, velocities, stamp, frame_id: str = ""):
-    """sensor_msgs/JointState: every moving joint's position and velocity (efforts 0: no motors yet), stamped."""
+def joint_state(names, positions, velocities, stamp, frame_id: str = "", efforts=None):
+    """sensor_msgs/JointState: every moving joint's position, velocity and motor effort (0 without), stamped."""
     from sensor_msgs.msg import JointState
 
     msg = JointState(name=list(names), position=[float(q) for q in positions],
-                     velocity=[float(v) for v in velocities], effort=[0.0] * len(names))
+                     velocity=[float(v) for v in velocities],
+                     effort=[0.0] * len(names) if efforts is None else [float(e) for e in efforts])
     msg.header.stamp = _stamp(stamp)
     msg.header.frame_id = frame_id
     return msg

@@ -102,7 +102,7 @@ class SimNode(Node):
         self.inputs = Inputs(self.stepper, self.commands, self.stats, self.recording, self.p, log, names)
         self.subs = {t.key: self.create_subscription(qos.message_class(t.type), t.name, self.inputs.handlers[t.key],
                                                      qos.offered(t))
-                     for t in TOPICS if t.direction == SUB and t.dds}
+                     for t in TOPICS if t.direction == SUB and t.dds and (model.joints or not t.robot)}
         names.update({k: sub.topic_name for k, sub in self.subs.items()})
         self.service_table = {k: (type_name, cls, self.create_service(cls, f"~/{k}", callback), callback)
                               for k, (type_name, cls, callback) in Services(self).kinds().items()}

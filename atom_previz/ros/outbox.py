@@ -40,7 +40,7 @@ class Outbox:
                 ("poses", True, lambda: messages.pose_array_cdr(m, state, stamp, fid)),
                 ("joint_states", self.joints is not None, lambda: messages.joint_state(
                     self.joints.names, self.joints.positions(state.x), self.joints.velocities(state.x, state.v),
-                    stamp)),
+                    stamp, efforts=state.efforts)),
                 ("tf", bool(m.frames), lambda: messages.tf_cdr(link_frames(m, state.x), stamp, fid)))
 
     def state_frame(self, state, force: bool = False) -> list:

@@ -158,7 +158,8 @@ class WorldRecorder:
         from atom_previz.engine.joints import link_frames
 
         return (ok and self.recorder.write(self.topic["joint_states"], m.joint_state(
-            self.joints.names, self.joints.positions(w.state.x), self.joints.velocities(w.state.x, w.state.v), stamp),
+            self.joints.names, self.joints.positions(w.state.x), self.joints.velocities(w.state.x, w.state.v), stamp,
+            efforts=w.state.efforts),
             ns) and self.recorder.write(self.topic["tf"], m.tf_cdr(link_frames(w.model, w.state.x), stamp,
                                                                    self.frame_id), ns))
 
@@ -166,7 +167,7 @@ class WorldRecorder:
         """Write a received force command (message or CDR bytes) at the current simulation time.
 
         `topic` is the full name (e.g. /atom_previz/wrench), or 'wrench' / 'actuators'."""
-        full = self.topic[topic] if topic in ("wrench", "actuators") else topic
+        full = self.topic[topic] if topic in ("wrench", "actuators", "joint_commands", "joint_trajectory") else topic
         ok = self.recorder.write(full, msg, stamp_ns(self.world.state.time))
         self.commands += ok
         return ok

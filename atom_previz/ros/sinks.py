@@ -103,7 +103,8 @@ def foxglove_sink(node, handlers: dict, services: dict):
         return "" if result.successful else (result.reason or f"parameter {name}: refused")
 
     namespace = node.get_fully_qualified_name()
-    inputs = {t.resolve(namespace): (qos.message_class(t.type), handlers[t.key]) for t in TOPICS if t.direction == SUB}
+    inputs = {t.resolve(namespace): (qos.message_class(t.type), handlers[t.key]) for t in TOPICS
+              if t.direction == SUB and (node.model.joints or not t.robot)}
     served = {node.resolve_service_name(srv.srv_name): (type_name, cls, callback)
               for type_name, cls, srv, callback in services.values()}
     served_files = mesh_files(node.model)
