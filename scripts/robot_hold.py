@@ -3,13 +3,14 @@
 much its links bend (docs/robots.md, "Holding and reaching").
 
 For each setting: every joint's error after --seconds of holding; then, from that hold, a step of --step rad
-(--slide m for a prismatic joint) on each joint in turn (a fresh world each): the time until it stays within 0.02 rad of its new target and the
-largest error of the other joints meanwhile; and, while holding, the links' bending (the largest RMS distance
-of a body's atoms from its Kabsch fit) and the axles' wobble (the largest angle of a child's turn off its axis).
+(--slide m for a prismatic joint) on each joint in turn (a fresh world each): the time until it stays within
+0.02 of its new target and the largest error of the other joints meanwhile; and, while holding, the links'
+bending (the largest RMS distance of a body's atoms from its Kabsch fit) and the axles' wobble (the largest
+angle of a child's turn off its axis).
 
     .venv/bin/python scripts/robot_hold.py [--robot ur5|panda] [--tau 0.01] [--dt 0.01] [--gravity 9.81]
-                                          [--scale 40] [--bond-reach 3] [--bandwidth 5] [--seconds 3] [--step 0.5]
-                                          [--joints all|none|NAME,NAME]
+        [--scale 40] [--bond-reach 3] [--bandwidth 10] [--max-velocity 0.5] [--seconds 3] [--step 0.5]
+        [--joints all|none|NAME,NAME] [--json]
 """
 from __future__ import annotations
 

@@ -746,3 +746,59 @@ def test_a_robot_scene_offers_its_description_to_late_joiners(tmp_path):
         executor.shutdown(timeout_sec=0)
         probe.destroy_node()
         close_in_process_sim(node)
+
+
+def test_a_robots_joints_take_commands_and_trajectories_over_dds(tmp_path, monkeypatch):
+    """~/joint_commands and ~/joint_trajectory reach the motors (a DDS publisher to the node's subscriptions);
+    bad commands are refused and counted; /joint_states carries the motors' efforts."""
+    import time
+
+    import rclpy
+    from builtin_interfaces.msg import Duration
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    path = tmp_path / "ur5.yaml"
+    path.write_text("gravity: [0, 0, -9.81]\ncomponents:\n  - name: arm\n    urdf: {file: package://example-robot-data/"
+                    "robots/ur_description/urdf/ur5_robot.urdf, initial: {shoulder_lift_joint: -1.2, elbow_joint: "
+                    "1.0}}\n    damping: 0.05\n")
+    node = in_process_sim(path, 171, publish_rate=20.0)
+    probe = rclpy.create_node("probe", context=node.ctx)
+    commands = probe.create_publisher(JointState, "/atom_previz/joint_commands", 10)
+    trajectories = probe.create_publisher(JointTrajectory, "/atom_previz/joint_trajectory", 10)
+    sent = []
+    pub = node.pubs["joint_states"]
+    monkeypatch.setattr(pub, "get_subscription_count", lambda: 1)
+    monkeypatch.setattr(pub, "publish", sent.append)
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.ctx)
+    executor.add_node(node)
+
+    def run_until(done, seconds=30.0):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not done():
+            executor.spin_once(timeout_sec=0.02)
+        return done()
+
+    try:
+        assert run_until(lambda: commands.get_subscription_count() and trajectories.get_subscription_count())
+        commands.publish(JointState(name=["elbow_joint"], position=[1.3]))
+        assert run_until(lambda: world_of(node).motors.state.goal[2] == pytest.approx(1.3))
+        commands.publish(JointState(name=["nope"], position=[0.0]))
+        commands.publish(JointState(name=["elbow_joint"], position=[0.0], effort=[1.0]))
+        assert run_until(lambda: node.stats.rejected >= 2)
+        assert "joint_commands" in node.stats.last_rejection[1]
+        traj = JointTrajectory(joint_names=["wrist_1_joint"], points=[
+            JointTrajectoryPoint(positions=[0.3], time_from_start=Duration(sec=1))])
+        trajectories.publish(traj)
+        assert run_until(lambda: world_of(node).motors.trajectory is not None)
+        start = world_of(node).state.time
+        assert run_until(lambda: world_of(node).state.time > start + 1.5, 60.0)
+        m = world_of(node).motors
+        assert m.positions[3] == pytest.approx(0.3, abs=0.03)
+        assert sent and any(abs(e) > 0 for e in sent[-1].effort)  # the motors hold the arm up
+    finally:
+        executor.shutdown(timeout_sec=0)
+        probe.destroy_node()
+        close_in_process_sim(node)

@@ -101,6 +101,16 @@ def main(args) -> int:
                 rec.record_command("actuators", Float64MultiArray(data=[float(c) for c in f.ravel()]))
 
             runner.on_command = record_command
+
+            def record_trajectory(names, times, positions, rec=args._recorder):  # as ~/joint_trajectory takes it
+                from builtin_interfaces.msg import Duration
+                from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+                points = [JointTrajectoryPoint(positions=[float(q) for q in row], time_from_start=Duration(
+                    sec=int(t), nanosec=int(round((t - int(t)) * 1e9)))) for t, row in zip(times, positions)]
+                rec.record_command("joint_trajectory", JointTrajectory(joint_names=list(names), points=points))
+
+            runner.on_trajectory = record_trajectory
     t0 = time.perf_counter()
     if args.record:
         code = _run_recorded(world, steps, args)

@@ -12,6 +12,12 @@ atom sets (components or actuators); `env.poses()` gives every component's pose
 publishes on ~/poses:
 
     p, R = env.poses().pose("gripper/finger_left")
+
+A robot's joints (a scene with a `urdf:` component) are read and commanded by name:
+
+    env.command_joints(["elbow_joint"], position=[1.3])     # or velocity=..., effort=...
+    env.follow(["elbow_joint"], [1.0, 2.0], [[1.3], [0.8]])  # a trajectory, seconds from now
+    env.joints().position("elbow_joint")
 """
 from __future__ import annotations
 
@@ -19,7 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from atom_previz.control.joints import follow, set_joints
 from atom_previz.engine import Model, World
+from atom_previz.engine.joints import JointReader
 from atom_previz.engine.poses import Poses, component_poses
 
 
@@ -57,6 +65,19 @@ def centroids(x: np.ndarray, v: np.ndarray, sets) -> tuple[np.ndarray, np.ndarra
     return (np.array([x[s].mean(axis=0) for s in sets]), np.array([v[s].mean(axis=0) for s in sets]))
 
 
+@dataclass
+class JointReading:
+    """A robot's joints at one time: names, positions (rad or m), velocities and motor efforts, in one order."""
+
+    names: tuple
+    positions: np.ndarray
+    velocities: np.ndarray
+    efforts: np.ndarray
+
+    def position(self, name: str) -> float:
+        return float(self.positions[self.names.index(name)])
+
+
 class Env:
     """A World stepped in control periods of control_dt with actuator forces held in between."""
 
@@ -68,6 +89,7 @@ class Env:
         self.substeps = max(1, int(round(control_dt / self.model.dt)))
         self.control_dt = self.substeps * self.model.dt
         self.actuators = self.model.actuators
+        self._reader = None
 
     def observe(self) -> Observation:
         st = self.world.state
@@ -85,8 +107,30 @@ class Env:
         self.world.control.clear()
         return self.observe()
 
-    def step(self, forces) -> Observation:
-        """Hold one total force per actuator (A, 3) for one control period; return the observation."""
-        self.world.control.set_actuators(self.actuators, forces)
+    def step(self, forces=None) -> Observation:
+        """Hold one total force per actuator (A, 3) for one control period (None: those held); return the
+        observation."""
+        if forces is not None:
+            self.world.control.set_actuators(self.actuators, forces)
         self.world.step(self.substeps)
         return self.observe()
+
+    # --- a robot's joints (scenes with a urdf: component) -----------------------------
+    def joints(self) -> JointReading:
+        """Every moving joint's name, position and rate read from the atoms now (engine/joints.py), and its
+        motor's effort over the last step."""
+        if self._reader is None:
+            self._reader = JointReader.of(self.model)
+        st = self.world.state
+        efforts = np.zeros(len(self._reader.names)) if st.efforts is None else st.efforts.copy()
+        return JointReading(tuple(self._reader.names), self._reader.positions(st.x),
+                            self._reader.velocities(st.x, st.v), efforts)
+
+    def command_joints(self, names, position=(), velocity=(), effort=()) -> list[str]:
+        """Command joints by name with exactly one of position, velocity or effort, as ~/joint_commands takes
+        them (control/joints.set_joints); returns the names clamped to their limits."""
+        return set_joints(self.world.motors, names, position, velocity, effort)
+
+    def follow(self, names, times, positions, velocities=None) -> None:
+        """Run a joint trajectory from now: points `times` s ahead (as ~/joint_trajectory takes them)."""
+        follow(self.world.motors, names, times, positions, velocities, self.world.state.time)

@@ -14,6 +14,9 @@ over time, as offsets from where they start (their centroid in the scene):
 
 A keyframe's `offsets` key names an actuator or a prefix of actuator names (a part or component path);
 each actuator takes the longest key that matches it, or keeps its offset from the keyframe before.
+A keyframe's `joints` (a scene with a robot) names joints and their positions (rad, or m for a prismatic
+joint): the script's joint keyframes are one joint trajectory, handed to the robot's motors at the start
+(engine/motors.py; a joint no keyframe names before keeps its start position), linear in between.
 Between keyframes the targets move linearly. Per atom the servo asks for the acceleration
 a = kp (target - centroid) - kd (mean velocity) - gravity, its length clamped to max_accel, and the
 actuator's total force is a times its atom count (unit masses): what Env.step and the node take.
@@ -80,11 +83,11 @@ class Script:
         frames = data.get("keyframes")
         if not isinstance(frames, list) or not frames:
             raise ScriptError(f"{source}: keyframes: required: a non-empty list of {{time, offsets}}")
-        self.times, self.offsets = [], []
+        self.times, self.offsets, self.joints = [], [], []
         for i, f in enumerate(frames):
             where = f"{source}: keyframes[{i}]"
-            if not isinstance(f, dict) or "time" not in f or any(k not in ("time", "offsets") for k in f):
-                raise ScriptError(f"{where}: must be a mapping {{time, offsets}}")
+            if not isinstance(f, dict) or "time" not in f or any(k not in ("time", "offsets", "joints") for k in f):
+                raise ScriptError(f"{where}: must be a mapping {{time, offsets, joints}}")
             t = _number(f"{where}.time", f["time"], 0.0)
             if self.times and t <= self.times[-1]:
                 raise ScriptError(f"{where}.time: keyframe times must increase, got {t:g} after {self.times[-1]:g}")
@@ -96,6 +99,10 @@ class Script:
                 if not isinstance(v, list) or len(v) != 3:
                     raise ScriptError(f"{where}.offsets.{key}: must be [x, y, z]")
                 parsed[str(key)] = np.array([_number(f"{where}.offsets.{key}", c) for c in v])
+            joints = f.get("joints", {})
+            if not isinstance(joints, dict):
+                raise ScriptError(f"{where}.joints: must be a mapping of joint: position")
+            self.joints.append({str(k): _number(f"{where}.joints.{k}", v) for k, v in joints.items()})
             self.times.append(t)
             self.offsets.append(parsed)
         self.duration = _number(f"{source}: duration", data.get("duration", self.times[-1]), 0.0)
@@ -121,6 +128,25 @@ class Script:
         return ScriptedController(model, self)
 
 
+def _joint_trajectory(model, script: Script):
+    """The script's joint keyframes as (names, times, positions (K, J)), or None without any: each named joint
+    at each keyframe, holding its value from the keyframe before (its start position before any)."""
+    named = list(dict.fromkeys(k for f in script.joints for k in f))
+    if not named:
+        return None
+    start = {j.name: j.q0 for j in model.joints}
+    for f, joints in enumerate(script.joints):
+        for name in joints:
+            if name not in start:
+                raise ScriptError(f"{script.source}: keyframes[{f}].joints.{name}: no joint is named so (joints: "
+                                  f"{', '.join(start) or 'none'})")
+    rows, cur = [], [start[n] for n in named]
+    for joints in script.joints:
+        cur = [joints.get(n, c) for n, c in zip(named, cur)]
+        rows.append(cur)
+    return tuple(named), np.array(script.times), np.array(rows, dtype=np.float64)
+
+
 def _matches(key: str, name: str) -> bool:
     return name == key or name.startswith(key + "/")
 
@@ -131,7 +157,8 @@ class ScriptedController:
     def __init__(self, model, script: Script):
         self.script = script
         self.actuators = tuple(a.name for a in model.actuators)
-        if not self.actuators:
+        self.trajectory = _joint_trajectory(model, script)
+        if not self.actuators and self.trajectory is None:
             raise ScriptError(f"{script.source}: scene {model.name!r} has no actuators to drive")
         self.atoms = [np.asarray(a.atoms) for a in model.actuators]
         self.counts = np.array([len(s) for s in self.atoms], dtype=np.float64)
@@ -195,13 +222,33 @@ class ScriptedRun:
         self.controller = controller
         self.period = max(1, int(round(controller.script.control_dt / world.dt)))
         self.on_command = on_command  # called with each (A, 3) force command (e.g. to record it)
+        self.on_trajectory = None  # called with the joint trajectory (names, times, positions) when it starts
+        self._joints_started = False
         # commands fall on whole control periods counted from step 0, so a saved run continued from its
         # scene (which holds the last command) commands at the steps the whole run would have
         self._next = -(-world.state.step // self.period) * self.period
 
+    def start_joints(self) -> None:
+        """Hand the script's joint trajectory to the robot's motors (times from the scene's start), once."""
+        tr = self.controller.trajectory
+        if tr is None or self._joints_started:
+            return
+        from atom_previz.control.joints import follow
+
+        names, times, positions = tr
+        w = self.world
+        follow(w.motors, names, times, positions, None, w.state.time, w.model.start_time)
+        self._joints_started = True
+        if self.on_trajectory is not None:
+            self.on_trajectory(names, times, positions)
+
     def step(self, n: int) -> None:
         w = self.world
+        self.start_joints()
         end = w.state.step + n
+        if not self.controller.actuators:
+            w.step(n)
+            return
         while w.state.step < end:
             if w.state.step >= self._next:
                 st = w.state

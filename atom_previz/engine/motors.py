@@ -38,10 +38,11 @@ KIND = {"revolute": 0, "continuous": 1, "prismatic": 2}  # MotorData.kind
 
 MotorData = namedtuple("MotorData", "body_start body_atoms body_ref parent child kind carried_start carried_atoms "
                                     "rest_start rest_atoms axis point q0 kp ki kd limit lower upper parent_fixed "
-                                    "inertia leader mult offset speed unit gravity")
+                                    "inertia side_inertia leader mult offset speed unit gravity")
 MotorData.__doc__ = """The motors' fixed data for the kernel (motor_forces). Bodies (the distinct atom sets joints
 join) as CSR rows body_atoms[body_start[b]:body_start[b + 1]], their start positions body_ref (same rows);
-per joint: parent and child body, kind (KIND), the carried and rest atoms (CSR rows), the axis and a point
+per joint: parent and child body, kind (KIND), the carried atoms and the reaction's (none with a fixed base) as
+CSR rows, the axis and a point
 of it at the start (scene frame), q0, the gains kp ki kd, the effort limit, the limits lower upper (inf:
 none), parent_fixed, the carried atoms' moment of inertia about the axis at the start, the leader joint of
 a mimic joint (-1: none) with mult and offset, the speed a position command moves it at, scene units per
@@ -116,17 +117,27 @@ class Motors:
         for j in self.joints:
             carries[(int(j.child[0]), j.child.shape[0])] = j.child if j.carried is None else j.carried
         carried, rest = [], []
-        kp, ki, kd, limit, inertia = (np.zeros(n) for _ in range(5))
+        kp, ki, kd, limit, inertia, side_inertia = (np.zeros(n) for _ in range(6))
         gravity = np.asarray(model.gravity, dtype=np.float64)
         g = float(np.linalg.norm(gravity))
+        fixed = np.asarray(model.fixed)
         for i, j in enumerate(self.joints):
             c = np.asarray(j.child if j.carried is None else j.carried)
             # the reaction: on the parent's side inside the subtree the parent's own joint turns (the whole robot
             # below the root), so the efforts inside any subtree cancel as a rigid chain's do
             side = carries.get((int(j.parent[0]), j.parent.shape[0]), j.parent if j.robot is None else j.robot)
             skip = c if j.axle is None else np.concatenate([c, j.axle])
+            side = np.setdiff1d(side, skip)
             carried.append(c)
-            rest.append(np.setdiff1d(side, skip))
+            robot = j.parent if j.robot is None else j.robot
+            if fixed[robot].any():  # a fixed base takes every motor's reaction, as a bolted frame would
+                rest.append(np.zeros(0, dtype=np.int64))
+            else:  # a floating robot: the parent's side takes it, momentum and angular momentum kept
+                rest.append(side)
+            d_side = x0[side] - j.point
+            perp = d_side - np.outer(d_side @ j.axis, j.axis)
+            side_inertia[i] = 0.0 if fixed[robot].any() or not side.shape[0] else (
+                float((perp * perp).sum()) if j.type in ROTARY else side.shape[0] * j.unit)
             # the effort per unit acceleration of q: I about the axis, or a slide's mass times its unit
             inertia[i] = moment_of_inertia(x0[c], j.axis, j.point) if j.type in ROTARY else c.shape[0] * j.unit
             w = j.bandwidth
@@ -140,7 +151,6 @@ class Motors:
         self.index = {j.name: i for i, j in enumerate(self.joints)}
         leader = np.array([-1 if j.mimic is None or j.mimic[0] not in self.index else self.index[j.mimic[0]]
                            for j in self.joints], dtype=np.int64)
-        fixed = np.asarray(model.fixed)
         r = self.reader
         body_start, body_atoms = _csr(r.bodies)
         carried_start, carried_atoms = _csr(carried)
@@ -154,7 +164,7 @@ class Motors:
             np.array([j.q0 for j in self.joints], dtype=np.float64), kp, ki, kd, limit,
             np.array([-math.inf if j.lower is None else j.lower for j in self.joints], dtype=np.float64),
             np.array([math.inf if j.upper is None else j.upper for j in self.joints], dtype=np.float64),
-            np.array([bool(fixed[j.parent].all()) for j in self.joints]), inertia, leader,
+            np.array([bool(fixed[j.parent].all()) for j in self.joints]), inertia, side_inertia, leader,
             np.array([1.0 if j.mimic is None else float(j.mimic[1]) for j in self.joints]),
             np.array([0.0 if j.mimic is None else float(j.mimic[2]) for j in self.joints]),
             np.array([j.max_velocity for j in self.joints], dtype=np.float64),
@@ -556,10 +566,8 @@ def motor_forces(x, v, d, st, time, dt, out):
             b = _solve(_tensor(dr), _cross(cr, force) - torque)
             for k in range(nr):
                 on_rest[k] = _cross(b, dr[k]) - force / nr
-            if d.kind[i] == 2:
-                back = 1.0 / nr
-            else:
-                back = max(0.0, -(axis * b).sum())
+        if d.side_inertia[i] > 0.0:  # the parent's side turns (or slides) back: it answers 1 / its inertia
+            back = 1.0 / d.side_inertia[i] * d.unit[i]
         compliance = ((1.0 / inertia if inertia > 0.0 else 0.0) + (0.0 if d.parent_fixed[i] else back)) / d.unit[i]
         mode = st.mode[i]
         q, qd = st.q[i], st.qd[i]
