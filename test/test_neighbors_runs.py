@@ -15,6 +15,7 @@ import yaml
 
 import reference
 from atom_previz.engine import World, load_scene, packaged_scenes
+from atom_previz.engine.motors import Motors
 
 TOL = 1e-12  # max |x_list - x_brute| over all atoms, at every step up to the horizon
 # steps compared: the scene's whole run, except where contacts make the two runs diverge chaotically
@@ -24,7 +25,8 @@ TOL = 1e-12  # max |x_list - x_brute| over all atoms, at every step up to the ho
 # and the rope draped over the pole, whose two halves pull against each other over the top (7e-15 at step
 # 500, 9e-13 at 800, 1.0e-12 at 806, 4e-11 at 1000); every other packaged scene stays within 1e-12 over its
 # whole run
-HORIZON = {"paper_4_6_nonrigid_strings": 1400, "gripper_lift": 480, "rope_over_pole": 750}
+HORIZON = {"paper_4_6_nonrigid_strings": 1400, "gripper_lift": 480, "rope_over_pole": 750,
+           "double_pendulum": 5000}  # chaotic: rounding grows past 1e-12 within 13,600 steps
 
 
 def _count(c: dict) -> int:
@@ -118,15 +120,19 @@ def brute_pairs(path) -> list:
     return sorted(pairs)
 
 
-def brute_step(m, x, v, pairs: np.ndarray):
+def brute_step(m, x, v, pairs: np.ndarray, ext=None):
     """reference.paper_step over every allowed pair, given only those in contact: the others' Eq. 4 impulse
-    is exactly zero, and adding zeros changes no sum (this keeps the 4.6 strings' 8,800 pairs cheap)."""
+    is exactly zero, and adding zeros changes no sum (this keeps the 4.6 strings' 8,800 pairs cheap). `ext`:
+    external forces (a robot's motors), as the World's control forces."""
     d = x[pairs[:, 1]] - x[pairs[:, 0]]
     touching = pairs[np.einsum("ij,ij->i", d, d) < 4.0]
-    if not len(m.plane_names):
+    if not len(m.plane_names) and ext is None:
         return reference.paper_step(m, x, v, touching)
-    j = reference.impulses(m, x, touching) + reference.plane_impulses(m, x) - m.damping[:, None] * v
-    v = v + j + m.tau * m.gravity  # paper_step with the planes' impulses
+    j = reference.impulses(m, x, touching) - m.damping[:, None] * v
+    if len(m.plane_names):
+        j = j + reference.plane_impulses(m, x)
+    v = v + j + m.tau * (m.gravity if ext is None else m.gravity + ext)  # paper_step with planes and forces
+    v[m.fixed] = 0.0  # fixed atoms stay
     return x + m.tau * v, v
 
 
@@ -134,10 +140,15 @@ def _compare(name, steps):
     m = load_scene(name).replace(dt=load_scene(name).tau, integrator="symplectic_euler")
     pairs = np.array(brute_pairs(packaged_scenes()[name]), dtype=np.int64).reshape(-1, 2)
     w = World(m)
+    motors = Motors(m) if m.joints else None  # a robot's motors on the brute-force run's own state
     x, v = m.x0.copy(), m.v0.copy()
     worst = 0.0
     for s in range(1, steps + 1):
-        x, v = brute_step(m, x, v, pairs)
+        ext = None
+        if motors is not None and motors.active:
+            ext = np.zeros_like(x)
+            motors.forces(x, v, (s - 1) * m.dt, m.dt, ext)
+        x, v = brute_step(m, x, v, pairs, ext)
         w.step(1)
         d = float(np.max(np.abs(w.state.x - x)))
         worst = max(worst, d)

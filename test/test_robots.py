@@ -199,3 +199,16 @@ def test_tf_carries_every_link_frame_as_ros_decodes_it(tmp_path):
         tr, q = t.transform.translation, t.transform.rotation
         np.testing.assert_allclose([tr.x, tr.y, tr.z], f[:3, 3], atol=1e-12)
         np.testing.assert_allclose(rotation_matrices(np.array([[q.x, q.y, q.z, q.w]]))[0], f[:3, :3], atol=1e-12)
+
+
+def test_saving_a_robot_scene_is_refused_before_any_work(tmp_path):
+    """A saved scene would continue without the joints and their motors: one line, exit 2, nothing written."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "pendulum.yaml"
+    path.write_text(scene(PENDULUM))
+    r = subprocess.run([sys.executable, "-m", "atom_previz", "run", str(path), "--steps", "10", "--save-scene",
+                        str(tmp_path / "saved" / "s.yaml")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "--save-scene" in r.stderr and "robot joints" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "saved").exists()

@@ -138,6 +138,8 @@ def test_run_save_load_continue_equals_one_run_bit_for_bit(tmp_path, name):
     180 more equals 300 steps in one run, bit for bit, time and step count included. A World keeps the scene's
     atom order for these scenes (none is big and scattered), and 300 steps cross neighbour-list rebuilds."""
     model = load_scene(name)
+    if model.joints:
+        pytest.skip("a robot's joints and motors are not saved yet (`run --save-scene` refuses such scenes)")
     whole = World(model)
     whole.step(300)
     first = World(model)

@@ -102,7 +102,12 @@ def test_what_is_meant_does_not_warn(comp):
 
 
 def test_no_packaged_scene_loads_with_a_warning():
-    assert {n: load_scene(n).warnings for n in packaged_scenes() if load_scene(n).warnings} == {}
+    """Nothing of a packaged scene's own; what it notes of a third-party URDF it takes as it is (a limit read as
+    none, a thin link filled finer: engine/robots.py) is no warning of the scene's."""
+    def own(name):
+        return [w for w in load_scene(name).warnings if ").urdf: " not in w]
+
+    assert {n: own(n) for n in packaged_scenes() if own(n)} == {}
 
 
 def test_run_prints_the_warnings_on_stderr(tmp_path):

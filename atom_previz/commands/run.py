@@ -59,6 +59,9 @@ def main(args) -> int:
         model = load_scene(args.scene)
     except SceneError as e:
         return fail(str(e))
+    if args.save_scene is not None and model.joints:  # refused before any work: it would drop them silently
+        return fail(f"--save-scene: {model.source} has robot joints (urdf:), which a saved scene cannot hold yet "
+                    "(it would continue without them)")
     for line in model.warnings:  # loads, but likely not what was meant (degrees for radians, a 1-atom sphere)
         print(f"atom_previz: warning: {line}", file=sys.stderr)
     world = World(model, integrator=args.integrator, dt=args.dt)
