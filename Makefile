@@ -113,6 +113,22 @@ pictures: $(STAMP)
 	$(PY) -m atom_previz render $(PICS)/gripper_lift -o docs/gripper_lift.png --view xz \
 		--at 0,150,250,300,450,800 --columns 3
 	$(PY) -m atom_previz render $(PICS)/gripper_lift --gif --view iso --frames 40 -o docs/gripper_lift.gif
+	$(PY) -m atom_previz run double_pendulum --steps 8000 --record $(PICS)/double_pendulum > /dev/null
+	$(PY) -m atom_previz render $(PICS)/double_pendulum -o docs/double_pendulum.png --view yz \
+		--at 0,1000,2000,3000,4000,5000,6000,8000
+	$(PY) -m atom_previz run ur5_poke --controller ur5_poke --record $(PICS)/ur5_poke > /dev/null
+	$(PY) -m atom_previz render $(PICS)/ur5_poke -o docs/ur5_poke.png --view xz --at 0,400,700,900,1100,1400,1800 \
+		--columns 4
+	$(PY) -m atom_previz render $(PICS)/ur5_poke --gif --view iso --frames 40 -o docs/ur5_poke.gif
+
+# robots: the pendulum against rigid-body theory, holding and reaching, link bending (docs/robots.md)
+.PHONY: robots
+robots: $(STAMP)
+	$(PY) scripts/robot_pendulum.py --bond-reach 3
+	$(PY) scripts/robot_pendulum.py --bond-reach 3 --tau 0.001 --dt 0.001
+	$(PY) scripts/robot_hold.py --tau 0.005 --gravity 0.5
+	$(PY) scripts/robot_hold.py --robot panda --tau 0.005 --gravity 0.5
+	$(PY) scripts/robot_hold.py --tau 0.01 --gravity 9.81
 
 # reliability: heavy checks (command flood, stalled subscriber) and the 10-minute soak
 .PHONY: reliability soak

@@ -114,7 +114,7 @@ def test_a_held_ur5_holds_under_gravity_and_reaches_a_step(tmp_path):
         w.step(1)
         others = max(others, float(np.abs(np.delete(m.positions - m.targets, elbow)).max()))
     assert abs(m.positions[elbow] - goal) < 0.02
-    assert others < 0.03, others  # 0.026 on 2026-12-21: only just (scripts/robot_hold.py)
+    assert others < 0.02, others  # 0.0016 on 2026-12-21 (scripts/robot_hold.py)
 
 
 def test_a_position_beyond_a_limit_is_clamped_and_held_there(tmp_path):
