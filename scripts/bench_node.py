@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Node figures: achieved real-time factor and message build times.
 
-    python scripts/bench_node.py [--sizes 1000 10000 100000] [--seconds 6] [--no-node]
+    python scripts/bench_node.py [--sizes 1000 10000 100000] [--seconds 6] [--no-node] [--ur5] [--foxglove]
 
 Scenes: two bonded blocks (bonds within 2.5 on a 2.2 lattice) closing in on
 each other, collisions between them; dt 0.01. For each size the `sim` node runs
@@ -13,6 +13,8 @@ real-time factor is simulated time over wall time as heard on /clock here; "node
 With --foxglove the node also serves Foxglove and the cloud and markers are subscribed by a Foxglove
 client instead (Foxglove's own @foxglove/ws-protocol under Node, test/foxglove_ws/client.cjs, counting
 what it receives); "cloud Hz" is then the frames per second that client received.
+With --ur5 each scene is instead ur5_poke's held UR5 (its settings: tau = dt = 0.005, gravity 0.5, a floor)
+beside a soft block of about that many atoms.
 Timing figures depend on the machine's load: run it on a quiet machine.
 """
 from __future__ import annotations
@@ -47,6 +49,22 @@ def scene(n_atoms: int) -> dict:
                 {"name": "right", "block": dict(block, start=[3.0, 0, 0]), "velocity": [-1.0, 0, 0],
                  "bonds": {"within": 2.5}}],
             "collide": "all"}
+
+
+UR5 = "package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+
+
+def ur5_scene(n_atoms: int) -> dict:
+    """ur5_poke's held UR5 on a floor, beside a soft block of about n_atoms atoms (bonds within 2.1)."""
+    side = max(2, round(n_atoms ** (1 / 3)))
+    return {"name": f"bench_ur5_{side ** 3}", "description": "node benchmark: a held UR5 beside a soft block",
+            "tau": 0.005, "dt": 0.005, "steps": 10**9, "gravity": [0, 0, -0.5], "components": [
+                {"name": "arm", "urdf": {"file": UR5, "scale": 40,
+                                         "initial": {"shoulder_lift_joint": -1.2, "elbow_joint": 1.0}},
+                 "damping": 0.05},
+                {"name": "block", "block": {"counts": [side, side, side], "spacing": 2.0,
+                                            "start": [30.0, -side, 1.0]}, "bonds": {"within": 2.1}, "damping": 0.05}],
+            "collide": [["arm", "block"]], "planes": [{"name": "floor", "point": [0, 0, 0], "normal": [0, 0, 1]}]}
 
 
 def time_it(fn, repeat: int) -> float:
@@ -142,7 +160,7 @@ class FoxgloveCounter:
         self.proc.wait()
 
 
-def bench_node(sizes, seconds: float, foxglove: bool = False, targets=(1.0, 0.0)) -> None:
+def bench_node(sizes, seconds: float, foxglove: bool = False, targets=(1.0, 0.0), make=scene) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import PointCloud2
@@ -152,14 +170,15 @@ def bench_node(sizes, seconds: float, foxglove: bool = False, targets=(1.0, 0.0)
     from ros_helpers import Client, output, start_sim, stop
     from test_foxglove import free_port
 
-    print(f"\nnode: dt 0.01, publish_rate 30 Hz, {seconds:g} s measured after warm-up; RTF = sim time / wall time"
+    print(f"\nnode: dt {make(8)['dt']:g}, publish_rate 30 Hz, {seconds:g} s measured after warm-up; "
+          "RTF = sim time / wall time"
           + ("; cloud and markers to a Foxglove client (cloud Hz: frames it received)" if foxglove else ""))
     print(f"{'atoms':>8} {'bonds':>7} {'target':>6} {'achieved RTF':>12} {'node says':>9} {'cloud Hz':>8} "
           f"{'node cloud Hz':>13} {'step ms':>8} {'publish ms':>10}")
     domain = 150 + os.getpid() % 50
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
-            data = scene(n)
+            data = make(n)
             path = Path(tmp) / f"{data['name']}.yaml"
             path.write_text(yaml.safe_dump(data))
             m = build_model(data)
@@ -220,11 +239,13 @@ def main() -> int:
     p.add_argument("--no-node", action="store_true", help="only the message build times")
     p.add_argument("--foxglove", action="store_true", help="cloud and markers to a Foxglove client (needs Node)")
     p.add_argument("--targets", type=float, nargs="+", default=[1.0, 0.0], help="real_time_factor values")
+    p.add_argument("--ur5", action="store_true", help="a held UR5 beside a soft block of each size instead")
     a = p.parse_args()
     print(f"machine: {os.cpu_count()} cpu(s), load average {os.getloadavg()[0]:.2f} (shared machines are noisy)")
-    bench_messages([n for n in a.sizes if n >= 10000] or a.sizes)
+    if not a.ur5:
+        bench_messages([n for n in a.sizes if n >= 10000] or a.sizes)
     if not a.no_node:
-        bench_node(a.sizes, a.seconds, a.foxglove, a.targets)
+        bench_node(a.sizes, a.seconds, a.foxglove, a.targets, ur5_scene if a.ur5 else scene)
     return 0
 
 
