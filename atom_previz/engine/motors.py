@@ -1,12 +1,14 @@
 """Joint motors: internal forces on a robot's atoms that hold, move or push its joints (docs/robots.md).
 
-Every step, each joint's effort tau (a torque about its axis) accelerates the atoms it carries (its child and
-everything below it) as a rigid turn about the axis, tau / I (I their moment of inertia about it), as if the
-axle already held them, and pushes the rest of the parent's side (inside the subtree the parent's own joint
-turns) by a rigid field of the opposite total force and torque: linear and angular momentum are kept (the
-fixed atoms of a fixed base take their share, as a bolted base does), and the efforts inside any subtree
-cancel as a rigid chain's do. The effort is evaluated at the end of the step it acts over (Tan, Liu and
-Turk's stable PD), so no gain makes it overshoot within a step, however light the parent.
+Every step, each joint's effort tau (a torque about its axis, or a force along it) accelerates the atoms it
+carries (its child and everything below it) as a rigid turn about the axis, tau / I (I their moment of
+inertia about it), as if the axle already held them, so the links it carries turn as one and no load goes
+through their own joints. The reaction: with a fixed base, the base takes it (as a bolted frame does; in
+the links, which are far softer than a robot's, it bent them by radii: docs/robots.md); with a floating
+base, the rest of the parent's side (inside the subtree the parent's own joint turns) gets the rigid field
+of the opposite total force and torque, so linear and angular momentum are kept. The effort is evaluated at
+the end of the step it acts over (Tan, Liu and Turk's stable PD), so no gain makes it overshoot within a
+step, however light the parent.
 
 Modes, per joint, measured on the atoms (engine/joints.JointReader):
     position   PID on q - q* with gravity compensation (the carried atoms' gravity torque about the axis)
@@ -15,10 +17,10 @@ Modes, per joint, measured on the atoms (engine/joints.JointReader):
     limp       no effort (a robot with `hold: false`, until commanded)
 Gains come from the carried atoms' moment of inertia I about the axis and the bandwidth w (`motors:
 bandwidth`): kp = 3 I w^2, ki = I w^3, kd = 3 I w (the triple pole (s + w)^3 of a rigid joint). A joint
-beyond a URDF limit is pushed back by an end stop (the PD, STOP times stiffer, beyond the effort limit) whatever
-its mode; a position target beyond it is clamped.
-A mimic joint follows its leader's measured position in position mode. Units: torques in radii^2 / time^2 for
-unit-mass atoms (the URDF's effort limits, in N m of real masses, are not used).
+beyond a URDF limit is pushed back by an end stop (the PD, STOP times stiffer, beyond the effort limit)
+whatever its mode; a position target beyond it is clamped, and reached along a minimum-jerk path at the
+joint's speed. A mimic joint follows its leader's measured position in position mode. Units: torques in
+radii^2 / time^2 for unit-mass atoms (the URDF's effort limits, in N m of real masses, are not used).
 """
 from __future__ import annotations
 
