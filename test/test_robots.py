@@ -85,7 +85,8 @@ def test_the_ur5_loads_from_its_collision_meshes(tmp_path):
     ("hold: false, initial: {joint1: 0.2, nope: 1}", "initial names 'nope', not a moving joint"),
     ("hold: false, packages: 3", "urdf.packages: must be a mapping of package: folder"),
     ("hold: false, file: none.urdf", "none.urdf: no such URDF file"),
-], ids=["scale", "key", "bandwidth", "max_effort", "initial", "packages", "file"])
+    ("hold: false, scale: 1000000000", "atoms at scale 1e+09 and spacing 2, over the 20000000 that fit: scale 7.2e+03"),
+], ids=["scale", "key", "bandwidth", "max_effort", "initial", "packages", "file", "too_many"])
 def test_bad_urdf_specs_are_one_line(tmp_path, spec, expected):
     file = "" if "file:" in spec else f"file: {PENDULUM}, "
     text = f"components:\n  - name: pend\n    urdf: {{{file}{spec}}}\n"

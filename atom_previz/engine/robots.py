@@ -122,13 +122,28 @@ def parse(ctx, spec, folder: Path) -> dict:
     return out
 
 
+def _volume(element, scale: float, mesh) -> float:
+    """An element's volume in scene units (a mesh's: its convex hull's, an upper bound)."""
+    if element.kind == "box":
+        return float(np.prod(np.asarray(element.size) * scale))
+    if element.kind == "cylinder":
+        return float(np.pi * (element.radius * scale) ** 2 * element.length * scale)
+    if element.kind == "sphere":
+        return float(4.0 / 3.0 * np.pi * (element.radius * scale) ** 3)
+    try:
+        return float(mesh.convex_hull.volume)
+    except Exception:  # noqa: BLE001 - a degenerate hull (flat mesh): its bounding box
+        return float(np.prod(np.ptp(np.asarray(mesh.vertices), axis=0)))
+
+
 def _element_atoms(element, scale: float, spacing: float, reach: float, room: int, notes: list,
-                   link: str) -> np.ndarray:
+                   link: str, mesh=None) -> np.ndarray:
     """An element's atoms in its link's frame (scene units); never none (one atom at its centre if the lattice
     misses it: a note). Where the lattice leaves a part of it a string or a sheet of atoms (thinner than about
     two spacings), which would bend without resistance, it is filled at a finer spacing (down to FINEST
     spacings) until every atom's bonded neighbours surround it in three dimensions: a solid link."""
-    mesh = _load_mesh(element, scale, notes, link) if element.kind == "mesh" else None
+    if mesh is None and element.kind == "mesh":
+        mesh = _load_mesh(element, scale, notes, link)
     for fine in (spacing * f for f in FILL_STEPS):
         x = _fill(element, scale, mesh, fine, room, notes, link)
         if x.shape[0] == 0 or _solid(x, reach * spacing, fine):
@@ -299,16 +314,32 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
     frames = forward(robot, q)
     body_of = _bodies(robot)
     atoms: dict[str, list] = {b: [] for b in dict.fromkeys(body_of.values())}
+    meshes = {}  # (link, element index) -> its mesh in scene units, loaded once
+    estimate = 0.0
+    for link in robot.links:  # refused before filling: the lattice of a huge robot does not fit in memory
+        for e, element in enumerate(robot.elements[link]):
+            if element.kind == "mesh":
+                meshes[link, e] = _load_mesh(element, scale, out.notes, link)
+            estimate += _volume(element, scale, meshes.get((link, e))) / spacing ** 3
+    if estimate > room:
+        fits = scale * (room / estimate) ** (1.0 / 3.0) * 0.9
+        raise ctx.at("urdf").error(f"{robot.source}: about {estimate:.3g} atoms at scale {scale:g} and spacing "
+                                   f"{spacing:g}, over the {room} that fit: scale {fits:.3g} or a larger spacing fits")
     count = 0
     for link in robot.links:
-        for element in robot.elements[link]:
-            x = _element_atoms(element, scale, spacing, spec["bond_reach"], room - count, out.notes, link)
+        for e, element in enumerate(robot.elements[link]):
+            try:
+                x = _element_atoms(element, scale, spacing, spec["bond_reach"], room - count, out.notes, link,
+                                   meshes.get((link, e)))
+            except OverflowError:
+                x = np.zeros((room + 1, 3))  # over: the line below says so
             f = frames[link]
             atoms[body_of[link]].append(x @ f[:3, :3].T + scale * f[:3, 3])
             count += x.shape[0]
             if count > room:
                 raise ctx.at("urdf").error(f"{robot.source}: holds more than {room} atoms at scale {scale:g} and "
-                                           f"spacing {spacing:g}: a larger spacing fits")
+                                           f"spacing {spacing:g} (thin links are filled finer): a larger spacing "
+                                           "fits")
     for body, parts in atoms.items():
         if parts:
             x = out.bodies[body] = _without_duplicates(np.concatenate(parts), spacing)
