@@ -147,12 +147,14 @@ def motor_forces(motors, x, v, dt):
             inertia = float((perp ** 2).sum())
             push = np.cross(axis, dc) / inertia
         force, torque = push.sum(axis=0), np.cross(x[carried], push).sum(axis=0)
-        centroid = x[rest].mean(axis=0)
-        dr = x[rest] - centroid
-        tensor = (dr ** 2).sum() * np.eye(3) - dr.T @ dr
-        b = np.linalg.lstsq(tensor, np.cross(centroid, force) - torque, rcond=1e-12)[0]
-        pull = np.cross(b, dr) - force / len(rest)
-        back = 1.0 / len(rest) if j.type == "prismatic" else max(0.0, -float(axis @ b))
+        pull = np.zeros((len(rest), 3))
+        if len(rest):  # a floating robot: the opposite rigid field on the parent's side
+            centroid = x[rest].mean(axis=0)
+            dr = x[rest] - centroid
+            tensor = (dr ** 2).sum() * np.eye(3) - dr.T @ dr
+            b = np.linalg.lstsq(tensor, np.cross(centroid, force) - torque, rcond=1e-12)[0]
+            pull = np.cross(b, dr) - force / len(rest)
+        back = 1.0 / d.side_inertia[i] * d.unit[i] if d.side_inertia[i] > 0 else 0.0
         compliance = (1.0 / inertia + (0.0 if d.parent_fixed[i] else back)) / d.unit[i]
 
         def stable(e, r, kp=d.kp[i], kd=d.kd[i], c=compliance):

@@ -45,9 +45,12 @@ def ur5(tmp_path, extra: str = "", gravity: float = 9.81, damping: float = 0.05,
     return load_scene_text(text, str(tmp_path / "ur5.yaml"))
 
 
-def test_the_kernel_agrees_with_the_plain_reference(tmp_path):
-    """Every mode, a mimic joint and a limit stop, at a disturbed state: the same forces, efforts and positions."""
-    model = arm(tmp_path, mimic='<mimic joint="shoulder" multiplier="-1" offset="0.1"/>')
+@pytest.mark.parametrize("base", ["fixed", "floating"])
+def test_the_kernel_agrees_with_the_plain_reference(tmp_path, base):
+    """Every mode, a mimic joint and a limit stop, at a disturbed state: the same forces, efforts and positions
+    (a floating robot's reactions too)."""
+    extra = ", fixed_base: false" if base == "floating" else ""
+    model = arm(tmp_path, extra, mimic='<mimic joint="shoulder" multiplier="-1" offset="0.1"/>')
     w = World(model)
     m = w.motors
     rng = np.random.default_rng(3)
