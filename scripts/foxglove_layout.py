@@ -13,6 +13,7 @@ import foxglove.layouts as fl
 
 OUT = Path(__file__).resolve().parent.parent / "config" / "foxglove" / "atom_previz.json"
 NS = "/atom_previz"
+JOINT_SERIES = 7  # a Panda's arm; a robot with more joints shows its first seven
 WRENCH_TEMPLATE = {"header": {"frame_id": "COMPONENT_OR_ACTUATOR"},
                    "wrench": {"force": {"x": 0.0, "y": 0.0, "z": 10.0}, "torque": {"x": 0.0, "y": 0.0, "z": 0.0}}}
 
@@ -33,6 +34,9 @@ def layout() -> fl.Layout:
     plot = fl.PlotPanel(title="energy and real-time factor", config=fl.PlotConfig(
         paths=[diag("kinetic_energy", "kinetic energy"), diag("real_time_factor", "real-time factor")],
         show_legend=True, x_axis_val="timestamp"))
+    joints = fl.PlotPanel(title="joint positions (a robot scene's /joint_states)", config=fl.PlotConfig(
+        paths=[fl.PlotSeries(value=f"/joint_states.position[{k}]", label=f"joint {k}", enabled=True)
+               for k in range(JOINT_SERIES)], show_legend=True, x_axis_val="timestamp"))
     publish = fl.PublishPanel(title="push a component", config=fl.PublishConfig(
         topic_name=f"{NS}/wrench", datatype="geometry_msgs/msg/WrenchStamped", button_text="push",
         value=json.dumps(WRENCH_TEMPLATE, indent=2)))
@@ -43,6 +47,7 @@ def layout() -> fl.Layout:
         fl.SplitItem(proportion=2, content=three_d),
         fl.SplitItem(proportion=1, content=fl.SplitContainer(direction="column", items=[
             fl.SplitItem(proportion=1, content=plot),
+            fl.SplitItem(proportion=1, content=joints),
             fl.SplitItem(proportion=1, content=publish),
             fl.SplitItem(proportion=1, content=fl.StackContainer(panels=calls, title="services")),
             fl.SplitItem(proportion=1, content=fl.ParametersPanel(title="parameters")),
