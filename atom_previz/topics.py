@@ -53,6 +53,8 @@ TOPICS = (
           description="a robot's moving joints read from its atoms, with the cloud (scenes with a urdf: component)"),
     Topic("robot_description", "/robot_description", "std_msgs/msg/String", PUB, 1, latched=True, robot=True,
           description="the robot's URDF with absolute mesh URIs (scenes with one urdf: component)"),
+    Topic("robot_model", "~/robot_model", "std_msgs/msg/String", PUB, 1, latched=True, robot=True,
+          description="the robot's URDF in scene units (lengths times scale): what a URDF layer draws over the atoms"),
     Topic("tf", "/tf", "tf2_msgs/msg/TFMessage", PUB, 100, robot=True, dds=False,
           description="world -> every robot link, from its body's atoms (Foxglove and bags: tf2_msgs is not on PyPI)"),
     Topic("joint_commands", "~/joint_commands", "sensor_msgs/msg/JointState", SUB, 10, robot=True,

@@ -30,6 +30,10 @@ def layout() -> fl.Layout:
                                                                       color_mode="colormap", color_field="component"),
                 # each component's pose (centroid + Kabsch rotation) as a frame of axes, 3 radii long
                 f"{NS}/poses": fl.BaseRendererPosesTopicSettings(visible=True, type="axis", axis_scale=3.0)},
+        # a robot scene's URDF in scene units (~/robot_model), each link placed by /tf, drawn over its atoms
+        layers={"robot": fl.BaseRendererUrdfLayerSettings(
+            visible=True, layer_id="foxglove.Urdf", instance_id="robot", label="robot (URDF)", source_type="topic",
+            topic=f"{NS}/robot_model", control_mode="transforms", display_mode="visual", opacity=0.5)},
         publish=fl.ThreeDeePublishSettings(type="point", point_topic="/clicked_point")))
     plot = fl.PlotPanel(title="energy and real-time factor", config=fl.PlotConfig(
         paths=[diag("kinetic_energy", "kinetic energy"), diag("real_time_factor", "real-time factor")],

@@ -289,7 +289,7 @@ def test_the_shipped_layout_is_the_scripts_and_names_the_node():
     flat = json.dumps(json.loads(text))
     for name in (f"{NS}/markers", f"{NS}/cloud", f"{NS}/wrench", f"{NS}/reset", f"{NS}/pause", f"{NS}/step",
                  "/clicked_point", "kinetic_energy", "real_time_factor", '"Parameters"', '"Publish"', '"Plot"',
-                 f"{NS}/poses", "/joint_states.position[0]"):
+                 f"{NS}/poses", "/joint_states.position[0]", f"{NS}/robot_model", "foxglove.Urdf"):
         assert name in flat, name
     setup = (ROOT / "setup.py").read_text()
     assert 'glob("config/foxglove/*.json")' in setup

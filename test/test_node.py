@@ -730,18 +730,21 @@ def test_a_robot_scene_offers_its_description_to_late_joiners(tmp_path):
     got = []
     qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     probe.create_subscription(String, "/robot_description", got.append, qos)
+    scaled = []
+    probe.create_subscription(String, "/atom_previz/robot_model", scaled.append, qos)
     from rclpy.executors import SingleThreadedExecutor
 
     executor = SingleThreadedExecutor(context=node.ctx)
     executor.add_node(probe)
     try:
         end = time.monotonic() + 30
-        while not got and time.monotonic() < end:
+        while not (got and scaled) and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.2)
         assert got, "no /robot_description"
         text = got[-1].data
         assert text.startswith("<robot") and 'name="ur5"' in text and "package://" not in text
         assert 'filename="file:///' in text and "ur5/collision/base.stl" in text
+        assert scaled and 'scale="40.0 40.0 40.0"' in scaled[-1].data  # ~/robot_model: the same in scene units
     finally:
         executor.shutdown(timeout_sec=0)
         probe.destroy_node()

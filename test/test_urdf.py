@@ -178,3 +178,23 @@ def test_a_xacro_file_is_expanded(tmp_path):
     path = path.rename(tmp_path / "r.xacro")
     robot = U.load_robot(path)
     assert robot.elements["arm"][0].length == pytest.approx(0.2) and robot.moving[0].type == "continuous"
+
+
+def test_the_robot_model_is_the_urdf_in_scene_units():
+    """urdf.scaled: every origin, size, radius, length and mesh scale times the scale; limits as they are."""
+    from lxml import etree
+
+    text = ('<robot name="r"><link name="a"><visual><origin xyz="0.1 0 -0.2" rpy="0 1 0"/><geometry><box size="0.1 '
+            '0.2 0.3"/></geometry></visual><collision><geometry><mesh filename="file:///m.stl"/></geometry>'
+            '</collision></link><link name="b"><visual><geometry><cylinder radius="0.05" length="0.4"/></geometry>'
+            '</visual></link><joint name="j" type="prismatic"><parent link="a"/><child link="b"/>'
+            '<origin xyz="0 0.5 0"/><axis xyz="1 0 0"/><limit lower="0" upper="0.04" effort="1" velocity="1"/>'
+            '</joint></robot>')
+    root = etree.fromstring(U.scaled(text, 40.0).encode())
+    origins = [o.get("xyz") for o in root.iter("origin")]
+    assert origins == ["4.0 0.0 -8.0", "0.0 20.0 0.0"] and root.find(".//origin").get("rpy") == "0 1 0"
+    assert root.find(".//box").get("size") == "4.0 8.0 12.0"
+    assert root.find(".//mesh").get("scale") == "40.0 40.0 40.0"
+    cyl = root.find(".//cylinder")
+    assert (cyl.get("radius"), cyl.get("length")) == ("2.0", "16.0")
+    assert root.find(".//limit").get("upper") == "0.04"

@@ -76,6 +76,7 @@ class Model:
     warnings: tuple = ()  # one line each ("FILE: key: what"): what loads but is likely not what was meant
     joints: tuple = ()  # joints.AtomJoint of the robots (`urdf:` components), in tree order per robot
     descriptions: tuple = ()  # (robot component name, URDF text with absolute mesh URIs) per `urdf:` component
+    models: tuple = ()  # (robot component name, the same URDF in scene units: urdf.scaled) per `urdf:` component
     frames: tuple = ()  # (link frame name, its body's component name, 4x4 pose at the start) of the robots' links
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 

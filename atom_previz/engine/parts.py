@@ -23,6 +23,7 @@ from . import robots, sizes, validate
 from .geometry import (SHAPES, Pose, fill_shape, fill_triangles, load_mesh, plain_atoms, rpy_matrix, shape_extent,
                        thin_axes)
 from .resources import read_part
+from .urdf import scaled
 from .validate import Context
 
 MAX_DEPTH = 8  # parts using parts, at most this deep
@@ -90,10 +91,11 @@ class Expansion:
     """What expand() found: the plain scene, and what the plain form cannot say."""
 
     def __init__(self, data, where=None, fixed=None, plane_names=(), plane_point=None, plane_normal=None,
-                 warnings=(), joints=(), descriptions=(), frames=()):
+                 warnings=(), joints=(), descriptions=(), frames=(), models=()):
         self.data = data  # the scene in the plain components (or explicit) form
         self.joints = tuple(joints)  # the robots' joints: dicts naming their parent and child components
         self.descriptions = tuple(descriptions)  # (robot component name, URDF text) of each urdf: component
+        self.models = tuple(models)  # (robot component name, the URDF in scene units) of each urdf: component
         self.frames = tuple(frames)  # (link frame, body component, 4x4 pose at the start) of the robots' links
         self.warnings = tuple(warnings)  # one line each: what loads but is likely not what was meant
         self.where = where  # per leaf component: (file, key path) its errors name; None = scene.py's own
@@ -124,6 +126,7 @@ class _Expander:
         self.warnings: list[str] = []
         self.joints: list[dict] = []  # the robots' joints (_robot)
         self.descriptions: list[tuple] = []  # (robot name, URDF text with absolute mesh URIs)
+        self.models: list[tuple] = []  # (robot name, that URDF in scene units)
         self.frames: list[tuple] = []  # (link frame name, its body's component, 4x4 pose at the start)
 
     def _folder(self, ctx) -> Path:
@@ -364,6 +367,7 @@ class _Expander:
                 "unit": 1.0 if j.type in ("revolute", "continuous") else spec["scale"]})
         self.warnings += [str(ctx.at("urdf").error(n)) for n in built.notes]
         self.descriptions.append((full, built.description))
+        self.models.append((full, scaled(built.description, spec["scale"])))
         for link, body, f in built.frames:  # the links' frames at the start, posed
             t = np.eye(4)
             t[:3, :3] = r @ f[:3, :3]
@@ -560,4 +564,4 @@ def expand(top: Context, data: dict, *, max_atoms: int, base=None) -> Expansion:
     fixed = [leaf.fixed for leaf in ex.leaves]
     return Expansion(data, where=[leaf.where for leaf in ex.leaves], fixed=fixed if any(fixed) else None,
                      plane_names=names, plane_point=points, plane_normal=normals, warnings=ex.warnings,
-                     joints=ex.joints, descriptions=ex.descriptions, frames=ex.frames)
+                     joints=ex.joints, descriptions=ex.descriptions, frames=ex.frames, models=ex.models)

@@ -111,7 +111,7 @@ def build_model(data, source: str = "<scene>", base: str | os.PathLike | None = 
                   plane_names=expansion.plane_names, start_step=start_step, start_time=start_time,
                   force0=parts.get("force0"), warnings=expansion.warnings,
                   joints=_joints(expansion.joints, parts["components"]), descriptions=expansion.descriptions,
-                  frames=expansion.frames)
+                  models=expansion.models, frames=expansion.frames)
     for arr in (model.bonds, model.bond_law, model.group, model.group_index, model.rule, model.self_gap,
                 model.pairs, model.gravity, model.fixed, model.plane_point, model.plane_normal):
         arr.setflags(write=False)

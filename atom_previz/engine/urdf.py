@@ -294,6 +294,29 @@ def description(path, packages: dict | None = None) -> str:
     return etree.tostring(root, encoding="unicode")
 
 
+def scaled(text: str, scale: float) -> str:
+    """A URDF's text with every length times `scale` (origins, box sizes, cylinder and sphere radii and lengths,
+    mesh scales): the robot in scene units, so a viewer's URDF layer driven by /tf (scene units) draws it over
+    its atoms. Joint limits stay as they are (a prismatic joint's in metres, as /joint_states)."""
+    from lxml import etree
+
+    def times(value: str | None, default: str) -> str:
+        return " ".join(repr(float(v) * scale) for v in (value or default).split())
+
+    root = etree.fromstring(text.encode())
+    for origin in root.iter("origin"):
+        origin.set("xyz", times(origin.get("xyz"), "0 0 0"))
+    for box in root.iter("box"):
+        box.set("size", times(box.get("size"), "0 0 0"))
+    for shape in list(root.iter("cylinder")) + list(root.iter("sphere")):
+        for key in ("radius", "length"):
+            if shape.get(key) is not None:
+                shape.set(key, times(shape.get(key), "0"))
+    for mesh in root.iter("mesh"):
+        mesh.set("scale", times(mesh.get("scale"), "1 1 1"))
+    return etree.tostring(root, encoding="unicode")
+
+
 # --------------------------------------------------------------------------- kinematics
 def motion(joint: Joint, q: float) -> np.ndarray:
     """The 4x4 motion of a joint at position q (radians or metres): a rotation about its axis, a translation

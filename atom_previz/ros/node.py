@@ -107,12 +107,13 @@ class SimNode(Node):
         self.service_table = {k: (type_name, cls, self.create_service(cls, f"~/{k}", callback), callback)
                               for k, (type_name, cls, callback) in Services(self).kinds().items()}
 
-        if len(model.descriptions) > 1:  # several robots: ~/NAME/robot_description each
-            t = TOPIC["robot_description"]
-            for robot, _ in model.descriptions:
-                key = f"{robot}/robot_description"
-                self.pubs[key] = self.create_publisher(qos.message_class(t.type), f"~/{key}", qos.offered(t))
-                names[key] = self.pubs[key].topic_name
+        if len(model.descriptions) > 1:  # several robots: ~/NAME/robot_description and ~/NAME/robot_model each
+            for kind in ("robot_description", "robot_model"):
+                t = TOPIC[kind]
+                for robot, _ in model.descriptions:
+                    key = f"{robot}/{kind}"
+                    self.pubs[key] = self.create_publisher(qos.message_class(t.type), f"~/{key}", qos.offered(t))
+                    names[key] = self.pubs[key].topic_name
         self.sinks = [DdsSink({pub.topic_name: pub for pub in self.pubs.values()})]
         self.outbox = Outbox(world, self.p, self.sinks, names, now)
         self.outbox.descriptions(messages.to_ns(messages.time_msg(world.state.time)), self.sinks[:1])

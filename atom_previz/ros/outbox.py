@@ -91,17 +91,18 @@ class Outbox:
                 sink.send(topic, msg, ns)
 
     def descriptions(self, stamp_ns: int, sinks: list) -> None:
-        """/robot_description (one robot; with more, ~/NAME/robot_description each) to `sinks`: DDS once at the
-        start (it is latched), Foxglove with every /diagnostics (a client may join any time)."""
+        """/robot_description and ~/robot_model (one robot; with more, ~/NAME/... each) to `sinks`: DDS once at the
+        start (they are latched), Foxglove with every /diagnostics (a client may join any time)."""
         from std_msgs.msg import String
 
         many = len(self.model.descriptions) > 1
-        for name, text in self.model.descriptions:
-            topic = self.topics[f"{name}/robot_description" if many else "robot_description"]
-            msg = String(data=text)
-            for sink in sinks:
-                if sink.wants(topic, always=True):
-                    sink.send(topic, msg, stamp_ns)
+        for key, texts in (("robot_description", self.model.descriptions), ("robot_model", self.model.models)):
+            for name, text in texts:
+                topic = self.topics[f"{name}/{key}" if many else key]
+                msg = String(data=text)
+                for sink in sinks:
+                    if sink.wants(topic, always=True):
+                        sink.send(topic, msg, stamp_ns)
 
     def clock(self, state) -> None:
         msg = messages.clock(messages.time_msg(state.time))

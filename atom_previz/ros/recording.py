@@ -154,7 +154,8 @@ class WorldRecorder:
         if self.states == 0 and len(w.model.descriptions) == 1:
             from std_msgs.msg import String
 
-            ok = self.recorder.write(self.topic["robot_description"], String(data=w.model.descriptions[0][1]), ns)
+            ok = (self.recorder.write(self.topic["robot_description"], String(data=w.model.descriptions[0][1]), ns)
+                  and self.recorder.write(self.topic["robot_model"], String(data=w.model.models[0][1]), ns))
         from atom_previz.engine.joints import link_frames
 
         return (ok and self.recorder.write(self.topic["joint_states"], m.joint_state(
