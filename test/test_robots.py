@@ -213,3 +213,28 @@ def test_saving_a_robot_scene_is_refused_before_any_work(tmp_path):
                         str(tmp_path / "saved" / "s.yaml")], capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "--save-scene" in r.stderr and "robot joints" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "saved").exists()
+
+
+def test_every_example_robot_data_urdf_loads_or_says_why_in_one_line(tmp_path):
+    """The 69 URDFs of the example-robot-data wheel, untidy as they come (open meshes, visual-only links,
+    frames-only links between joints, missing mesh files): each loads and holds for 20 steps, or is refused
+    in one line naming the file. 61 load on 2026-12-21; the rest name a missing mesh, a mimic of an unknown
+    joint, a joint moving nothing, or a file yourdfpy cannot read."""
+    from pathlib import Path
+
+    root = Path(U.resolve(PENDULUM, tmp_path / "s.urdf")).parents[2]
+    files = sorted(root.glob("*/urdf/*.urdf")) + sorted(root.glob("*/robots/*.urdf"))
+    assert len(files) == 69
+    loaded = 0
+    for f in files:
+        text = (f"tau: 0.005\ngravity: [0, 0, -0.5]\ncomponents:\n  - name: r\n    urdf: {{file: '{f}', scale: 40}}\n"
+                "    damping: 0.05\n")
+        try:
+            model = load_scene_text(text, str(tmp_path / "s.yaml"))
+        except SceneError as e:
+            msg = str(e)
+            assert "\n" not in msg and f.name in msg, msg
+            continue
+        World(model).step(20)
+        loaded += 1
+    assert loaded >= 61, loaded

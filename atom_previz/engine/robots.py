@@ -28,6 +28,7 @@ AXLE_GAP = 0.5  # an axle atom bonds only to atoms at least this many spacings f
 MAX_VELOCITY = 0.5  # the speed (rad / time) a position command moves a joint at, at most (and the URDF's limit)
 BANDWIDTH = 10.0  # the joint motors' bandwidth (1 / time): gains from each joint's carried atoms (engine/motors.py)
 BRIDGE_BONDS = 3  # bonds from each atom of a separate piece of a body to its main piece
+HUB_ATOMS = 4  # a link without geometry between two moving joints gets this many atoms round its origin
 FILL_STEPS = (1.0, 0.75, 0.5)  # the spacings (times the scene's) a thin element is filled at, coarsest first
 SOLID = 0.3  # an atom is inside a solid when its neighbours spread at least this many spacings every way
 RAIL_PITCH = 0.5  # a prismatic joint's rail atoms this far apart along its axis (a smooth slide)
@@ -288,8 +289,9 @@ def _nearest(x: np.ndarray, p: np.ndarray, k: int, gap: float, reach: float) -> 
     d2 = ((x - p) ** 2).sum(axis=1)
     order = np.argsort(d2, kind="stable")
     order = order[d2[order] >= gap * gap]
-    if order.shape[0] == 0:
-        order = np.argsort(-d2, kind="stable")[:1]  # every atom within the gap: the farthest
+    if order.shape[0] == 0:  # every atom within the gap: the farthest, unless it sits on p (no bond then)
+        order = np.argsort(-d2, kind="stable")[:1]
+        order = order[d2[order] > (1e-6 * max(gap, 1.0)) ** 2]
     k = min(max(k, int((d2[order] <= reach * reach).sum())), order.shape[0])
     while k < order.shape[0] and np.linalg.matrix_rank(x[order[:k]] - x[order[:k]].mean(axis=0), tol=1e-9) < 2:
         k += 1
@@ -348,11 +350,11 @@ def build(ctx, spec: dict, room: int) -> RobotAtoms:
             if bridges:
                 out.notes.append(f"link {body}: its atoms fall apart into pieces at bond_reach {spec['bond_reach']:g}: "
                                  f"{len(bridges)} bonds join them")
-    _check_moving_bodies(ctx, robot, body_of, out.bodies)
+    _hubs(ctx, robot, body_of, out, frames, scale, spacing)
     if spec["fixed_base"] and robot.root in out.bodies:
         out.fixed.add(robot.root)
     # a body is named after its first link with geometry (a root `world` frame fixed to `base_link`: base_link)
-    shown = {b: next(link for link in robot.links if body_of[link] == b and robot.elements[link])
+    shown = {b: next((link for link in robot.links if body_of[link] == b and robot.elements[link]), b)
              for b in out.bodies}
     for j in robot.joints:
         if j.type not in MOVING:
@@ -454,11 +456,35 @@ def _bodies(robot: Robot) -> dict:
     return body
 
 
-def _check_moving_bodies(ctx, robot: Robot, body_of: dict, bodies: dict) -> None:
-    """A moving joint needs atoms on both sides: its child body, or an empty one's descendants (then the
-    child body gets no atoms of its own, and the joint is refused too: nothing for its axle to hold)."""
+def _hubs(ctx, robot: Robot, body_of: dict, out: RobotAtoms, frames: dict, scale: float, spacing: float) -> None:
+    """A body a moving joint joins that has no geometry (a frames-only link between two joints, as a hip made of
+    three revolute joints has) gets a hub: HUB_ATOMS atoms round its origin, a rigid little body both joints'
+    axles hold (a warning line). Only a moving joint with no geometry anywhere at or below its child is an
+    error: nothing to move."""
+    children: dict = {}
     for j in robot.joints:
-        if j.type in MOVING and (body_of[j.child] not in bodies or body_of[j.parent] not in bodies):
-            side = j.child if body_of[j.child] not in bodies else j.parent
-            raise ctx.at("urdf").error(f"{robot.source}: joint {j.name} moves link {side}, which has no geometry of "
-                                       "either kind (collision or visual)")
+        children.setdefault(j.parent, []).append(j.child)
+
+    def has_geometry_below(link: str) -> bool:
+        todo = [link]
+        while todo:
+            here = todo.pop()
+            if robot.elements[here]:
+                return True
+            todo += children.get(here, [])
+        return False
+
+    hub = spacing * 0.5 * np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], dtype=np.float64)
+    for j in robot.joints:
+        if j.type not in MOVING:
+            continue
+        for link, is_child in ((j.parent, False), (j.child, True)):
+            body = body_of[link]
+            if body in out.bodies:
+                continue
+            if is_child and not has_geometry_below(j.child):
+                raise ctx.at("urdf").error(f"{robot.source}: joint {j.name} moves link {j.child}, which has no "
+                                           "geometry of either kind (collision or visual) at or below it")
+            f = frames[body]
+            out.bodies[body] = hub @ f[:3, :3].T + scale * f[:3, 3]
+            out.notes.append(f"link {body}: no geometry: a hub of {len(hub)} atoms at its origin joins its joints")
