@@ -332,7 +332,7 @@ def _cross(a, b):
 
 @njit(cache=True)
 def _mv(m, v):
-    """m @ v for a 3x3 m (numba's @ needs SciPy's BLAS)."""
+    """m @ v for a 3x3 m, written out (no BLAS call for three dot products)."""
     return np.array([m[0, 0] * v[0] + m[0, 1] * v[1] + m[0, 2] * v[2], m[1, 0] * v[0] + m[1, 1] * v[1] + m[1, 2] * v[2],
                      m[2, 0] * v[0] + m[2, 1] * v[1] + m[2, 2] * v[2]])
 
@@ -362,8 +362,8 @@ def _tensor(d):
 
 @njit(cache=True)
 def _eigen(a):
-    """Eigenvalues and eigenvectors (columns) of a small symmetric matrix, by cyclic Jacobi rotations (numba's
-    np.linalg needs SciPy's LAPACK; these 3x3 and 4x4 matrices need no more)."""
+    """Eigenvalues and eigenvectors (columns) of a small symmetric matrix, by cyclic Jacobi rotations: for
+    these 3x3 and 4x4 matrices, inline and without a LAPACK call per body per step."""
     n = a.shape[0]
     a = a.copy()
     vec = np.eye(n)
