@@ -50,3 +50,40 @@ def test_the_arm_ends_where_its_trajectory_does(poked):
     last = {"shoulder_lift_joint": -1.2, "elbow_joint": 1.2, "wrist_1_joint": -0.2}
     for name, q in last.items():
         assert m.positions[m.index[name]] == pytest.approx(q, abs=0.02), name
+
+
+def test_the_controller_node_drives_the_sim_through_its_joint_trajectory():
+    """`controller --script ur5_poke` sends the script's joint keyframes to `sim ur5_poke` as one
+    ~/joint_trajectory: over DDS the elbow follows it (1.58 rad at the press, from 1.0)."""
+    import sys
+
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import SetBool
+
+    from atom_previz.ros import messages
+    from ros_helpers import Client, domain_id, start_sim, stop
+
+    domain = domain_id(172)
+    sim = start_sim(["ur5_poke", "--paused"], domain)
+    ctl = start_sim(["--script", "ur5_poke"], domain, cmd=[sys.executable, "-m", "atom_previz", "controller"])
+    client = Client(domain)
+    try:
+        client.subscribe(JointState, "/joint_states")
+        client.spin_until(lambda: client.node.count_publishers("/atom_previz/joint_trajectory") > 0, 240,
+                          "the controller's publisher")
+        assert client.call(SetBool, "/atom_previz/pause", SetBool.Request(data=False)).success
+
+        def pressing():
+            msg = client.last.get("/joint_states")
+            return msg is not None and messages.to_seconds(msg.header.stamp) >= 5.5
+
+        client.spin_until(pressing, 180, "5.5 s of simulation")
+        msg = client.last["/joint_states"]
+        elbow = list(msg.name).index("elbow_joint")
+        assert msg.position[elbow] == pytest.approx(1.5783, abs=0.05), msg.position[elbow]
+        assert ctl.poll() is None and sim.poll() is None
+    finally:
+        client.close()
+        codes = [stop(p) for p in (ctl, sim)]
+    for _, _, err in codes:
+        assert "Traceback" not in err, err

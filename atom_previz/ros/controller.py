@@ -8,8 +8,9 @@ Subscribes the sim's `~/cloud` (atom positions and velocities, component
 index per point), computes the task's features (or the script's servo forces
 at the cloud's time), and publishes one force
 3-vector per actuator on the sim's `~/actuators` at `rate` Hz of simulation
-time (the cloud's stamps). It waits for a sim that is not up yet, and when the
-sim is reset (its time goes backwards) it simply carries on from the new state.
+time (the cloud's stamps). A script's joint keyframes (a robot scene) go to the sim's `~/joint_trajectory`
+once, on the first cloud, as one trajectory from then (and again after a reset). It waits for a sim that is
+not up yet, and when the sim is reset (its time goes backwards) it simply carries on from the new state.
 """
 from __future__ import annotations
 
@@ -59,6 +60,13 @@ class ControllerNode(Node):
             what = str(weights)
         actuators, cloud = TOPIC["actuators"], TOPIC["cloud"]  # the sim's topics, its QoS (atom_previz.topics)
         self.pub = self.create_publisher(Float64MultiArray, actuators.resolve(sim), qos.offered(actuators))
+        self.trajectory_pub = None
+        self.trajectory_sent = False
+        if self.script is not None and self.script.trajectory is not None:
+            from trajectory_msgs.msg import JointTrajectory
+
+            t = TOPIC["joint_trajectory"]
+            self.trajectory_pub = self.create_publisher(JointTrajectory, t.resolve(sim), qos.offered(t))
         self.sub = self.create_subscription(PointCloud2, cloud.resolve(sim), self._on_cloud, qos.requested(cloud))
         self.get_logger().info(f"controller: {what} -> {sim}/actuators at {self.rate:g} Hz (sim time)")
 
@@ -91,6 +99,10 @@ class ControllerNode(Node):
         t = messages.to_seconds(msg.header.stamp)
         if t < self.last:  # the sim was reset or restarted
             self.last = -math.inf
+            self.trajectory_sent = False
+        if self.trajectory_pub is not None and not self.trajectory_sent \
+                and self.trajectory_pub.get_subscription_count() > 0:  # sent once the sim listens: not lost
+            self._send_trajectory()
         if t - self.last < 1.0 / self.rate - 1e-9:
             return
         try:
@@ -107,6 +119,9 @@ class ControllerNode(Node):
                 self.get_logger().warning(f"~/cloud: {atom.size} atoms, the script's scene has {self.n_atoms}; "
                                           "skipped", throttle_duration_sec=2.0)
                 return
+            if not self.script.actuators:  # joints only: the trajectory drives them
+                self.last = t
+                return
             xs, vs = np.empty_like(x), np.empty_like(v)
             xs[atom], vs[atom] = x, v
             self._publish(self.script.forces_from_atoms(t, xs, vs), t)
@@ -116,6 +131,18 @@ class ControllerNode(Node):
             return
         f = tasks.features(x[p].mean(axis=0), v[p].mean(axis=0), x[h].mean(axis=0), v[h].mean(axis=0))
         self._publish(tasks.forces_from_action(self.net(f)), t)
+
+    def _send_trajectory(self) -> None:
+        """The script's joint keyframes as one JointTrajectory (stamp 0: from when the sim takes it)."""
+        from builtin_interfaces.msg import Duration
+        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+        names, times, positions = self.script.trajectory
+        points = [JointTrajectoryPoint(positions=[float(q) for q in row], time_from_start=Duration(
+            sec=int(t), nanosec=int(round((t - int(t)) * 1e9)))) for t, row in zip(times, positions)]
+        self.trajectory_pub.publish(JointTrajectory(joint_names=list(names), points=points))
+        self.trajectory_sent = True
+        self.get_logger().info(f"controller: joint trajectory of {len(points)} points for {', '.join(names)} sent")
 
     def _publish(self, forces: np.ndarray, t: float) -> None:
         self.pub.publish(Float64MultiArray(data=[float(c) for c in forces.ravel()]))
