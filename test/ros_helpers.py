@@ -55,6 +55,13 @@ def output(proc: subprocess.Popen) -> tuple[str, str]:
     return texts[0], texts[1]
 
 
+def stop_cleanly(*procs: subprocess.Popen) -> None:
+    """Stop every process (stop), then check none of them printed a traceback."""
+    codes = [stop(p) for p in procs]
+    for _, _, err in codes:
+        assert "Traceback" not in err, err
+
+
 def stop(proc: subprocess.Popen, timeout: float = 60.0, sig=signal.SIGTERM) -> tuple[int, str, str]:
     """Signal the node (SIGTERM by default), wait for it; -> (exit code, stdout, stderr)."""
     if proc.poll() is None:

@@ -90,7 +90,7 @@ def test_bad_scripts_are_one_line(tmp_path):
 
 
 def test_the_controller_node_drives_the_sim_node_to_lift():
-    from ros_helpers import Client, domain_id, start_sim, stop
+    from ros_helpers import Client, domain_id, start_sim, stop_cleanly
     from sensor_msgs.msg import PointCloud2
     from std_srvs.srv import SetBool
 
@@ -126,9 +126,7 @@ def test_the_controller_node_drives_the_sim_node_to_lift():
         assert ctl.poll() is None and sim.poll() is None
     finally:
         client.close()
-        codes = [stop(p) for p in (ctl, sim)]
-    for _, _, err in codes:
-        assert "Traceback" not in err, err
+        stop_cleanly(ctl, sim)
 
 
 def test_the_tutorial_builds_the_packaged_scene(tmp_path):

@@ -61,7 +61,7 @@ def test_the_controller_node_drives_the_sim_through_its_joint_trajectory():
     from std_srvs.srv import SetBool
 
     from atom_previz.ros import messages
-    from ros_helpers import Client, domain_id, start_sim, stop
+    from ros_helpers import Client, domain_id, start_sim, stop_cleanly
 
     domain = domain_id(172)
     sim = start_sim(["ur5_poke", "--paused"], domain)
@@ -84,6 +84,4 @@ def test_the_controller_node_drives_the_sim_through_its_joint_trajectory():
         assert ctl.poll() is None and sim.poll() is None
     finally:
         client.close()
-        codes = [stop(p) for p in (ctl, sim)]
-    for _, _, err in codes:
-        assert "Traceback" not in err, err
+        stop_cleanly(ctl, sim)
