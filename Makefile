@@ -129,6 +129,7 @@ robots: $(STAMP)
 	$(PY) scripts/robot_hold.py --tau 0.005 --gravity 0.5
 	$(PY) scripts/robot_hold.py --robot panda --tau 0.005 --gravity 0.5
 	$(PY) scripts/robot_hold.py --tau 0.01 --gravity 9.81
+	$(PY) scripts/robot_hold.py --chart docs/robot_bending.png
 
 # reliability: heavy checks (command flood, stalled subscriber) and the 10-minute soak
 .PHONY: reliability soak

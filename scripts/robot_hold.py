@@ -11,6 +11,7 @@ angle of a child's turn off its axis).
     .venv/bin/python scripts/robot_hold.py [--robot ur5|panda] [--tau 0.01] [--dt 0.01] [--gravity 9.81]
         [--scale 40] [--bond-reach 3] [--bandwidth 10] [--max-velocity 0.5] [--seconds 3] [--step 0.5]
         [--joints all|none|NAME,NAME] [--json]
+    .venv/bin/python scripts/robot_hold.py --chart docs/robot_bending.png   (the bending sweep, charted)
 """
 from __future__ import annotations
 
@@ -115,6 +116,45 @@ def measure(a) -> dict:
     return out
 
 
+SWEEP = ((0.01, 9.81), (0.002, 9.81), (0.01, 2.0), (0.01, 1.0), (0.005, 1.0), (0.01, 0.5), (0.005, 0.5))
+
+
+def chart(a, out: str) -> None:
+    """Hold the robot --seconds at each (tau = dt, g) of SWEEP and chart its links' bending and its axles'
+    wobble against g x tau, each point labelled with its wall time per simulated second."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = []
+    for tau, g in SWEEP:
+        a.tau, a.dt, a.gravity, a.joints = tau, tau, g, "none"
+        r = measure(a)
+        rows.append((tau, g, r["bending"], math.degrees(r["wobble"]), r["wall_per_sim_s"]))
+        print(f"tau {tau:g}, g {g:g}: bending {r['bending']:.3f} radii RMS, wobble "
+              f"{math.degrees(r['wobble']):.2f} deg, {r['wall_per_sim_s']:.2f} s wall per simulated s", flush=True)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    gt = np.array([t * g for t, g, *_ in rows])
+    ax.loglog(gt, [r[2] for r in rows], "o", color="tab:red", label="links' bending (RMS from rigid)")
+    seen = []
+    for (tau, g, bend, _, wall), x in zip(rows, gt):
+        twin = any(abs(x / other - 1) < 0.05 for other in seen)  # the same g x tau: label on the other side
+        seen.append(x)
+        ax.annotate(f"tau {tau:g}, g {g:g}\n{wall:.2f} s/s", (x, bend), textcoords="offset points",
+                    xytext=(-6, 4) if twin else (6, -14), ha="right" if twin else "left", fontsize=7)
+    ax.axhline(0.1, color="grey", lw=0.8, ls="--")
+    ax.text(gt.max(), 0.105, "0.1 radii", fontsize=7, color="grey", ha="right")
+    ax.set_xlabel("g x tau (gravity times the bonds' time constant)")
+    ax.set_ylabel("radii RMS")
+    ax.set_title(f"{a.robot} at scale {a.scale:g} held {a.seconds:g} s: bending against g x tau "
+                 "(wall time per simulated s)", fontsize=9)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    print(f"wrote {out}")
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--robot", choices=sorted(ROBOTS), default="ur5")
@@ -130,8 +170,13 @@ def main() -> int:
     p.add_argument("--slide", type=float, default=0.02, help="m, for a prismatic joint")
     p.add_argument("--joints", default="all")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--chart", metavar="PNG", help="hold at each setting of a sweep of tau and g, and chart it")
     a = p.parse_args()
     a.dt = a.tau if a.dt is None else a.dt
+    if a.chart:
+        a.seconds = 6.0 if a.seconds == 3.0 else a.seconds
+        chart(a, a.chart)
+        return 0
     r = measure(a)
     if a.json:
         print(json.dumps(r))
