@@ -178,15 +178,11 @@ def test_a_trajectory_is_followed_in_simulation_time(tmp_path):
     m = w.motors
     m.follow(t, w.state.time)
     w.step(150)
-    assert m.targets[1] == pytest.approx(float(t.sample(w.state.time - model_dt(w), np.zeros(2))[0][1]), abs=1e-9)
+    assert m.targets[1] == pytest.approx(float(t.sample(w.state.time - w.model.dt, np.zeros(2))[0][1]), abs=1e-9)
     w.step(250)
     assert m.positions == pytest.approx([0.4, 1.0], abs=0.02)
     m.command(["elbow"], "position", [0.0])  # a command takes its joint from the trajectory
     assert m.trajectory is None
-
-
-def model_dt(world) -> float:
-    return world.model.dt
 
 
 @pytest.mark.parametrize("names, mode, values, message", [

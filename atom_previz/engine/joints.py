@@ -82,10 +82,6 @@ class JointReader:
         """Every body's Kabsch frame (R, t) at positions x: x_i ~ R x0_i + t."""
         return [kabsch(ref, x[b]) for ref, b in zip(self.ref, self.bodies)]
 
-    def axes(self, frames: list) -> np.ndarray:
-        """(J, 3) each joint's axis as it is now: turned with its parent body."""
-        return np.array([frames[p][0] @ j.axis for j, (p, _) in zip(self.joints, self.sides)]).reshape(-1, 3)
-
     def positions(self, x: np.ndarray, frames: list | None = None) -> np.ndarray:
         """Each joint's position (radians or scene units), continuous joints unwrapped against the last call."""
         frames = self.frames(x) if frames is None else frames

@@ -563,10 +563,9 @@ class World:
     def reset(self) -> None:
         """Back to the scene's initial state, at its start time and step (control forces are kept; joint
         motors go back to the scene's hold)."""
-        self.set_state(self.model.x0, self.model.v0, self.model.start_time, self.model.start_step)
         if self.motors is not None:
-            self.motors.reset()
-            self.motors.time = self.state.time
+            self.motors.reset()  # before set_state, which gives them the start time
+        self.set_state(self.model.x0, self.model.v0, self.model.start_time, self.model.start_step)
 
     def set_state(self, x, v, time: float = 0.0, step: int = 0) -> None:
         """The state (x, v) at `time` after `step` steps; later times are time + (steps since) * dt."""
@@ -580,7 +579,7 @@ class World:
         self._ws.cached[0] = 0
         self._fmeta[FIXED_BINNED] = 0  # the fixed atoms may have been moved: bin them again
         self.state.v[self.model.fixed] = 0.0
-        if getattr(self, "motors", None) is not None:
+        if self.motors is not None:
             self.motors.time = float(time)
         if self.model.skin_auto:  # a new state: the next build starts from the scene's skin again
             self._meta[neighbors.META_BUILT_AT] = self._meta[META_EVALS]

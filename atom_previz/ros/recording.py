@@ -167,8 +167,8 @@ class WorldRecorder:
     def record_command(self, topic: str, msg) -> bool:
         """Write a received force command (message or CDR bytes) at the current simulation time.
 
-        `topic` is the full name (e.g. /atom_previz/wrench), or 'wrench' / 'actuators'."""
-        full = self.topic[topic] if topic in ("wrench", "actuators", "joint_commands", "joint_trajectory") else topic
+        `topic` is the full name (e.g. /atom_previz/wrench), or its key in the topic table ('wrench')."""
+        full = self.topic.get(topic, topic)
         ok = self.recorder.write(full, msg, stamp_ns(self.world.state.time))
         self.commands += ok
         return ok
