@@ -450,3 +450,17 @@ def test_bad_part_exits_2_from_the_cli(tmp_path):
     f = write(tmp_path / "scene.yaml", "components: [{name: x, use: nope.yaml}]\n")
     r = subprocess.run([sys.executable, "-m", "atom_previz", "run", str(f)], capture_output=True, text=True)
     assert r.returncode == 2 and "no such part file" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_bad_velocity_or_damping_on_a_use_is_named_where_it_is_written():
+    """Found by the scene fuzz test: `velocity: null` on a `use:` component was reported in the part file."""
+    from pathlib import Path
+
+    from atom_previz.engine import SceneError, load_scene_text
+
+    scene = str(Path(__file__).resolve().parent.parent / "config" / "scenes" / "x.yaml")
+    for key in ("velocity", "damping"):
+        text = f"components:\n- name: gripper\n  use: ../parts/gripper.yaml\n  {key}: null\n"
+        with pytest.raises(SceneError) as e:
+            load_scene_text(text, scene)
+        assert str(e.value).startswith(f"{scene}: components[0](gripper).{key}: must be"), str(e.value)

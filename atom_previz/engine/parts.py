@@ -280,6 +280,11 @@ class _Expander:
                 self.groups[full] = (first, len(self.leaves))
             elif "use" in comp:
                 validate.mapping(here, comp, USE_KEYS)
+                # checked here, where they are written: the part's leaves they reach would name the part file
+                if "velocity" in comp:
+                    validate.vec3(here.at("velocity"), comp["velocity"])
+                if "damping" in comp:
+                    validate.number(here.at("damping"), comp["damping"], lo=0.0, hi=1.0)
                 merged = {**mine, **inherit}  # an outer use's values win over an inner one's
                 if merged.get("fixed") and "velocity" in merged:
                     raise here.at("velocity").error("a fixed component never moves: give it no velocity "
