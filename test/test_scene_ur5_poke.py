@@ -54,7 +54,7 @@ def test_the_arm_ends_where_its_trajectory_does(poked):
 
 def test_the_controller_node_drives_the_sim_through_its_joint_trajectory():
     """`controller --script ur5_poke` sends the script's joint keyframes to `sim ur5_poke` as one
-    ~/joint_trajectory: over DDS the elbow follows it (1.58 rad at the press, from 1.0)."""
+    ~/joint_trajectory: over DDS the elbow follows it (up to 1.58 rad at the press, from 1.0)."""
     import sys
 
     from sensor_msgs.msg import JointState
@@ -73,14 +73,17 @@ def test_the_controller_node_drives_the_sim_through_its_joint_trajectory():
                           "the controller's publisher")
         assert client.call(SetBool, "/atom_previz/pause", SetBool.Request(data=False)).success
 
-        def pressing():
-            msg = client.last.get("/joint_states")
-            return msg is not None and messages.to_seconds(msg.header.stamp) >= 5.5
+        highest = []  # the elbow over the run: the trajectory starts when the sim takes it, a cloud or two late
 
-        client.spin_until(pressing, 180, "5.5 s of simulation")
-        msg = client.last["/joint_states"]
-        elbow = list(msg.name).index("elbow_joint")
-        assert msg.position[elbow] == pytest.approx(1.5783, abs=0.05), msg.position[elbow]
+        def pressed():
+            msg = client.last.get("/joint_states")
+            if msg is None:
+                return False
+            highest.append(msg.position[list(msg.name).index("elbow_joint")])
+            return messages.to_seconds(msg.header.stamp) >= 8.5
+
+        client.spin_until(pressed, 180, "8.5 s of simulation")
+        assert max(highest) == pytest.approx(1.5783, abs=0.03), max(highest)  # the press keyframe, held 1 s
         assert ctl.poll() is None and sim.poll() is None
     finally:
         client.close()
